@@ -1,0 +1,548 @@
+"""CMA-ES driver: bounded search, IPOP restarts, Dask evaluation, checkpoints (Sec 3.1, 3.4.1).
+
+The driver sees the problem only through a batched callable
+
+    evaluate(X: ndarray (n_candidates, n_params)) -> ndarray (n_candidates,)
+
+that returns the fitness of every row of ``X`` (physical units, always inside the bounds).
+A vectorised simulator, an analytic function or a Dask map can sit behind it.
+
+Design choices
+--------------
+* **Normalised coordinates.** CMA-ES searches ``z ∈ [0, 1]^n`` with
+  ``x = lower + z (upper − lower)``, so one step size fits parameters that differ by orders of
+  magnitude (m ≈ 2400 t next to μ ≈ 0.01).
+* **Bounds by pycma's** :class:`cma.BoundTransform`. Every candidate handed to ``evaluate``
+  lies inside the box (a simulator never sees a negative mass or a friction coefficient above
+  its bound), and the fitness is not distorted by a penalty whose weight must adapt; the
+  transform is the identity in the interior and quadratic near a bound, so optima *on* a bound
+  (Table 3.3: m and k1 of tests 10, 09, 06) are still reached and then reported by
+  ``IdentificationResult.on_bound``. :class:`cma.BoundPenalty` would evaluate the repaired point
+  and add a penalty, i.e. the same evaluations plus a tuning-sensitive term.
+* **IPOP restarts** (Sec 3.4.1: 10 runs, population doubled at each): run ``r`` starts from the
+  same ``x0`` and ``sigma0`` with ``popsize0 · 2**r`` and a seed derived from the base seed by
+  :class:`numpy.random.SeedSequence`. The runs are independent, so all of them advance together,
+  one generation per step: the candidates of all active runs form one batch, which is what makes
+  a Dask map or a vectorised simulator efficient, and the result does not depend on how the
+  batch is split.
+* **Reproducibility.** Each run draws its samples from its own
+  :class:`numpy.random.RandomState`, seeded with the run's seed and handed to pycma as its
+  ``randn`` option (pycma's own ``seed`` option only seeds NumPy's *global* generator, which
+  the runs would share with each other and with the caller, and which a pickled strategy does
+  not carry). The generator is part of the strategy object, so a checkpoint restores it exactly.
+* **Checkpoints.** After every generation the strategies (pycma objects pickle), their
+  generator states and the finished runs are pickled to the checkpoint file (written to a
+  temporary file and moved in place with :func:`os.replace`). Started again with the same
+  arguments and checkpoint path, :func:`minimize` resumes from the last generation and ends with
+  exactly the result of an uninterrupted run; with different arguments it refuses.
+* pycma is always given its generator (above), ``verbose=-9``, ``verb_log=0`` and ``verb_disp=0``: it writes
+  nothing to the working directory and prints nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import pickle
+import sys
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cma
+import numpy as np
+
+from hbis.errors import ConfigError, HbisError
+from hbis.identify.stats import Repeatability, repeatability
+
+__all__ = [
+    "ParameterSpace",
+    "RunResult",
+    "IdentificationResult",
+    "minimize",
+    "ipop_seeds",
+    "default_popsize",
+]
+
+log = logging.getLogger(__name__)
+
+Evaluate = Callable[[np.ndarray], np.ndarray]
+
+#: pycma options the driver sets itself; passing them in ``options`` is an error.
+_RESERVED_OPTIONS = frozenset(
+    {"bounds", "BoundaryHandler", "seed", "popsize", "verbose", "verb_log", "verb_disp",
+     "verb_filenameprefix", "CMA_stds", "randn"}
+)
+#: A fitted value closer to a bound than this fraction of the range is "on the bound".
+ON_BOUND_FRACTION = 1e-3
+_CHECKPOINT_VERSION = 1
+
+
+def _as_tuple(name: str, values: Any, n: int | None) -> tuple[float, ...]:
+    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    if arr.ndim != 1 or (n is not None and arr.size != n):
+        raise ConfigError(f"ParameterSpace: {name} has {arr.size} entries, expected {n}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class ParameterSpace:
+    """Bounded search space of an identification problem.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Parameter names (unique), e.g. ``("m", "k0", "k1", "Q", "mu", "zeta")``.
+    x0 : sequence of float
+        Start point, physical units, inside the bounds.
+    lower, upper : sequence of float
+        Bounds, finite, ``lower < upper`` for every parameter.
+    sigma0 : float or sequence of float
+        Initial step size **relative to the bound range**: 0.25 means a standard deviation of a
+        quarter of ``upper − lower`` (the search runs in coordinates normalised to [0, 1]).
+        One value for all parameters or one per parameter, each in (0, 1].
+    units : sequence of str, optional
+        Unit of every parameter (for reports), e.g. ``("t", "kN/m", ...)``; "" if not given.
+
+    Raises
+    ------
+    ConfigError
+        Lengths differ, a value is not finite, ``lower >= upper``, ``x0`` outside its bounds,
+        ``sigma0`` outside (0, 1], or a name repeats; the message names the parameter.
+    """
+
+    names: tuple[str, ...]
+    x0: tuple[float, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    sigma0: float | tuple[float, ...] = 0.25
+    units: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        names = tuple(str(n) for n in self.names)
+        n = len(names)
+        if n == 0:
+            raise ConfigError("ParameterSpace: no parameters")
+        if len(set(names)) != n:
+            raise ConfigError(f"ParameterSpace: repeated parameter names in {names}")
+        x0 = _as_tuple("x0", self.x0, n)
+        lower = _as_tuple("lower", self.lower, n)
+        upper = _as_tuple("upper", self.upper, n)
+        sigma = self.sigma0
+        sigma0: float | tuple[float, ...] = (
+            float(sigma) if np.ndim(sigma) == 0 else _as_tuple("sigma0", sigma, n)
+        )
+        units = tuple(str(u) for u in self.units) if self.units else ("",) * n
+        if len(units) != n:
+            raise ConfigError(f"ParameterSpace: units has {len(units)} entries, expected {n}")
+        sig = np.broadcast_to(np.asarray(sigma0, dtype=float), (n,))
+        for i, name in enumerate(names):
+            lo, hi, x, s = lower[i], upper[i], x0[i], sig[i]
+            if not all(math.isfinite(v) for v in (lo, hi, x, s)):
+                raise ConfigError(
+                    f"parameter {name!r}: x0={x}, lower={lo}, upper={hi}, sigma0={s} must all be finite"
+                )
+            if not lo < hi:
+                raise ConfigError(f"parameter {name!r}: lower bound {lo} is not below upper bound {hi}")
+            if not lo <= x <= hi:
+                raise ConfigError(f"parameter {name!r}: start point {x} is outside its bounds [{lo}, {hi}]")
+            if not 0 < s <= 1:
+                raise ConfigError(
+                    f"parameter {name!r}: sigma0 {s} must be in (0, 1] (a fraction of the bound range)"
+                )
+        for attr, value in (("names", names), ("x0", x0), ("lower", lower), ("upper", upper),
+                            ("sigma0", sigma0), ("units", units)):
+            object.__setattr__(self, attr, value)
+
+    @property
+    def n(self) -> int:
+        """Number of parameters."""
+        return len(self.names)
+
+    @property
+    def span(self) -> np.ndarray:
+        """Bound range ``upper − lower`` of every parameter."""
+        return np.asarray(self.upper) - np.asarray(self.lower)
+
+    def index(self, name: str) -> int:
+        """Position of parameter ``name``; ConfigError if absent."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise ConfigError(f"no parameter {name!r} in {self.names}") from None
+
+    def to_unit(self, x: np.ndarray) -> np.ndarray:
+        """Physical values → normalised coordinates in [0, 1]."""
+        return (np.asarray(x, dtype=float) - np.asarray(self.lower)) / self.span
+
+    def from_unit(self, z: np.ndarray) -> np.ndarray:
+        """Normalised coordinates → physical values."""
+        return np.asarray(self.lower) + np.asarray(z, dtype=float) * self.span
+
+    def on_bound(self, x: np.ndarray, fraction: float = ON_BOUND_FRACTION) -> tuple[str | None, ...]:
+        """``"lower"``/``"upper"`` for every value of ``x`` within ``fraction`` of the range of a bound."""
+        z = self.to_unit(x)
+        return tuple("lower" if zi <= fraction else "upper" if zi >= 1 - fraction else None for zi in z)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One CMA-ES run of an IPOP sequence.
+
+    Attributes
+    ----------
+    x : tuple of float
+        Best evaluated solution of the run, physical units.
+    f : float
+        Its fitness.
+    evaluations, iterations : int
+        Fitness evaluations and generations used.
+    stop : tuple of str
+        pycma's termination reasons (keys of ``es.stop()``, e.g. ``"tolfun"``).
+    popsize : int
+    seed : int
+    """
+
+    x: tuple[float, ...]
+    f: float
+    evaluations: int
+    iterations: int
+    stop: tuple[str, ...]
+    popsize: int
+    seed: int
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """Result of :func:`minimize`: the best of all runs and what the runs say about it.
+
+    Attributes
+    ----------
+    space : ParameterSpace
+    best_x : tuple of float
+        Best solution over all runs, physical units.
+    best_f : float
+    runs : tuple of RunResult
+        Every run, in IPOP order (population doubling).
+    repeat : Repeatability
+        ``str(repeat)`` is the "k/n" of Tables 3.3 / 3.6; ``repeat.k_x`` and ``repeat.k_f`` give the
+        counts judged on the parameters and on the fitness alone.
+    on_bound : tuple of (str or None)
+        Per parameter, ``"lower"``/``"upper"`` if ``best_x`` ends within 0.1 % of the bound range of
+        that bound: such a value is limited by the search space, not identified.
+    """
+
+    space: ParameterSpace
+    best_x: tuple[float, ...]
+    best_f: float
+    runs: tuple[RunResult, ...]
+    repeat: Repeatability
+    on_bound: tuple[str | None, ...]
+
+    @property
+    def best(self) -> dict[str, float]:
+        """``{name: value}`` of the best solution."""
+        return dict(zip(self.space.names, self.best_x))
+
+    @property
+    def bound_hits(self) -> dict[str, str]:
+        """``{name: "lower"|"upper"}`` of the parameters that ended on a bound."""
+        return {n: b for n, b in zip(self.space.names, self.on_bound) if b is not None}
+
+    @property
+    def evaluations(self) -> int:
+        """Total fitness evaluations of all runs."""
+        return sum(r.evaluations for r in self.runs)
+
+
+def default_popsize(n: int) -> int:
+    """pycma's default population size ``4 + floor(3 ln n)``."""
+    return 4 + int(3 * math.log(n))
+
+
+def ipop_seeds(seed: int, runs: int) -> tuple[int, ...]:
+    """Seeds of the ``runs`` IPOP runs, derived deterministically from ``seed``."""
+    states = [np.random.SeedSequence([int(seed), r]).generate_state(1, np.uint32)[0] for r in range(runs)]
+    return tuple(int(s) % (2**31 - 2) + 1 for s in states)
+
+
+@dataclass
+class _Run:
+    """Mutable state of an active run (lives only inside :func:`minimize` and its checkpoint)."""
+
+    index: int
+    popsize: int
+    seed: int
+    es: cma.CMAEvolutionStrategy
+
+
+@dataclass
+class _State:
+    signature: str
+    active: list[_Run]
+    finished: list[RunResult]
+    generation: int = 0
+
+
+def _signature(space: ParameterSpace, runs: int, seed: int, popsize: int, options: Mapping) -> str:
+    text = repr((_CHECKPOINT_VERSION, space, runs, seed, popsize, sorted(options.items(), key=str)))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _new_run(index: int, space: ParameterSpace, popsize: int, seed: int, options: Mapping) -> _Run:
+    sig = np.broadcast_to(np.asarray(space.sigma0, dtype=float), (space.n,))
+    opts = {
+        **options,
+        "bounds": [0.0, 1.0],
+        "BoundaryHandler": cma.BoundTransform,
+        "popsize": popsize,
+        "seed": np.nan,  # pycma: do not touch the global generator
+        "randn": np.random.RandomState(seed).randn,
+        "verbose": -9,
+        "verb_log": 0,
+        "verb_disp": 0,
+        "CMA_stds": (sig / sig.max()).tolist(),
+    }
+    es = cma.CMAEvolutionStrategy(space.to_unit(space.x0).tolist(), float(sig.max()), opts)
+    return _Run(index=index, popsize=popsize, seed=seed, es=es)
+
+
+def _finish(run: _Run, space: ParameterSpace) -> RunResult:
+    res = run.es.result
+    return RunResult(
+        x=tuple(space.from_unit(res.xbest).tolist()),
+        f=float(res.fbest),
+        evaluations=int(res.evaluations),
+        iterations=int(res.iterations),
+        stop=tuple(str(k) for k in run.es.stop()),
+        popsize=run.popsize,
+        seed=run.seed,
+    )
+
+
+def _save(path: Path, state: _State) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _load(path: Path, signature: str) -> _State | None:
+    if not path.exists():
+        return None
+    try:
+        with path.open("rb") as fh:
+            state = pickle.load(fh)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+        raise ConfigError(f"checkpoint {path}: cannot be read ({exc}); delete it to start afresh") from exc
+    if not isinstance(state, _State) or state.signature != signature:
+        raise ConfigError(
+            f"checkpoint {path} was written by an identification with other arguments "
+            "(space, runs, seed, popsize or options); delete it or choose another path"
+        )
+    return state
+
+
+def _apply(fn: Evaluate, X: np.ndarray) -> np.ndarray:
+    return np.asarray(fn(X), dtype=float)
+
+
+class _Evaluator:
+    """Evaluate a batch in-process or on a Dask cluster, chunked over the workers."""
+
+    def __init__(self, evaluate: Evaluate, scheduler: Any):
+        self._evaluate = evaluate
+        self._scheduler = scheduler
+        self._client = None
+        self._own: list = []
+        self._remote = None
+        self._n_workers = 1
+
+    def __enter__(self) -> _Evaluator:
+        sched = self._scheduler
+        if sched is None or sched == "sync":
+            return self
+        from dask.distributed import Client, LocalCluster
+
+        if isinstance(sched, Client):
+            self._client = sched
+        elif sched == "local":
+            cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
+            self._client = Client(cluster)
+            self._own = [self._client, cluster]
+        elif isinstance(sched, str):
+            try:
+                self._client = Client(sched)
+            except OSError as exc:
+                raise ConfigError(f"scheduler {sched!r}: cannot connect ({exc})") from exc
+            self._own = [self._client]
+        else:
+            raise ConfigError(
+                f"scheduler must be 'local', 'sync', None, an address or a dask Client; got {sched!r}"
+            )
+        self._n_workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+        self._remote = self._client.scatter(self._evaluate, broadcast=True)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for obj in self._own:
+            obj.close()
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        if self._client is None:
+            return _apply(self._evaluate, X)
+        chunks = [c for c in np.array_split(X, min(self._n_workers, len(X))) if len(c)]
+        futures = self._client.map(_apply, [self._remote] * len(chunks), chunks, pure=False)
+        return np.concatenate(self._client.gather(futures))
+
+
+def _checked(F: np.ndarray, n: int) -> np.ndarray:
+    F = np.asarray(F, dtype=float)
+    if F.shape != (n,):
+        raise ConfigError(f"evaluate returned shape {F.shape} for a batch of {n} candidates; expected ({n},)")
+    bad = np.flatnonzero(~np.isfinite(F))
+    if bad.size:
+        raise HbisError(
+            f"evaluate returned a non-finite fitness ({F[bad[0]]}) for candidate {bad[0]} of the batch; "
+            "the fitness must be finite everywhere inside the bounds (penalise, don't return nan)"
+        )
+    return F
+
+
+def _progress_bar(enabled: bool | None, runs: int):
+    from tqdm.auto import tqdm
+
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    return tqdm(total=None, unit="eval", desc="CMA-ES", disable=not enabled, leave=False)
+
+
+def minimize(
+    evaluate: Evaluate,
+    space: ParameterSpace,
+    *,
+    runs: int = 10,
+    seed: int = 1,
+    popsize: int | None = None,
+    options: Mapping[str, Any] | None = None,
+    scheduler: Any = "local",
+    checkpoint: str | os.PathLike | None = None,
+    progress: bool | None = None,
+    tol_x: float = 0.005,
+    tol_f: float = 0.01,
+) -> IdentificationResult:
+    """Minimise ``evaluate`` over ``space`` with IPOP-CMA-ES (Sec 3.1, 3.4.1).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(X) -> f`` with ``X`` of shape (n_candidates, n_params) in physical units and
+        ``f`` of shape (n_candidates,), finite. With a Dask scheduler it must be picklable
+        (cloudpickle: closures and lambdas are fine); it is shipped once to every worker.
+    space : ParameterSpace
+    runs : int
+        Number of independent runs; run ``r`` uses population ``popsize · 2**r`` (IPOP).
+    seed : int
+        Base seed; the runs' seeds are :func:`ipop_seeds` ``(seed, runs)``.
+    popsize : int, optional
+        Population of the first run; pycma's default ``4 + ⌊3 ln n⌋`` if not given.
+    options : mapping, optional
+        Further pycma options (``maxiter``, ``maxfevals``, ``tolfun``, ``tolx``, ...), passed through
+        unchanged. The driver's own (bounds, seed, popsize, verbosity, CMA_stds) are refused.
+    scheduler : {"local", "sync", None} or str or dask.distributed.Client
+        ``"local"`` (default) starts a :class:`dask.distributed.LocalCluster` with one process per
+        core for the duration of the call; an address string connects to an existing scheduler;
+        a Client is used as is; ``None`` or ``"sync"`` evaluates in this process.
+    checkpoint : path, optional
+        Pickle the state here after every generation and resume from it when it exists.
+    progress : bool, optional
+        Show a tqdm progress bar; by default only when stderr is a terminal.
+    tol_x, tol_f : float
+        Repeatability tolerances (see :func:`hbis.identify.stats.repeatability`).
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    ConfigError
+        Bad ``runs``/``popsize``/``options``/``scheduler``, a checkpoint of other arguments, or an
+        ``evaluate`` that returns the wrong shape.
+    HbisError
+        ``evaluate`` returned a non-finite value.
+    """
+    if not isinstance(space, ParameterSpace):
+        raise ConfigError(f"space must be a ParameterSpace, got {type(space).__name__}")
+    if int(runs) != runs or runs < 1:
+        raise ConfigError(f"runs must be a positive integer, got {runs}")
+    runs = int(runs)
+    popsize = default_popsize(space.n) if popsize is None else popsize
+    if int(popsize) != popsize or popsize < 2:
+        raise ConfigError(f"popsize must be an integer >= 2, got {popsize}")
+    popsize = int(popsize)
+    options = dict(options or {})
+    reserved = sorted(_RESERVED_OPTIONS & set(options))
+    if reserved:
+        raise ConfigError(f"options {reserved} are set by the driver; use the keyword arguments instead")
+    unknown = sorted(set(options) - set(cma.CMAOptions()))
+    if unknown:
+        raise ConfigError(f"unknown pycma options {unknown}")
+
+    signature = _signature(space, runs, seed, popsize, options)
+    path = Path(checkpoint) if checkpoint is not None else None
+    state = _load(path, signature) if path is not None else None
+    if state is None:
+        state = _State(
+            signature=signature,
+            active=[_new_run(r, space, popsize * 2**r, s, options) for r, s in enumerate(ipop_seeds(seed, runs))],
+            finished=[],
+        )
+    else:
+        log.info("resuming %s at generation %d (%d runs finished)", path, state.generation, len(state.finished))
+
+    with _Evaluator(evaluate, scheduler) as evaluator, _progress_bar(progress, runs) as bar:
+        while state.active:
+            batches = [np.asarray(run.es.ask()) for run in state.active]
+            Z = np.concatenate(batches)
+            F = _checked(evaluator(space.from_unit(Z)), len(Z))
+            still = []
+            start = 0
+            for run, Zr in zip(state.active, batches):
+                Fr = F[start:start + len(Zr)]
+                start += len(Zr)
+                run.es.tell(list(Zr), Fr.tolist())
+                if run.es.stop():
+                    state.finished.append(_finish(run, space))
+                else:
+                    still.append(run)
+            state.active = still
+            state.generation += 1
+            if path is not None:
+                _save(path, state)
+            bar.update(len(Z))
+            best = min([r.f for r in state.finished] + [r.es.result.fbest for r in still])
+            bar.set_postfix(best=f"{best:.4g}", runs=f"{len(state.finished)}/{runs}")
+
+    finished = sorted(state.finished, key=lambda r: r.popsize)
+    xs = np.array([r.x for r in finished])
+    fs = np.array([r.f for r in finished])
+    best = int(np.argmin(fs))
+    return IdentificationResult(
+        space=space,
+        best_x=finished[best].x,
+        best_f=finished[best].f,
+        runs=tuple(finished),
+        repeat=repeatability(xs, fs, space.span, tol_x=tol_x, tol_f=tol_f),
+        on_bound=space.on_bound(np.asarray(finished[best].x)),
+    )

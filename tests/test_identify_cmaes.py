@@ -1,0 +1,185 @@
+"""CMA-ES driver: analytic optima, bounds, IPOP seeds, checkpoint/resume, Dask, bad input."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from hbis.errors import ConfigError, HbisError
+from hbis.identify.cmaes import ParameterSpace, default_popsize, ipop_seeds, minimize
+
+SPHERE_OPT = np.array([0.3, -0.2, 1.5])
+
+
+def sphere(X: np.ndarray) -> np.ndarray:
+    return np.sum((X - SPHERE_OPT) ** 2, axis=1)
+
+
+def rosenbrock(X: np.ndarray) -> np.ndarray:
+    return np.sum(100 * (X[:, 1:] - X[:, :-1] ** 2) ** 2 + (1 - X[:, :-1]) ** 2, axis=1)
+
+
+def sphere_space() -> ParameterSpace:
+    return ParameterSpace(("a", "b", "c"), (0.5, 0.5, 0.5), (-1, -1, -1), (2, 2, 2), 0.3)
+
+
+def test_sphere_optimum_and_repeatability():
+    res = minimize(sphere, sphere_space(), runs=3, seed=3, scheduler=None)
+    # analytic optimum SPHERE_OPT, f = 0
+    np.testing.assert_allclose(res.best_x, SPHERE_OPT, atol=1e-6)
+    assert res.best_f < 1e-12
+    assert str(res.repeat) == "3/3" and res.repeat.k_x == 3 and res.repeat.k_f == 3
+    assert res.on_bound == (None, None, None)
+    # IPOP: population doubles, seeds derived from the base seed
+    p0 = default_popsize(3)
+    assert [r.popsize for r in res.runs] == [p0, 2 * p0, 4 * p0]
+    assert tuple(r.seed for r in res.runs) == ipop_seeds(3, 3)
+    assert all(r.stop for r in res.runs)
+    assert res.evaluations == sum(r.evaluations for r in res.runs)
+
+
+def test_rosenbrock_known_optimum():
+    space = ParameterSpace(tuple("abcd"), (0, 0, 0, 0), (-2,) * 4, (2,) * 4, 0.3)
+    res = minimize(rosenbrock, space, runs=2, seed=5, scheduler=None)
+    # global optimum of Rosenbrock: x = (1, ..., 1), f = 0
+    np.testing.assert_allclose(res.best_x, np.ones(4), atol=1e-5)
+    assert res.best_f < 1e-10
+
+
+def test_optimum_on_bound_is_flagged():
+    # unconstrained optimum at a = -0.3, b = 0.4; the box [0, 1]^2 puts a on its lower bound
+    space = ParameterSpace(("a", "b"), (0.5, 0.5), (0, 0), (1, 1), 0.3)
+    res = minimize(lambda X: np.sum((X - [-0.3, 0.4]) ** 2, axis=1), space, runs=2, seed=1, scheduler=None)
+    assert res.on_bound == ("lower", None)
+    assert res.bound_hits == {"a": "lower"}
+    assert abs(res.best["b"] - 0.4) < 1e-6
+    # every evaluated candidate lies inside the box (BoundTransform)
+    seen = []
+
+    def recording(X):
+        seen.append(X.copy())
+        return np.sum((X - [-0.3, 0.4]) ** 2, axis=1)
+
+    minimize(recording, space, runs=1, seed=1, scheduler=None)
+    X = np.concatenate(seen)
+    assert X.min() >= 0 and X.max() <= 1
+
+
+def test_repeatability_judged_on_parameters():
+    # two minima with equal fitness (a = ±1): runs that land on different ones repeat the fitness
+    # but not the parameters
+    space = ParameterSpace(("a", "b"), (0.0, 0.0), (-2, -2), (2, 2), 0.5)
+    res = minimize(lambda X: (X[:, 0] ** 2 - 1) ** 2 + X[:, 1] ** 2, space, runs=6, seed=2, scheduler=None)
+    signs = {np.sign(r.x[0]) for r in res.runs}
+    assert signs == {-1.0, 1.0}, "both minima should be found by some run for this test to mean anything"
+    assert res.repeat.k_f == 6
+    assert res.repeat.k_x == sum(np.sign(r.x[0]) == np.sign(res.best_x[0]) for r in res.runs) < 6
+
+
+def test_writes_nothing_in_cwd(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    minimize(sphere, sphere_space(), runs=1, seed=1, scheduler=None)
+    assert os.listdir(tmp_path) == []
+
+
+def test_runs_independent_of_caller_rng():
+    np.random.seed(0)
+    state = np.random.get_state()
+    a = minimize(sphere, sphere_space(), runs=2, seed=9, scheduler=None)
+    # pycma draws from NumPy's global generator; the driver leaves the caller's state untouched
+    after = np.random.get_state()
+    assert all(np.array_equal(x, y) for x, y in zip(state, after))
+
+    def noisy_caller(X):  # an evaluate that consumes the global generator
+        np.random.rand(7)
+        return sphere(X)
+
+    b = minimize(noisy_caller, sphere_space(), runs=2, seed=9, scheduler=None)
+    assert a.runs == b.runs
+
+
+class Killed(Exception):
+    pass
+
+
+def test_resume_after_kill_matches_uninterrupted(tmp_path):
+    space = ParameterSpace(tuple("abcd"), (0, 0, 0, 0), (-2,) * 4, (2,) * 4, 0.3)
+    ref = minimize(rosenbrock, space, runs=3, seed=11, scheduler=None)
+
+    ckpt = tmp_path / "ident.ckpt"
+    calls = {"n": 0}
+
+    def dies_after_generation_7(X):
+        calls["n"] += 1
+        if calls["n"] > 7:
+            raise Killed
+        return rosenbrock(X)
+
+    with pytest.raises(Killed):
+        minimize(dies_after_generation_7, space, runs=3, seed=11, scheduler=None, checkpoint=ckpt)
+    assert ckpt.exists()
+    resumed_calls = {"n": 0}
+
+    def counting(X):
+        resumed_calls["n"] += 1
+        return rosenbrock(X)
+
+    res = minimize(counting, space, runs=3, seed=11, scheduler=None, checkpoint=ckpt)
+    assert res.best_x == ref.best_x  # bitwise
+    assert res.best_f == ref.best_f
+    assert res.runs == ref.runs
+    # it resumed (generations 1-7 were not evaluated again), it did not start over
+    assert resumed_calls["n"] == max(r.iterations for r in ref.runs) - 7
+    # a finished checkpoint returns the result without evaluating
+    again = minimize(counting, space, runs=3, seed=11, scheduler=None, checkpoint=ckpt)
+    assert again.runs == ref.runs and resumed_calls["n"] == max(r.iterations for r in ref.runs) - 7
+    # a checkpoint of other arguments is refused
+    with pytest.raises(ConfigError, match="other arguments"):
+        minimize(rosenbrock, space, runs=3, seed=12, scheduler=None, checkpoint=ckpt)
+
+
+def test_dask_client_gives_the_same_result():
+    distributed = pytest.importorskip("dask.distributed")
+    ref = minimize(sphere, sphere_space(), runs=2, seed=4, scheduler=None)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        res = minimize(sphere, sphere_space(), runs=2, seed=4, scheduler=client)
+    assert res.runs == ref.runs
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(lower=(0, 5), upper=(1, 5)), "'b': lower bound 5.0 is not below upper bound 5.0"),
+        (dict(lower=(0, 6), upper=(1, 5)), "'b': lower bound 6.0 is not below"),
+        (dict(x0=(0.5, 7)), "'b': start point 7.0 is outside its bounds"),
+        (dict(x0=(np.nan, 1)), "'a'.*must all be finite"),
+        (dict(upper=(np.inf, 5)), "'a'.*must all be finite"),
+        (dict(x0=(0.5,)), "x0 has 1 entries, expected 2"),
+        (dict(sigma0=1.5), "'a': sigma0 1.5 must be in"),
+        (dict(names=("a", "a")), "repeated parameter names"),
+        (dict(units=("t",)), "units has 1 entries"),
+    ],
+)
+def test_bad_space(kwargs, message):
+    base = dict(names=("a", "b"), x0=(0.5, 2), lower=(0, 0), upper=(1, 5), sigma0=0.2)
+    with pytest.raises(ConfigError, match=message):
+        ParameterSpace(**{**base, **kwargs})
+
+
+def test_bad_driver_arguments():
+    space = sphere_space()
+    with pytest.raises(ConfigError, match="set by the driver"):
+        minimize(sphere, space, runs=1, scheduler=None, options={"seed": 3})
+    with pytest.raises(ConfigError, match="unknown pycma options"):
+        minimize(sphere, space, runs=1, scheduler=None, options={"maxiterr": 3})
+    with pytest.raises(ConfigError, match="runs must be"):
+        minimize(sphere, space, runs=0, scheduler=None)
+    with pytest.raises(ConfigError, match="shape"):
+        minimize(lambda X: np.zeros(len(X) + 1), space, runs=1, scheduler=None)
+    with pytest.raises(HbisError, match="non-finite"):
+        minimize(lambda X: np.full(len(X), np.nan), space, runs=1, scheduler=None)
+    with pytest.raises(ConfigError, match="scheduler"):
+        minimize(sphere, space, runs=1, scheduler=3.5)
