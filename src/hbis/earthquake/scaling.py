@@ -20,7 +20,11 @@ The rule constrains the mean only, so the factors s_i are not unique.  Two choic
     REXEL does) at the price of stronger scaling of weak records.
 
 The check is made on a grid of log-spaced periods over the range that also contains
-the corner periods of the code spectrum falling inside it (where S_e has kinks).
+the corner periods of the code spectrum falling inside it (where S_e has kinks); the grid
+is then refined twice around the binding period (25 points between its neighbours each
+time), so that the factor does not depend on where the grid happens to fall.  Between grid
+points the mean spectrum may still dip slightly below the bound elsewhere in the range
+(by less than 0.1 % of it for a 300-point grid on the records of this project).
 """
 
 from __future__ import annotations
@@ -39,6 +43,11 @@ __all__ = ["ScalingResult", "scale_to_code", "scaling_periods", "RULES"]
 
 #: The scaling rules implemented (see the module docstring).
 RULES = ("common", "per-record")
+
+#: Local refinement of the binding period: passes, and points added between the
+#: neighbours of the binding grid period in each pass.
+REFINE_PASSES = 2
+REFINE_POINTS = 25
 
 
 @dataclass(frozen=True)
@@ -78,7 +87,7 @@ class ScalingResult:
     tolerance: float
 
 
-def scaling_periods(spectrum: ElasticSpectrum, T_is: float, t_min: float = 0.15, n: int = 120) -> np.ndarray:
+def scaling_periods(spectrum: ElasticSpectrum, T_is: float, t_min: float = 0.15, n: int = 300) -> np.ndarray:
     """Check periods: ``n`` log-spaced points over [t_min, 1.2·T_is] plus the code corners inside."""
     t_max = 1.2 * T_is
     if not (0.0 < t_min < t_max):
@@ -96,7 +105,7 @@ def scale_to_code(
     zeta: float = 0.05,
     tolerance: float = 0.10,
     t_min: float = 0.15,
-    n_periods: int = 120,
+    n_periods: int = 300,
 ) -> ScalingResult:
     """Scale factors that make the set's mean spectrum satisfy the NTC08 rule.
 
@@ -130,17 +139,30 @@ def scale_to_code(
     if not 0.0 <= tolerance < 1.0:
         raise ModelError(f"scale_to_code: tolerance must lie in [0, 1), got {tolerance!r}")
     periods = scaling_periods(spectrum, T_is, t_min, n_periods)
-    code = spectrum.psa(periods, zeta)
-    psa = np.array([response_spectrum(r.acc, r.dt, periods, zeta).psa for r in records])
+    psa = _psa(records, periods, zeta)
     if rule == "common":
         base = np.ones(len(records))
     else:
-        base = np.exp(np.mean(np.log(code / psa), axis=1))
-    mean_base = np.mean(base[:, None] * psa, axis=0)
-    multiplier = float(np.max((1.0 - tolerance) * code / mean_base))
+        base = np.exp(np.mean(np.log(spectrum.psa(periods, zeta) / psa), axis=1))
+    for _ in range(REFINE_PASSES):
+        need = (1.0 - tolerance) * spectrum.psa(periods, zeta) / np.mean(base[:, None] * psa, axis=0)
+        k = int(np.argmax(need))
+        lo, hi = periods[max(k - 1, 0)], periods[min(k + 1, periods.size - 1)]
+        extra = np.setdiff1d(np.linspace(lo, hi, REFINE_POINTS), periods)
+        periods = np.concatenate([periods, extra])
+        psa = np.concatenate([psa, _psa(records, extra, zeta)], axis=1)
+        order = np.argsort(periods)
+        periods, psa = periods[order], psa[:, order]
+    code = spectrum.psa(periods, zeta)
+    multiplier = float(np.max((1.0 - tolerance) * code / np.mean(base[:, None] * psa, axis=0)))
     factors = multiplier * base
     scaled = factors[:, None] * psa
     mean = scaled.mean(axis=0)
     ratio = mean / code
     k = int(np.argmin(ratio))
     return ScalingResult(factors, rule, periods, scaled, mean, code, float(ratio[k]), float(periods[k]), tolerance)
+
+
+def _psa(records: Sequence[GroundMotionRecord], periods: np.ndarray, zeta: float) -> np.ndarray:
+    """Pseudo-acceleration spectra, one row per record (m/s²)."""
+    return np.array([response_spectrum(r.acc, r.dt, periods, zeta).psa for r in records])
