@@ -1,0 +1,1 @@
+"""Independent reference solutions (test oracles); they never import :mod:`hbis.engine`."""
