@@ -1,0 +1,318 @@
+"""Compiled kernels of the MLF time step (numba).
+
+The step is derived in ``docs/engine.md``; in short, with h the time step and
+``S = M/h + C/2 + h(K + K_r)/4`` (K_r = B_e diag(k1) B_eᵀ, the post-yield rubber
+stiffness), the velocity at the end of the step is
+
+    v1 = v* − S⁻¹ G F̂,          G = [B_e diag(α/2), B_f],  α = k_e/(k_e + k_h),
+
+where the unknown dissipative forces F̂ = (F_p, F̄_f) are the rubber plastic-slider
+forces at the end of the step and the step-mean friction forces.  Their dual
+velocities are the step-mean plastic rates and the end-of-step slip rates,
+
+    ν̂ = ν̃ − D F̂,   D = Gᵀ S⁻¹ G + diag(1/(h (k_e + k_h)), 0),
+
+and the flow rules (ν̂ in the normal cone of the box |F̂| ≤ U) make F̂ the minimiser of
+½ F̂ᵀ D F̂ − F̂ᵀ ν̃ over the box (Eq 4.31).  D is constant for a given model and h.
+
+Functions here work on a :class:`StepData` tuple of precomputed arrays and on
+the output arrays of the simulation, indexed by step, so that the compiled
+whole-loop path (:func:`run_native`) and the Python loop that calls a qpsolvers
+backend between :func:`predict` and :func:`correct` share every line of physics.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
+
+#: Feasibility and sign tolerance of the native box solver, relative to the
+#: normalised bounds (±1) and to the size of the linear term.  It only absorbs
+#: round-off: the answer is the exact KKT point of the active set it reports.
+NATIVE_TOL = 1e-13
+
+
+class StepData(NamedTuple):
+    """Precomputed, step-independent arrays of one model at one time step h."""
+
+    h: float
+    minv: np.ndarray  # (n,) inverse of the diagonal mass, 1/t
+    C: np.ndarray  # (n, n)
+    K: np.ndarray  # (n, n)
+    SAv: np.ndarray  # (n, n) S⁻¹ (M/h − C/2 − h(K + K_r)/4)
+    SAu: np.ndarray  # (n, n) −S⁻¹ (K + K_r/2)
+    SBr: np.ndarray  # (n, R) S⁻¹ B_e
+    Sinv: np.ndarray  # (n, n)
+    SG: np.ndarray  # (n, m) S⁻¹ G
+    G: np.ndarray  # (n, m)
+    Br: np.ndarray  # (n, R)
+    Bf: np.ndarray  # (n, F)
+    ke: np.ndarray  # (R,)
+    kh: np.ndarray  # (R,)
+    alpha: np.ndarray  # (R,)
+    U: np.ndarray  # (m,) box bounds F_y, F_f0 (kN)
+    scale: np.ndarray  # (m,) normalisation of the unknowns (U, or 1 where U = 0)
+    Dn: np.ndarray  # (m, m) D in normalised unknowns: diag(scale) D diag(scale)
+    fdof: np.ndarray  # (F,) DOF index of each friction group
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _matvec(A, x, out, add):
+    """out = A x (add=False) or out += A x (add=True), without allocation."""
+    for r in range(A.shape[0]):
+        acc = 0.0
+        for c in range(A.shape[1]):
+            acc += A[r, c] * x[c]
+        out[r] = out[r] + acc if add else acc
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _matTvec(A, x, out):
+    """out = Aᵀ x, without allocation."""
+    for c in range(A.shape[1]):
+        acc = 0.0
+        for r in range(A.shape[0]):
+            acc += A[r, c] * x[r]
+        out[c] = acc
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def predict(i, sd, P, u, v, up, Fe, vstar, q):
+    """Free velocity v* and the linear term of step i → i+1, written into
+    ``vstar`` (n,) — the velocity at the end of the step with F̂ = 0, m/s — and
+    ``q`` (m,) — the linear term of the normalised QP, ``−scale · ν̃``."""
+    n = vstar.size
+    R = sd.ke.size
+    h = sd.h
+    _matvec(sd.SAv, v[i], vstar, False)
+    _matvec(sd.SAu, u[i], vstar, True)
+    for k in range(n):
+        acc = 0.0
+        for c in range(n):
+            acc += sd.Sinv[k, c] * 0.5 * (P[i, c] + P[i + 1, c])
+        for r in range(R):
+            acc -= sd.SBr[k, r] * 0.5 * Fe[i, r]
+        vstar[k] += acc
+    _matTvec(sd.G, vstar, q)
+    for r in range(R):
+        bu = 0.0
+        bv = 0.0
+        for k in range(n):
+            bu += sd.Br[k, r] * u[i, k]
+            bv += sd.Br[k, r] * v[i, k]
+        q[r] += sd.alpha[r] * bu / h - up[i, r] / h + 0.5 * sd.alpha[r] * bv
+    for k in range(q.size):
+        q[k] = -sd.scale[k] * q[k]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm):
+    """Complete step i → i+1 from the normalised QP solution ``x`` (Table 4.2).
+
+    ``stuck[j]`` says that friction group j ended the step inside its box (stick).
+    Writes row i+1 of every state and output array.
+    """
+    h = sd.h
+    n = vstar.size
+    R = sd.ke.size
+    F = sd.fdof.size
+    m = R + F
+    v1 = v[i + 1]
+    u1 = u[i + 1]
+    for k in range(n):
+        acc = vstar[k]
+        for j in range(m):
+            acc -= sd.SG[k, j] * sd.scale[j] * x[j]
+        v1[k] = acc
+    for j in range(F):
+        if stuck[j]:
+            # stick: the flow rule makes the slip rate zero; remove round-off
+            v1[sd.fdof[j]] = 0.0
+    for k in range(n):
+        u1[k] = u[i, k] + 0.5 * h * (v[i, k] + v1[k])
+    for r in range(R):
+        bu1 = 0.0
+        for k in range(n):
+            bu1 += sd.Br[k, r] * u1[k]
+        Fpr = sd.scale[r] * x[r]
+        up[i + 1, r] = (sd.ke[r] * bu1 - Fpr) / (sd.ke[r] + sd.kh[r])
+        Fe[i + 1, r] = sd.ke[r] * (bu1 - up[i + 1, r])
+        Fh[i + 1, r] = sd.kh[r] * up[i + 1, r]
+        Fp[i + 1, r] = Fpr
+    # forces other than friction, for the end-of-step friction and acceleration
+    a1 = a[i + 1]
+    for k in range(n):
+        acc = P[i + 1, k]
+        for c in range(n):
+            acc -= sd.C[k, c] * v1[c] + sd.K[k, c] * u1[c]
+        for r in range(R):
+            acc -= sd.Br[k, r] * Fe[i + 1, r]
+        a1[k] = acc
+    for j in range(F):
+        d = sd.fdof[j]
+        f0 = sd.U[R + j]
+        Ffm[i + 1, j] = sd.scale[R + j] * x[R + j]
+        if stuck[j] and abs(a1[d]) <= f0:
+            # Table 4.2: the DOF stays at rest while |required friction| <= F_f0
+            Ff[i + 1, j] = a1[d]
+        elif stuck[j]:
+            Ff[i + 1, j] = f0 if a1[d] > 0 else -f0
+        elif v1[d] != 0.0:
+            Ff[i + 1, j] = f0 if v1[d] > 0 else -f0
+        else:
+            Ff[i + 1, j] = Ffm[i + 1, j]
+        a1[d] -= Ff[i + 1, j]
+    for k in range(n):
+        a1[k] *= sd.minv[k]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _solve_pattern(D, q, act, x, A, b, idx):
+    """Solve the box QP with the bounds of ``act`` (−1 lower, +1 upper, 0 free)
+    imposed as equalities; return the largest KKT violation (≤ 0 when optimal).
+
+    ``A``, ``b``, ``idx`` are work arrays of size m×m, m, m.  The reduced system
+    is solved by Cholesky (D is positive definite, so is every principal block).
+    """
+    m = q.size
+    nf = 0
+    for k in range(m):
+        if act[k] == 0:
+            idx[nf] = k
+            nf += 1
+        else:
+            x[k] = float(act[k])
+    for r in range(nf):
+        acc = -q[idx[r]]
+        for k in range(m):
+            if act[k] != 0:
+                acc -= D[idx[r], k] * x[k]
+        b[r] = acc
+        for s in range(nf):
+            A[r, s] = D[idx[r], idx[s]]
+    # in-place Cholesky A = L Lᵀ (lower triangle) and the two triangular solves
+    for r in range(nf):
+        for s in range(r + 1):
+            acc = A[r, s]
+            for k in range(s):
+                acc -= A[r, k] * A[s, k]
+            if r == s:
+                if acc <= 0.0:
+                    return np.inf
+                A[r, r] = np.sqrt(acc)
+            else:
+                A[r, s] = acc / A[s, s]
+    for r in range(nf):
+        acc = b[r]
+        for k in range(r):
+            acc -= A[r, k] * b[k]
+        b[r] = acc / A[r, r]
+    for r in range(nf - 1, -1, -1):
+        acc = b[r]
+        for k in range(r + 1, nf):
+            acc -= A[k, r] * b[k]
+        b[r] = acc / A[r, r]
+    for r in range(nf):
+        x[idx[r]] = b[r]
+    qmax = 0.0
+    for k in range(m):
+        qmax = max(qmax, abs(q[k]))
+    gscale = 1.0 + qmax
+    viol = -1.0
+    for k in range(m):
+        if act[k] == 0:
+            viol = max(viol, abs(x[k]) - 1.0)
+        else:
+            g = q[k]
+            for c in range(m):
+                g += D[k, c] * x[c]
+            viol = max(viol, act[k] * g / gscale)
+    return viol
+
+
+@nb.njit(cache=True, error_model="numpy")
+def solve_box_native(D, q, act, x):
+    """Exact solution of min ½xᵀDx + qᵀx subject to −1 ≤ x ≤ 1 (D positive definite).
+
+    Active-set search: the previous step's pattern ``act`` first, then every
+    pattern one change away, then all 3^m patterns.  The strictly convex QP has
+    one KKT point; the pattern that satisfies the KKT conditions to round-off
+    gives it exactly (a Cholesky solve, no iteration tolerance).  ``act`` and
+    ``x`` are updated in place; returns the KKT violation of the answer (0 when
+    the KKT conditions hold to :data:`NATIVE_TOL`).
+    """
+    m = q.size
+    work = np.empty((m + 3, max(m, 1)))
+    idx = np.empty((3, m), dtype=np.int64)
+    return _solve_box(D, q, act, x, work, idx)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _solve_box(D, q, act, x, work, iwork):
+    """:func:`solve_box_native` on preallocated work arrays: ``work`` (m+3, m)
+    float, ``iwork`` (3, m) int64."""
+    m = q.size
+    if m == 0:
+        return 0.0
+    A = work[:m]
+    b = work[m]
+    idx, trial, best = iwork[0], iwork[1], iwork[2]
+    v0 = _solve_pattern(D, q, act, x, A, b, idx)
+    if v0 <= NATIVE_TOL:
+        return max(v0, 0.0)
+    best[:] = act
+    best_v = v0
+    for k in range(m):
+        for s in (-1, 0, 1):
+            if s == act[k]:
+                continue
+            trial[:] = act
+            trial[k] = s
+            vv = _solve_pattern(D, q, trial, x, A, b, idx)
+            if vv <= NATIVE_TOL:
+                act[:] = trial
+                return max(vv, 0.0)
+            if vv < best_v:
+                best_v = vv
+                best[:] = trial
+    for code in range(3**m):
+        c = code
+        for k in range(m):
+            trial[k] = c % 3 - 1
+            c //= 3
+        vv = _solve_pattern(D, q, trial, x, A, b, idx)
+        if vv <= NATIVE_TOL:
+            act[:] = trial
+            return max(vv, 0.0)
+        if vv < best_v:
+            best_v = vv
+            best[:] = trial
+    act[:] = best
+    return max(_solve_pattern(D, q, act, x, A, b, idx), 0.0)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
+    """The whole time loop with the native exact box solver (compiled).
+
+    Row 0 of every array holds the initial state; ``act`` the initial active
+    pattern (int64, length m).  ``kkt[i+1]`` receives the KKT violation of step i.
+    """
+    nsteps = P.shape[0] - 1
+    n = u.shape[1]
+    R = sd.ke.size
+    F = sd.fdof.size
+    x = np.zeros(R + F)
+    q = np.zeros(R + F)
+    vstar = np.zeros(n)
+    stuck = np.zeros(F, dtype=np.bool_)
+    work = np.empty((R + F + 3, max(R + F, 1)))
+    iwork = np.empty((3, R + F), dtype=np.int64)
+    for i in range(nsteps):
+        predict(i, sd, P, u, v, up, Fe, vstar, q)
+        kkt[i + 1] = _solve_box(sd.Dn, q, act, x, work, iwork)
+        for j in range(F):
+            stuck[j] = act[R + j] == 0
+        correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)

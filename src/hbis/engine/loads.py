@@ -1,0 +1,196 @@
+"""Loads and initial states of a simulation.
+
+A load says two things: the external force history P(t) on the DOFs (kN), and the
+state the building starts from.  Three kinds cover the method:
+
+* :class:`Release` — push-and-release test (Sec 4.7.2, Fig 4.5): every DOF at the
+  push displacement ``u0`` (the superstructure undeformed and at rest), the
+  rubber at the end of a monotonic loading branch from zero, friction sliding in
+  the push direction, and the push load ``P0 = B_e F_e + B_f F_f`` on the
+  isolation DOFs falling linearly to zero over ``ramp_s``.
+* :class:`GroundAcceleration` — P = −M·1·ü_g (relative coordinates), at rest.
+* :class:`ForceHistory` — any sampled P(t), at rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from hbis.errors import ConfigError
+from hbis.model import Assembly
+
+__all__ = ["Release", "GroundAcceleration", "ForceHistory", "InitialState"]
+
+
+class InitialState(NamedTuple):
+    """State at t = 0: displacements and velocities (m, m/s), rubber plastic
+    slips (m) and friction forces (kN)."""
+
+    u: np.ndarray
+    v: np.ndarray
+    up: np.ndarray
+    Ff: np.ndarray
+
+
+def _at_rest(asm: Assembly) -> InitialState:
+    n = asm.n_dof
+    return InitialState(np.zeros(n), np.zeros(n), np.zeros(asm.rubber.k_e.size),
+                        np.zeros(asm.friction.F_f0.size))
+
+
+def _interp(dt: float, samples: np.ndarray, time: np.ndarray) -> np.ndarray:
+    """Linear interpolation of uniformly sampled rows; zero beyond the record."""
+    t = np.arange(samples.shape[0]) * dt
+    out = np.empty((time.size,) + samples.shape[1:])
+    if samples.ndim == 1:
+        out[:] = np.interp(time, t, samples, left=0.0, right=0.0)
+    else:
+        for k in range(samples.shape[1]):
+            out[:, k] = np.interp(time, t, samples[:, k], left=0.0, right=0.0)
+    return out
+
+
+@dataclass(frozen=True)
+class Release:
+    """Push-and-release test load.
+
+    Parameters
+    ----------
+    u0_m : float
+        Push displacement of every DOF at release, m.
+    ramp_s : float
+        Duration of the linear release of the push load, s (0 = sudden).
+    """
+
+    u0_m: float
+    ramp_s: float = 0.02
+
+    def __post_init__(self):
+        if not np.isfinite(self.u0_m):
+            raise ConfigError(f"Release.u0_m must be finite, got {self.u0_m!r}")
+        if not (np.isfinite(self.ramp_s) and self.ramp_s >= 0):
+            raise ConfigError(f"Release.ramp_s must be >= 0, got {self.ramp_s!r}")
+
+    def initial_state(self, asm: Assembly) -> InitialState:
+        """State at the end of a monotonic push from zero to ``u0``."""
+        n = asm.n_dof
+        u = np.full(n, float(self.u0_m))
+        rb = asm.rubber
+        bu = rb.B.T @ u
+        # monotonic loading: elastic while |k_e u| <= F_y, then on the yield branch
+        Fp = np.clip(rb.k_e * bu, -rb.F_y, rb.F_y)
+        up = (rb.k_e * bu - Fp) / (rb.k_e + rb.k_h)
+        Ff = asm.friction.F_f0 * np.sign(self.u0_m)
+        return InitialState(u, np.zeros(n), up, Ff)
+
+    def forces(self, asm: Assembly, time: np.ndarray) -> np.ndarray:
+        """P(t): the push load holding the initial state, released linearly."""
+        s = self.initial_state(asm)
+        rb = asm.rubber
+        Fe = rb.k_e * (rb.B.T @ s.u - s.up)
+        P0 = rb.B @ Fe + asm.friction.B @ s.Ff + asm.K @ s.u
+        if self.ramp_s > 0:
+            ramp = np.clip(1.0 - time / self.ramp_s, 0.0, 1.0)
+        else:
+            ramp = (time <= 0).astype(float)
+        return ramp[:, None] * P0[None, :]
+
+    def ground_acceleration(self, time: np.ndarray) -> np.ndarray:
+        """Ground acceleration ü_g(t), m/s² (zero: the foundation does not move)."""
+        return np.zeros_like(time)
+
+
+@dataclass(frozen=True)
+class GroundAcceleration:
+    """Ground acceleration record; the building starts at rest, undeformed.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling step of the record, s.
+    acc : array_like, shape (n_samples,)
+        Ground acceleration, m/s² (linearly interpolated between samples; zero
+        after the end of the record).
+    scale : float
+        Factor applied to the record.
+    """
+
+    dt: float
+    acc: np.ndarray
+    scale: float = 1.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ConfigError(f"GroundAcceleration.dt must be > 0, got {self.dt!r}")
+        acc = np.asarray(self.acc, dtype=float)
+        if acc.ndim != 1 or acc.size < 2:
+            raise ConfigError("GroundAcceleration.acc must be a 1-D record of at least 2 samples")
+        bad = np.flatnonzero(~np.isfinite(acc))
+        if bad.size:
+            raise ConfigError(f"GroundAcceleration.acc has a non-finite sample at index {bad[0]}")
+        if not np.isfinite(self.scale):
+            raise ConfigError(f"GroundAcceleration.scale must be finite, got {self.scale!r}")
+        acc.setflags(write=False)
+        object.__setattr__(self, "acc", acc)
+
+    @property
+    def duration(self) -> float:
+        """Record length, s."""
+        return (self.acc.size - 1) * self.dt
+
+    def initial_state(self, asm: Assembly) -> InitialState:
+        """At rest, undeformed."""
+        return _at_rest(asm)
+
+    def ground_acceleration(self, time: np.ndarray) -> np.ndarray:
+        """ü_g on the simulation grid, m/s²."""
+        return self.scale * _interp(self.dt, self.acc, time)
+
+    def forces(self, asm: Assembly, time: np.ndarray) -> np.ndarray:
+        """P(t) = −M·1·ü_g(t), kN."""
+        ug = self.ground_acceleration(time)
+        return -ug[:, None] * np.diag(asm.M)[None, :]
+
+
+@dataclass(frozen=True)
+class ForceHistory:
+    """Sampled external forces on the DOFs; the building starts at rest.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling step, s.
+    P : array_like, shape (n_samples, n_dof)
+        Forces, kN (linearly interpolated; zero after the record).
+    """
+
+    dt: float
+    P: np.ndarray
+
+    def __post_init__(self):
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ConfigError(f"ForceHistory.dt must be > 0, got {self.dt!r}")
+        P = np.asarray(self.P, dtype=float)
+        if P.ndim != 2 or not np.all(np.isfinite(P)):
+            raise ConfigError("ForceHistory.P must be a finite 2-D array (samples × DOFs)")
+        P.setflags(write=False)
+        object.__setattr__(self, "P", P)
+
+    def initial_state(self, asm: Assembly) -> InitialState:
+        """At rest, undeformed."""
+        if self.P.shape[1] != asm.n_dof:
+            raise ConfigError(
+                f"ForceHistory.P has {self.P.shape[1]} columns, the model has {asm.n_dof} DOFs"
+            )
+        return _at_rest(asm)
+
+    def ground_acceleration(self, time: np.ndarray) -> np.ndarray:
+        """Zero: forces act on a fixed foundation."""
+        return np.zeros_like(time)
+
+    def forces(self, asm: Assembly, time: np.ndarray) -> np.ndarray:
+        """P on the simulation grid, kN."""
+        return _interp(self.dt, self.P, time)

@@ -1,0 +1,183 @@
+"""Global assembly of the isolated building (Eqs 4.1–4.8).
+
+Degrees of freedom: ``u = (u_b, u_1, ..., u_N)`` relative to the ground, base first.
+The superstructure matrices act on the displacements relative to the base,
+``u_s,rel = T_s u`` with ``T_s = (-1, I)`` (Eq 4.4b); the isolation's linear parts
+(viscous dampers) act on ``u_b = T_b u`` with ``T_b = (1, 0)`` (Eq 4.4a), so
+
+    K = T_bᵀ k_b T_b + T_sᵀ K_ss T_s,   C = T_bᵀ c_b T_b + T_sᵀ C_ss T_s   (Eqs 4.6, 4.8).
+
+Non-linear devices are collected into *lumped groups*: devices that act on the
+same DOF with the same kinematics are summed.  For Coulomb sliders this is
+required, not only convenient: sliders on one rigid DOF have identical slip
+rates, so only the sum of their forces is determined and the MLF matrix D would be
+singular (DESIGN.md).  Rubber bearings are lumped when they also share the yield
+displacement and the ratio k1/k0 (then their sum is again one bilinear bearing);
+otherwise they stay separate groups, which keeps D positive definite through
+their elastic compliance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hbis.errors import ModelError
+from hbis.model import _validate as check
+from hbis.model.devices import BilinearBearing, CoulombSliders, ViscousDamper
+from hbis.model.superstructure import Superstructure
+
+__all__ = ["Building", "Assembly", "RubberGroups", "FrictionGroups"]
+
+
+@dataclass(frozen=True)
+class RubberGroups:
+    """Lumped bilinear rubber groups (one column each).
+
+    Attributes
+    ----------
+    B : ndarray, shape (n_dof, R)
+        Device map B_e: column r is the unit vector of the group's DOF.
+    k_e, k_h, F_y : ndarray, shape (R,)
+        Series spring (kN/m), hardening spring (kN/m) and plastic strength (kN).
+    """
+
+    B: np.ndarray
+    k_e: np.ndarray
+    k_h: np.ndarray
+    F_y: np.ndarray
+
+    @property
+    def k1(self) -> np.ndarray:
+        """Post-yield stiffness k_e·k_h/(k_e + k_h), kN/m."""
+        return self.k_e * self.k_h / (self.k_e + self.k_h)
+
+
+@dataclass(frozen=True)
+class FrictionGroups:
+    """Lumped Coulomb friction groups, one per DOF that carries sliders.
+
+    Attributes
+    ----------
+    B : ndarray, shape (n_dof, F)
+        Device map B_f.
+    F_f0 : ndarray, shape (F,)
+        Sliding force of each group, kN.
+    """
+
+    B: np.ndarray
+    F_f0: np.ndarray
+
+
+@dataclass(frozen=True)
+class Assembly:
+    """Global matrices and device maps of a building.
+
+    Attributes
+    ----------
+    M : ndarray, shape (n, n)
+        Mass matrix, t (diagonal).
+    C : ndarray, shape (n, n)
+        Damping matrix, kN·s/m.
+    K : ndarray, shape (n, n)
+        Stiffness matrix, kN/m.
+    rubber : RubberGroups
+    friction : FrictionGroups
+    """
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    rubber: RubberGroups
+    friction: FrictionGroups
+
+    @property
+    def n_dof(self) -> int:
+        """Number of degrees of freedom (base + floors)."""
+        return self.M.shape[0]
+
+
+@dataclass(frozen=True)
+class Building:
+    """A base-isolated building: base slab, superstructure and isolation devices.
+
+    Parameters
+    ----------
+    base_mass : float
+        Mass of the base slab just above the isolation, t.
+    superstructure : Superstructure
+        The floors above the base.
+    bearings : tuple of BilinearBearing
+    sliders : tuple of CoulombSliders
+    dampers : tuple of ViscousDamper
+    """
+
+    base_mass: float
+    superstructure: Superstructure
+    bearings: tuple[BilinearBearing, ...] = field(default=())
+    sliders: tuple[CoulombSliders, ...] = field(default=())
+    dampers: tuple[ViscousDamper, ...] = field(default=())
+
+    def __post_init__(self):
+        name = type(self).__name__
+        object.__setattr__(self, "base_mass", check.positive(name, "base_mass", self.base_mass))
+        if not isinstance(self.superstructure, Superstructure):
+            raise ModelError(f"{name}.superstructure must be a Superstructure, got {self.superstructure!r}")
+        for fld, kind in (("bearings", BilinearBearing), ("sliders", CoulombSliders), ("dampers", ViscousDamper)):
+            items = tuple(getattr(self, fld))
+            for i, d in enumerate(items):
+                if not isinstance(d, kind):
+                    raise ModelError(f"{name}.{fld}[{i}] must be a {kind.__name__}, got {d!r}")
+                if d.dof >= self.n_dof:
+                    raise ModelError(f"{name}.{fld}[{i}].dof must be < {self.n_dof}, got {d.dof}")
+            object.__setattr__(self, fld, items)
+
+    @property
+    def n_dof(self) -> int:
+        """Number of degrees of freedom: base + floors."""
+        return 1 + self.superstructure.n_floors
+
+    @property
+    def total_mass(self) -> float:
+        """Base plus floor masses, t."""
+        return self.base_mass + float(self.superstructure.masses.sum())
+
+    def assemble(self) -> Assembly:
+        """Return the global M, C, K (Eqs 4.6–4.8) and the lumped device groups."""
+        n = self.n_dof
+        ss = self.superstructure
+        Ts = np.hstack([-np.ones((n - 1, 1)), np.eye(n - 1)])
+        M = np.diag(np.concatenate([[self.base_mass], ss.masses]))
+        K = Ts.T @ ss.K @ Ts
+        C = Ts.T @ ss.C @ Ts
+        for d in self.dampers:
+            C[d.dof, d.dof] += d.c * d.count
+        return Assembly(M, C, K, _lump_rubber(self.bearings, n), _lump_friction(self.sliders, n))
+
+
+def _lump_rubber(bearings, n: int) -> RubberGroups:
+    groups: dict[tuple, list[float]] = {}
+    for b in bearings:
+        key = (b.dof, round(b.u_y, 12), round(b.k1 / b.k0, 12))
+        g = groups.setdefault(key, [0.0, 0.0, 0.0])
+        g[0] += b.k_e
+        g[1] += b.k_h
+        g[2] += b.F_y
+    keys = sorted(groups)
+    B = np.zeros((n, len(keys)))
+    for j, key in enumerate(keys):
+        B[key[0], j] = 1.0
+    vals = np.array([groups[k] for k in keys]).reshape(len(keys), 3)
+    return RubberGroups(B, vals[:, 0].copy(), vals[:, 1].copy(), vals[:, 2].copy())
+
+
+def _lump_friction(sliders, n: int) -> FrictionGroups:
+    force: dict[int, float] = {}
+    for s in sliders:
+        force[s.dof] = force.get(s.dof, 0.0) + s.F_f0
+    dofs = sorted(force)
+    B = np.zeros((n, len(dofs)))
+    for j, d in enumerate(dofs):
+        B[d, j] = 1.0
+    return FrictionGroups(B, np.array([force[d] for d in dofs], dtype=float))

@@ -1,0 +1,149 @@
+"""Isolation devices: what each contributes to the mixed Lagrangian formulation.
+
+A device acts between the ground and one degree of freedom (``dof``; 0 is the base
+slab).  Its kinematics is therefore the DOF's displacement, and its column of the
+device map B (Eq 4.2b) is the unit vector of that DOF.
+
+Units: stiffness kN/m, force kN, damping kN·s/m, per device; ``count`` identical
+devices act in parallel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hbis.model import _validate as check
+
+__all__ = ["BilinearBearing", "CoulombSliders", "ViscousDamper"]
+
+
+@dataclass(frozen=True)
+class BilinearBearing:
+    """High-damping rubber bearing with bilinear kinematic hardening (Sec 4.2.2).
+
+    The bearing is a spring ``k_e = k0`` in series with a spring ``k_h`` in
+    parallel with a plastic slider of strength ``F_y`` (Fig 4.2):
+
+    .. math:: k_h = \\frac{k_0 k_1}{k_0 - k_1}, \\qquad F_y = \\frac{Q k_0}{k_0 - k_1}
+
+    so that the force-displacement loop has initial slope ``k0``, post-yield slope
+    ``k1`` and intercept ``Q`` at zero displacement.
+
+    Parameters
+    ----------
+    k0 : float
+        Initial (elastic) stiffness of one bearing, kN/m.
+    k1 : float
+        Post-yield stiffness of one bearing, kN/m; ``0 < k1 < k0``.
+    Q : float
+        Characteristic strength of one bearing, kN; ``Q >= 0``.
+    count : int
+        Number of identical bearings.
+    dof : int
+        Index of the degree of freedom the bearings carry (0 = base).
+    """
+
+    k0: float
+    k1: float
+    Q: float
+    count: int = 1
+    dof: int = 0
+
+    def __post_init__(self):
+        name = type(self).__name__
+        k0 = check.positive(name, "k0", self.k0)
+        k1 = check.positive(name, "k1", self.k1)
+        if not k1 < k0:
+            raise check.ModelError(f"{name}: k1 must be < k0, got k0={self.k0!r}, k1={self.k1!r}")
+        object.__setattr__(self, "k0", k0)
+        object.__setattr__(self, "k1", k1)
+        object.__setattr__(self, "Q", check.non_negative(name, "Q", self.Q))
+        object.__setattr__(self, "count", check.count(name, "count", self.count))
+        object.__setattr__(self, "dof", _dof(name, self.dof))
+
+    @property
+    def k_e(self) -> float:
+        """Series (elastic) spring of all ``count`` bearings, kN/m."""
+        return self.count * self.k0
+
+    @property
+    def k_h(self) -> float:
+        """Hardening spring of all ``count`` bearings, kN/m."""
+        return self.count * self.k0 * self.k1 / (self.k0 - self.k1)
+
+    @property
+    def F_y(self) -> float:
+        """Plastic-slider strength of all ``count`` bearings, kN."""
+        return self.count * self.Q * self.k0 / (self.k0 - self.k1)
+
+    @property
+    def u_y(self) -> float:
+        """Yield displacement, m (independent of ``count``)."""
+        return self.Q / (self.k0 - self.k1)
+
+
+@dataclass(frozen=True)
+class CoulombSliders:
+    """A group of flat sliders with Coulomb friction (Eq 4.13b).
+
+    Parameters
+    ----------
+    mu : float
+        Friction coefficient (fraction, not percent); ``mu >= 0``.
+    axial_load_kN : float
+        Axial load on one slider, kN.
+    count : int
+        Number of sliders of this group.
+    dof : int
+        Index of the degree of freedom the sliders carry (0 = base).
+    """
+
+    mu: float
+    axial_load_kN: float
+    count: int = 1
+    dof: int = 0
+
+    def __post_init__(self):
+        name = type(self).__name__
+        object.__setattr__(self, "mu", check.non_negative(name, "mu", self.mu))
+        object.__setattr__(
+            self, "axial_load_kN", check.non_negative(name, "axial_load_kN", self.axial_load_kN)
+        )
+        object.__setattr__(self, "count", check.count(name, "count", self.count))
+        object.__setattr__(self, "dof", _dof(name, self.dof))
+
+    @property
+    def F_f0(self) -> float:
+        """Sliding (friction) force of the whole group, kN: ``mu * N * count``."""
+        return self.mu * self.axial_load_kN * self.count
+
+
+@dataclass(frozen=True)
+class ViscousDamper:
+    """Linear viscous damper between the ground and a DOF.
+
+    Parameters
+    ----------
+    c : float
+        Damping coefficient of one damper, kN·s/m; ``c >= 0``.
+    count : int
+        Number of identical dampers.
+    dof : int
+        Index of the degree of freedom (0 = base).
+    """
+
+    c: float
+    count: int = 1
+    dof: int = 0
+
+    def __post_init__(self):
+        name = type(self).__name__
+        object.__setattr__(self, "c", check.non_negative(name, "c", self.c))
+        object.__setattr__(self, "count", check.count(name, "count", self.count))
+        object.__setattr__(self, "dof", _dof(name, self.dof))
+
+
+def _dof(owner: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise check.ModelError(f"{owner}.dof must be an integer >= 0, got {value!r}")
+    return value
