@@ -141,9 +141,10 @@ def _assert_events_match(oracle, reference, *, dt_tol, du_tol):
 LINEAR = dict(m=2400.0, k0=33_856.0, k1=9600.0, Q=1e9, F_f0=0.0)
 
 
-@pytest.mark.parametrize("zeta", [0.0, 0.05, 1.0, 2.5])
-def test_linear_free_vibration_matches_exponential(zeta):
-    system = SdofSystem(**LINEAR, c=damping_coefficient(zeta, LINEAR["m"], LINEAR["k0"]))
+@pytest.mark.parametrize("zeta, m", [(0.0, 2400.0), (0.05, 2400.0), (1.0, 2400.0), (2.5, 2400.0), (0.0, 1.0)])
+def test_linear_free_vibration_matches_exponential(zeta, m):
+    """m = 1 t: a 29 Hz oscillator with ~350 reversals in 6 s, one sampling window each."""
+    system = SdofSystem(**{**LINEAR, "m": m}, c=damping_coefficient(zeta, m, LINEAR["k0"]))
     sol = simulate(system, SdofState(u=0.08, v=-0.2), t_end=6.0, dt=1e-3)
     exact = _expm_linear(system.m, system.c, system.k0, 0.08, -0.2, PiecewiseLinearLoad((0.0,), (0.0,)), sol.time)
     assert np.max(np.abs(sol.u - exact)) <= 1e-12  # m; the exponentials agree to rounding
@@ -217,6 +218,37 @@ def test_stick_slip_case_matches_dop853(k1):
     u_ref, events_ref = _ivp_reference(case.system, case.initial, case.load, 20.0, sol.time)
     assert np.max(np.abs(sol.u - u_ref)) <= 1e-7
     _assert_events_match(_event_rows(sol.events), events_ref, dt_tol=1e-8, du_tol=1e-9)
+
+
+def test_ground_motion_with_yield_and_stick_matches_dop853():
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 4.0, 0.01)
+    ag = 3.0 * np.sin(2 * np.pi * 0.7 * t) * np.exp(-0.3 * t) + np.convolve(rng.normal(0, 1.5, t.size), np.ones(4) / 4, "same")
+    base = augusta_rigid_case().system
+    system = replace(base, c=damping_coefficient(0.02, base.m, base.k0))
+    load = ground_acceleration_load(system.m, ag, 0.01)
+    sol = simulate(system, SdofState(0.0), load, t_end=3.99, dt=1e-3)
+    kinds = {event.kind for event in sol.events}
+    assert {"slip+", "slip-", "yield+", "yield-", "reversal", "stick"} <= kinds
+    u_ref, events_ref = _ivp_reference(system, SdofState(0.0), load, 3.99, sol.time)
+    assert np.max(np.abs(sol.u - u_ref)) <= 1e-7
+    _assert_events_match(_event_rows(sol.events), events_ref, dt_tol=1e-8, du_tol=1e-9)
+
+
+def test_tangential_velocity_zero_keeps_sliding():
+    """Undamped breakaway under a steady ramp: v = v_qs (1 - cos ωτ) touches zero every period
+    with the friction at its bound and the load pushing on: a ``v0`` event each period, no rest."""
+    system = SdofSystem(m=2400.0, k0=33_856.0, k1=9600.0, Q=1e7, F_f0=157.07)
+    load = PiecewiseLinearLoad((0.0, 10.0), (0.0, 10_000.0))
+    sol = simulate(system, SdofState(0.0), load, t_end=10.0, dt=1e-3)
+    slip, *touches = sol.events
+    assert slip.kind == "slip+" and [event.kind for event in touches] == ["v0"] * 5
+    period = 2.0 * np.pi * np.sqrt(system.m / system.k0)
+    touch_times = np.array([event.t for event in touches])
+    assert np.max(np.abs(touch_times - slip.t - period * np.arange(1, 6))) <= 1e-9
+    u_ref, events_ref = _ivp_reference(system, SdofState(0.0), load, 10.0, sol.time)
+    assert np.max(np.abs(sol.u - u_ref)) <= 1e-7
+    _assert_events_match(_event_rows([slip]), events_ref, dt_tol=1e-8, du_tol=1e-9)
 
 
 # --- (4) the Augusta test-9 release on a rigid superstructure ------------------------------------

@@ -48,7 +48,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
 
 from hbis.errors import ModelError, SolverError
 
@@ -396,49 +396,79 @@ def _natural_scale(system: SdofSystem, k: float) -> float:
 # --- event location -----------------------------------------------------------------------------
 
 
-def _first_root(g, g2, length: float, scale: float) -> float | None:
-    """Smallest ``τ`` in ``(0, length]`` where ``g`` (positive just after 0) reaches zero, else None.
+def _root(g, left: float, right: float) -> float:
+    """Root of the scalar function ``g`` in ``[left, right]`` (``g(left) > 0 >= g(right)``)."""
+    if g(right) >= 0.0:
+        return right
+    return float(brentq(g, left, right, xtol=_BRENT_XTOL, rtol=_BRENT_RTOL))
 
-    ``g`` and its second derivative ``g2`` are vectorised callables; ``scale`` (s) sets the
-    sampling step.
+
+def _scan(event, tau: np.ndarray) -> tuple[str, float, float] | None:
+    """First zero of the event function on the samples ``tau`` (value positive at ``tau[0]``).
+
+    ``event(tau)`` returns the function and its first two derivatives. Returns ``("cross", left,
+    right)`` for a bracketed sign change, ``("touch", τ, τ)`` for a tangential zero (a sampled
+    local minimum smaller than the curvature allows whose true minimum is zero to rounding), or
+    None. A pair of roots between two samples is found through its minimum.
     """
-    n = _MIN_SAMPLES if not math.isfinite(scale) else max(_MIN_SAMPLES, math.ceil(length * _SAMPLES_PER_SCALE / scale))
-    tau = np.linspace(0.0, length, n + 1)
-    values = g(tau)
+    values, _, second = event(tau)
     values[0] = max(values[0], 0.0)
     crossed = np.flatnonzero(values[1:] <= 0.0)
-    first = int(crossed[0]) + 1 if crossed.size else n + 1
-    bracket = (tau[first - 1], tau[first]) if first <= n else None
-    # a pair of roots between two samples shows as a small sampled local minimum
-    step = length / n
-    interior = np.arange(1, min(first, n))
+    first = int(crossed[0]) + 1 if crossed.size else tau.size
+    interior = np.arange(1, min(first, tau.size - 1))
     if interior.size:
         minima = interior[(values[interior] <= values[interior - 1]) & (values[interior] <= values[interior + 1])]
-        if minima.size:
-            curvature = 2.0 * float(np.max(np.abs(g2(tau[: min(first, n) + 1]))))
-            for i in minima[values[minima] <= curvature * step**2]:
-                lowest = minimize_scalar(
-                    lambda x: float(g(np.float64(x))), bounds=(tau[i - 1], tau[i + 1]), method="bounded",
-                    options={"xatol": 1e-15},
-                )
-                if lowest.fun <= 0.0:
-                    bracket = (tau[i - 1], float(lowest.x))
-                    break
-    if bracket is None:
+        step = float(np.max(np.diff(tau)))
+        curvature = 2.0 * float(np.max(np.abs(second[: min(first, tau.size - 1) + 1])))
+        rounding = 1e3 * np.finfo(float).eps * float(np.max(np.abs(values)))
+        for i in minima[values[minima] <= curvature * step**2]:
+            slope = event(tau[[i - 1, i + 1]])[1]
+            if not slope[0] < 0.0 < slope[1]:
+                continue
+            lowest = float(brentq(lambda x: float(event(np.float64(x))[1]), tau[i - 1], tau[i + 1], xtol=_BRENT_XTOL, rtol=_BRENT_RTOL))
+            value = float(event(np.float64(lowest))[0])
+            if value <= rounding:
+                return ("touch", lowest, lowest) if value >= -rounding else ("cross", float(tau[i - 1]), lowest)
+    return ("cross", float(tau[first - 1]), float(tau[first])) if first < tau.size else None
+
+
+def _first_root(event, length: float, scale: float) -> float | None:
+    """Smallest ``τ`` in ``(0, length]`` where the event function reaches zero, else None.
+
+    The function (positive just after 0) and its first two derivatives come from ``event(tau)``;
+    ``scale`` (s) sets the sampling step, and the piece is scanned in windows of 128 samples so
+    that a long piece with an early event costs no more than a short one.
+    """
+    step = length / _MIN_SAMPLES
+    if math.isfinite(scale):
+        step = min(step, scale / _SAMPLES_PER_SCALE)
+    window = 128 * step
+    start, found = 0.0, None
+    before: float | None = None  # the sample preceding `start`
+    while found is None and start < length:
+        stop = min(length, start + window)
+        tau = np.linspace(start, stop, max(1, math.ceil((stop - start) / step)) + 1)
+        found = _scan(event, tau if before is None else np.concatenate(([before], tau)))
+        before, start = float(tau[-2]), stop
+    if found is None:
         return None
-    left, right = bracket
-    if left == 0.0 and values[0] <= 0.0:
+    kind, left, right = found
+    if kind == "touch":
+        return right
+
+    def g(x: float) -> float:
+        return float(event(np.float64(x))[0])
+
+    if left == 0.0 and g(0.0) <= 0.0:
         # the function starts at zero: step towards 0 until it is positive
         left = right
         for _ in range(60):
             left /= 2.0
-            if float(g(np.float64(left))) > 0.0:
+            if g(left) > 0.0:
                 break
         else:
             raise SolverError(f"sdof oracle: event function is not positive after the phase start (length {length!r} s)")
-    if float(g(np.float64(right))) >= 0.0:
-        return float(right)
-    return float(brentq(lambda x: float(g(np.float64(x))), left, right, xtol=_BRENT_XTOL, rtol=_BRENT_RTOL))
+    return _root(g, left, right)
 
 
 def _friction_from_rest(system: SdofSystem, p: float, slope: float, F_e: float) -> int:
@@ -504,25 +534,21 @@ def _trajectory(system: SdofSystem, initial: SdofState, load: PiecewiseLinearLoa
             s = friction
 
             def speed(x, k=k, q0=q0, s=s):
-                return s * _motion(system, k, q0, p1, u, v, x)[1]
-
-            def speed2(x, k=k, q0=q0, s=s):
-                return s * _motion(system, k, q0, p1, u, v, x)[3]
+                motion = _motion(system, k, q0, p1, u, v, x)
+                return s * motion[1], s * motion[2], s * motion[3]
 
             tau = length
-            root = _first_root(speed, speed2, length, scale)
+            root = _first_root(speed, length, scale)
             if root is not None:
                 tau, kind = root, "v=0"
             if rubber == 0 and system.F_y > 0.0:
                 reserve = system.F_y + s * system.k_h * u_p
 
                 def to_yield(x, k=k, q0=q0, s=s, reserve=reserve):
-                    return reserve - s * system.k_e * (_motion(system, k, q0, p1, u, v, x)[0] - u_p)
+                    motion = _motion(system, k, q0, p1, u, v, x)
+                    return reserve - s * system.k_e * (motion[0] - u_p), -s * system.k_e * motion[1], -s * system.k_e * motion[2]
 
-                def to_yield2(x, k=k, q0=q0, s=s):
-                    return -s * system.k_e * _motion(system, k, q0, p1, u, v, x)[2]
-
-                root = _first_root(to_yield, to_yield2, tau, scale)
+                root = _first_root(to_yield, tau, scale)
                 if root is not None and (kind is None or root < tau):
                     tau, kind = root, ("yield+" if s > 0 else "yield-")
             u1, v1 = (float(x) for x in _motion(system, k, q0, p1, u, v, np.float64(tau))[:2])
