@@ -1,0 +1,131 @@
+"""Figures of a processed release test (thesis Figs 2.1–2.20), written as PNG files.
+
+matplotlib is imported inside the functions, with the Agg backend, so that the
+rest of hbis never needs it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hbis.io.records import TestRecord
+from hbis.io.units import G
+from hbis.signal.baseline import integrate
+from hbis.signal.process import ProcessedTest
+from hbis.signal.window import csa_normalised
+
+__all__ = ["plot_processed"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_processed(record: TestRecord, p: ProcessedTest, folder) -> list[Path]:
+    """Write the standard figures of one test into ``folder``; return their paths.
+
+    ``<id>_acceleration.png`` raw vs adjusted absolute accelerations;
+    ``<id>_velocity.png`` raw integrated vs adjusted velocities;
+    ``<id>_displacement.png`` adjusted vs measured base displacement, floor displacements;
+    ``<id>_csa.png`` CSA_n and dCSA_n/dt of the base with the window markers;
+    ``<id>_relative.png`` relative accelerations, velocities, displacements (both routes,
+    filtered) and drifts.
+    """
+    plt = _pyplot()
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    t = p.time
+    out = []
+
+    def save(fig, name):
+        path = folder / f"{p.test_id}_{name}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        out.append(path)
+
+    n_lev = len(p.channels)
+    fig, axes = plt.subplots(n_lev, 1, figsize=(9, 2.2 * n_lev), sharex=True, squeeze=False)
+    for lev, name in enumerate(p.channels):
+        ax = axes[lev, 0]
+        ax.plot(t, p.raw_acc[lev] / G, color="tab:red", lw=0.6, label="raw")
+        ax.plot(t, p.acc[lev] / G, color="k", lw=0.6, label="adjusted")
+        ax.axvline(p.windows[name].td, ls="--", color="0.5")
+        ax.set_ylabel(f"{name} (g)")
+    axes[0, 0].legend(loc="upper right")
+    axes[-1, 0].set_xlabel("time from t1 (s)")
+    save(fig, "acceleration")
+
+    fig, axes = plt.subplots(n_lev, 1, figsize=(9, 2.2 * n_lev), sharex=True, squeeze=False)
+    i1 = round((p.t1 - record.time[0]) / p.dt)
+    for lev, name in enumerate(p.channels):
+        ax = axes[lev, 0]
+        raw_v = integrate(record.data[name][i1:i1 + len(t)], p.dt)
+        ax.plot(t, raw_v, color="tab:red", lw=0.8, label="∫ raw")
+        ax.plot(t, p.vel[lev], color="k", lw=0.8, label="adjusted")
+        ax.axvline(p.windows[name].td, ls="--", color="0.5")
+        ax.set_ylabel(f"{name} (m/s)")
+    axes[0, 0].legend(loc="upper right")
+    axes[-1, 0].set_xlabel("time from t1 (s)")
+    save(fig, "velocity")
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    if p.base_disp_measured is not None:
+        axes[0].plot(t, p.base_disp_measured, color="tab:red", lw=0.8, label="measured")
+    axes[0].plot(t, p.disp[0], color="k", lw=0.8, label=f"adjusted (e² = {p.e2:.4f} %)"
+                 if p.e2 is not None else "adjusted")
+    axes[0].set_ylabel("base displacement (m)")
+    axes[0].legend(loc="upper right")
+    for lev, name in enumerate(p.channels):
+        axes[1].plot(t, p.disp[lev], lw=0.8, label=name)
+    axes[1].set_ylabel("displacement (m)")
+    axes[1].set_xlabel("time from t1 (s)")
+    axes[1].legend(loc="upper right")
+    save(fig, "displacement")
+
+    base = record.data[p.channels[0]]
+    win = p.windows[p.channels[0]]
+    csa = csa_normalised(base - np.median(base), p.dt)
+    span = (record.time >= p.t1 - 2.0) & (record.time <= p.t2 + 2.0)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    axes[0].plot(record.time[span], csa[span], color="k")
+    axes[0].set_ylabel("CSA_n")
+    axes[1].semilogy(record.time[span][1:], np.maximum(np.diff(csa[span]) / p.dt, 1e-12), color="k", lw=0.6)
+    axes[1].axhline(win.eps1, color="tab:blue", ls=":", label=f"ε1 = {win.eps1:.3g} 1/s")
+    axes[1].set_ylabel("dCSA_n/dt (1/s)")
+    axes[1].set_xlabel("record time (s)")
+    for ax in axes:
+        ax.axvline(win.t1, color="tab:green", ls="--")
+        ax.axvline(win.t2, color="tab:red", ls="--")
+        ax.axvspan(*win.trend_interval, color="0.9")
+    axes[1].legend(loc="upper right")
+    save(fig, "csa")
+
+    floors = range(1, n_lev)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    for lev in floors:
+        name = p.channels[lev]
+        line, = axes[0].plot(t, p.rel_acc[lev] / G, lw=0.6, label=name)
+        axes[0].plot(t, p.rel_acc_b[lev] / G, lw=0.6, ls="--", color=line.get_color())
+        axes[1].plot(t, p.rel_vel[lev], lw=0.8, color=line.get_color())
+        axes[1].plot(t, p.rel_vel_b[lev], lw=0.8, ls="--", color=line.get_color())
+        axes[2].plot(t, p.rel_disp[lev], lw=0.8, color=line.get_color())
+        axes[2].plot(t, p.rel_disp_filtered[lev], lw=0.8, ls=":", color=line.get_color())
+        axes[3].plot(t, p.drift[lev - 1], lw=0.8, color=line.get_color(), label=f"story {lev}")
+        axes[3].plot(t, p.drift_filtered[lev - 1], lw=0.8, ls=":", color=line.get_color())
+    axes[0].set_ylabel("relative acc (g)")
+    axes[1].set_ylabel("relative vel (m/s)")
+    axes[2].set_ylabel("relative disp (m)")
+    axes[3].set_ylabel("drift ratio")
+    axes[3].set_xlabel("time from t1 (s)  (solid: Eq 2.11, dashed: raw relative, dotted: low-cut)")
+    axes[0].legend(loc="upper right")
+    axes[3].legend(loc="upper right")
+    save(fig, "relative")
+    return out

@@ -1,0 +1,141 @@
+"""The processing chain on the augusta-twin records, checked against truth.json.
+
+Targets (issue 3): e² ≤ 0.02 % of the adjusted vs measured base displacement,
+boundary conditions met, u_res recovered, peak base velocity within 1 % of the
+noise-free truth, automatic window within 0.01 s (start) / 0.2 s (end) of the
+truth's motion, the two relative routes within 2 % in peak acceleration and
+velocity, and plain double integration visibly wrong.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hbis.errors import RecordError
+from hbis.io.records import load_dataset
+from hbis.io.units import G
+from hbis.signal import baseline_fit, integrate, process_test
+
+IDS = ["01", "04", "05", "06", "09", "10"]
+
+
+@pytest.fixture(scope="module")
+def twin():
+    from conftest import shared_path
+
+    folder = shared_path("augusta-twin")
+    truth = json.loads((folder / "truth.json").read_text())["tests"]
+    records = {r.test_id: r for r in load_dataset(folder)}
+    return records, {tid: process_test(r) for tid, r in records.items()}, truth
+
+
+@pytest.mark.parametrize("tid", IDS)
+def test_base_displacement_matches_measured_channel(twin, tid):
+    _, processed, _ = twin
+    p = processed[tid]
+    assert p.e2 is not None and p.e2 <= 0.02, f"e2 = {p.e2:.4f} %"
+
+
+@pytest.mark.parametrize("tid", IDS)
+def test_boundary_conditions_and_residual(twin, tid):
+    records, processed, truth = twin
+    p, r = processed[tid], records[tid]
+    for lev, name in enumerate(p.channels):
+        n = round(p.windows[name].td / p.dt)
+        assert abs(p.acc[lev, 0]) < 1e-15 and abs(p.acc[lev, n]) < 1e-12, name
+        assert abs(p.vel[lev, 0]) < 1e-15 and abs(p.vel[lev, n]) < 1e-12, name
+        assert p.disp[lev, 0] == r.u0_m and p.disp[lev, -1] == pytest.approx(r.u_res_m, abs=1e-12)
+    # the sidecar's u_res is the truth rounded to 0.1 mm
+    assert p.disp[0, -1] == pytest.approx(truth[tid]["true_response"]["u_res_end_of_record_m"], abs=6e-5)
+    assert p.time[0] == 0 and p.t1 == pytest.approx(r.time[0] + round((p.t1 - r.time[0]) / r.dt) * r.dt)
+
+
+@pytest.mark.parametrize("tid", IDS)
+def test_peak_base_velocity_within_one_percent(twin, tid):
+    _, processed, truth = twin
+    peak = processed[tid].peaks()["GFL-25X"]["vel_mps"]
+    assert peak == pytest.approx(truth[tid]["true_response"]["peak_base_velocity_mps"], rel=0.01)
+
+
+@pytest.mark.parametrize("tid", IDS)
+def test_peak_accelerations_within_the_noise(twin, tid):
+    """Peaks of a noisy record cannot beat its noise: |error| ≤ 4σ of the channel."""
+    _, processed, truth = twin
+    p = processed[tid]
+    true = truth[tid]["true_response"]["peak_abs_acc_g"]
+    for name, row in p.peaks().items():
+        sigma_g = truth[tid]["noise"][name]["white_rms_mg"] * 1e-3
+        assert abs(row["acc_g"] - true[name]) <= 4 * sigma_g, name
+
+
+@pytest.mark.parametrize("tid", IDS)
+def test_automatic_window_lands_on_the_true_motion(twin, tid):
+    _, processed, truth = twin
+    p = processed[tid]
+    t_rel = truth[tid]["scenario"]["t_release_s"]
+    t_end = t_rel + truth[tid]["true_response"]["motion_end_after_release_s"]
+    assert abs(p.t1 - t_rel) <= 0.01
+    assert abs(p.t2_base - t_end) <= 0.2
+    assert p.windows["GFL-25X"].automatic and p.windows["GFL-25X"].t2 == p.t2_base
+    # floors ring on after the base sticks: they never end before it
+    assert all(w.t2 >= p.t2_base for w in p.windows.values())
+
+
+@pytest.mark.parametrize("tid", IDS)
+def test_two_relative_routes_agree(twin, tid):
+    _, processed, _ = twin
+    for name, row in list(processed[tid].peaks().items())[1:]:
+        assert row["rel_acc_g_b"] == pytest.approx(row["rel_acc_g"], rel=0.02), name
+        assert row["rel_vel_mps_b"] == pytest.approx(row["rel_vel_mps"], rel=0.02), name
+
+
+def test_drifts_follow_story_heights(twin):
+    _, processed, _ = twin
+    p = processed["09"]
+    np.testing.assert_allclose(p.drift[0], p.rel_disp[1] / 4.25)
+    np.testing.assert_allclose(p.drift[2], (p.rel_disp[3] - p.rel_disp[2]) / 3.0)
+
+
+def test_plain_double_integration_misses_the_residual(twin):
+    """Fig 2.5: raw integration gives a residual far from the measured one; the fit does not."""
+    records, processed, truth = twin
+    r, p = records["09"], processed["09"]
+    i1 = round((p.t1 - r.time[0]) / r.dt)
+    i2 = round((p.t2_base - r.time[0]) / r.dt)
+    raw = r.data["GFL-25X"][i1:i2 + 1]
+    u_plain = integrate(integrate(raw, r.dt), r.dt, r.u0_m)
+    u_true = truth["09"]["true_response"]["u_res_end_of_record_m"]
+    assert abs(u_plain[-1] - u_true) > 0.01  # off by more than 1 cm (~60 % of u_res)
+    assert abs(p.disp[0, round(p.windows["GFL-25X"].td / p.dt)] - u_true) < 1e-4
+
+
+def test_single_sample_end_conditions_are_what_fails(twin):
+    """The literal recipe (end levels from single samples) is far worse than the robust one."""
+    records, processed, _ = twin
+    worst = 0.0
+    for tid in IDS:
+        r, p = records[tid], processed[tid]
+        i1 = round((p.t1 - r.time[0]) / r.dt)
+        i2 = round((p.t2_base - r.time[0]) / r.dt)
+        raw = r.data["GFL-25X"][i1:i2 + 1]
+        _, _, d, _ = baseline_fit(raw, r.dt, u_start=r.u0_m, u_end=r.u_res_m,
+                                  a_start=raw[0], a_end=raw[-1])
+        meas = r.data["X1-25"][i1:i2 + 1]
+        worst = max(worst, 100 * np.sum((meas - d) ** 2) / np.sum(meas**2))
+    assert worst > 5 * max(p.e2 for p in processed.values())
+
+
+def test_manual_overrides_are_used_and_reported(twin):
+    records, processed, _ = twin
+    r, auto = records["09"], processed["09"]
+    p = process_test(r, t1_s=auto.t1, t2_s=auto.t2_base + 0.3, story_heights_m=(4.0, 3.0, 3.0))
+    assert p.t1 == auto.t1 and p.t2_base == pytest.approx(auto.t2_base + 0.3)
+    assert not p.windows["GFL-25X"].automatic
+    np.testing.assert_allclose(p.drift[0], p.rel_disp[1] / 4.0)
+    with pytest.raises(RecordError, match="story heights"):
+        process_test(r, story_heights_m=(4.25, 3.0))
+    with pytest.raises(RecordError, match="outside the record"):
+        process_test(r, t1_s=1e6)
