@@ -1,0 +1,687 @@
+"""Stage 2: the fixed-base superstructure driven by the measured base acceleration (Sec 3.5).
+
+Model (Eqs 3.13–3.16). N floors above the base, lumped masses ``M_ss = diag(m_1..m_N)``,
+classically damped, relative floor displacements ``u_s`` obey
+
+    M_ss ü_s + C_ss u̇_s + K_ss u_s = −M_ss ι a_b(t),
+
+which decouples into ``q̈_n + 2ζ_n ω_n q̇_n + ω_n² q_n = −Γ_n a_b`` with
+``Γ_n = φ_nᵀ M_ss ι / φ_nᵀ M_ss φ_n`` (Eq 3.16) and ``u_s = Σ φ_n q_n`` (Eq 3.15).
+
+Parameters (Sec 3.5.1, generalised to N floors): ``m1..mN`` [t], ``T1..TN`` [s] (decreasing),
+``zeta1..zetaN`` [ratio], and the first mode ``phi1..phi{N-1}`` at floors 1..N−1 with the roof
+component fixed to 1 (Table 3.6's normalisation; a free roof component would be an exactly flat
+direction, since the response depends on φ1 only up to scale). Optionally ``m_s`` [t], the total
+superstructure mass of the penalty term of Sec 3.5.2, as a parameter (the thesis' choice);
+otherwise the penalty uses a given total mass.
+
+What the data can and cannot fix
+--------------------------------
+* **Mass scale.** Multiplying every floor mass by one factor multiplies K_ss and C_ss (Eqs 3.21,
+  3.23) by the same factor and leaves Γ_n φ_n, hence the response, unchanged: the fit fixes the
+  mass *ratios* only; the scale comes from the total-mass penalty, i.e. from the assumed ``m_s``.
+  With ``m_s`` as a free parameter (the thesis' Table 3.5), the scale is not identified at all.
+* **Higher modes.** Given M_ss and φ1, the M-orthonormal completions φ2..φN form a continuum
+  (any rotation among them), so Eq 3.17 does not determine them: its objective as printed is a
+  signed sum that is not minimised by orthogonal modes, and the M-orthonormality it intends is
+  satisfied by the whole continuum, with K_ss and the response changing along it. This module
+  fixes the choice by a stated rule (:func:`complete_modes`): the M-orthonormal completion closest,
+  in the mass norm, to simple node-pattern shapes (mode n with n−1 sign changes, Eq 3.17b).
+
+Response. Exact for a base acceleration linear between samples (first-order hold): per mode the
+state is advanced by the closed-form transition matrix and the exact load terms of a linearly
+varying load, vectorised over candidates and modes (a compiled loop over time).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+
+from hbis.errors import ConfigError, ModelError
+from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
+from hbis.identify.fitness import nrmse, superstructure_fitness
+from hbis.model.superstructure import Superstructure
+
+__all__ = [
+    "node_reference_shapes",
+    "complete_modes",
+    "roof_normalised",
+    "sign_changes",
+    "ModalSuperstructure",
+    "modal_superstructure",
+    "RelativeResponse",
+    "relative_response",
+    "Energies",
+    "energies",
+    "parameter_names",
+    "superstructure_space",
+    "THESIS_TABLE_3_5",
+    "SuperstructureFitness",
+    "SuperstructureIdentification",
+    "identify_superstructure",
+]
+
+#: Fitness given to candidates whose periods are not strictly decreasing (T1 > T2 > ... ), far
+#: above any fitness of an ordered candidate (Eq 3.18 is ≲ 2 for any sensible model).
+DISORDER_FITNESS = 10.0
+
+
+# --------------------------------------------------------------------------------------------
+# modes
+
+
+def node_reference_shapes(n_floors: int) -> np.ndarray:
+    """Reference shapes of modes 2..N: ``r_k(i) = cos(k π (N − i)/(N − 1))``, k = 1..N−1.
+
+    Column k−1 has k sign changes and +1 at the roof (floor i = N); for N = 3 the columns are
+    [−1, 0, 1] and [1, −1, 1]. They are the discrete cosines on the floors, the simplest
+    shapes with the node pattern that Eq 3.17b asks of modes 2..N.
+
+    Returns
+    -------
+    ndarray, shape (n_floors, n_floors − 1)
+    """
+    n = int(n_floors)
+    if n < 2:
+        return np.zeros((n, 0))
+    i = np.arange(1, n + 1)[:, None]
+    k = np.arange(1, n)[None, :]
+    r = np.cos(k * np.pi * (n - i) / (n - 1))
+    return np.where(np.abs(r) < 1e-12, 0.0, r)
+
+
+def complete_modes(masses: np.ndarray, phi1: np.ndarray) -> np.ndarray:
+    r"""Complete the first mode to an M-orthonormal modal matrix (Eq 3.17, generalised to N).
+
+    Solves, for every candidate,
+
+    .. math:: \min_{\phi_2..\phi_N} \sum_{n\ge2} \lVert \phi_n - r_n \rVert_M^2
+              \quad\text{s.t.}\quad \Phi^T M \Phi = I,\ \phi_1 \propto \text{given}
+
+    with :func:`node_reference_shapes` ``r_n`` (M-normalised). In the coordinates
+    ``y = M^{1/2} φ`` this is an orthogonal Procrustes problem on the complement of ``y_1``,
+    solved exactly by the polar factor (SVD) of the projected references.
+
+    Parameters
+    ----------
+    masses : ndarray, shape (..., N)
+        Floor masses [t], > 0.
+    phi1 : ndarray, shape (..., N)
+        First mode (any scale; the roof component must be > 0 after the sign choice).
+
+    Returns
+    -------
+    ndarray, shape (..., N, N)
+        Columns φ_1..φ_N with ``Φᵀ M Φ = I``; φ_1 has a positive roof component.
+
+    Notes
+    -----
+    Eq 3.17 as printed minimises ``φ1ᵀMφ2 + φ2ᵀMφ3 + φ3ᵀMφ1``, a signed sum: SLSQP drives it to
+    −42.7 with non-orthogonal vectors for test 9 (measured). Its intended constraint
+    (M-orthonormality) leaves a rotation free; the node-pattern references fix it. For test 9
+    (Table 3.6 masses and φ1) the result is φ2 = [−0.705, −0.095, 1], φ3 = [0.652, −1.035, 1]
+    against [−0.717, −0.088, 1] and [0.632, −1.022, 1] from the eigenvectors of the printed
+    K_ss of Eq 3.24.
+    """
+    m = np.asarray(masses, dtype=float)
+    p1 = np.asarray(phi1, dtype=float)
+    if m.shape != p1.shape or m.ndim < 1:
+        raise ModelError(f"complete_modes: masses {m.shape} and phi1 {p1.shape} must have the same shape (..., N)")
+    if np.any(~(m > 0)):
+        raise ModelError(f"complete_modes: masses must be > 0, got {m[~(m > 0)][:3]}")
+    n = m.shape[-1]
+    s = np.sqrt(m)
+    y1 = s * p1
+    norm1 = np.linalg.norm(y1, axis=-1, keepdims=True)
+    if np.any(~(norm1 > 0)):
+        raise ModelError("complete_modes: phi1 is zero")
+    y1 = y1 / norm1 * np.where(p1[..., -1:] < 0, -1.0, 1.0)
+    if n == 1:
+        return (y1 / s)[..., None]
+    R = node_reference_shapes(n)  # (N, N-1)
+    Yr = s[..., :, None] * R
+    Yr = Yr / np.linalg.norm(Yr, axis=-2, keepdims=True)
+    P = Yr - y1[..., :, None] * np.einsum("...i,...ik->...k", y1, Yr)[..., None, :]
+    U, _, Vt = np.linalg.svd(P, full_matrices=False)
+    Y = np.concatenate([y1[..., :, None], U @ Vt], axis=-1)
+    return Y / s[..., :, None]
+
+
+def roof_normalised(modes: np.ndarray) -> np.ndarray:
+    """Scale every mode (column) so that its roof (last) component is 1, as in Table 3.6."""
+    modes = np.asarray(modes, dtype=float)
+    roof = modes[..., -1:, :]
+    if np.any(np.abs(roof) < 1e-9 * np.abs(modes).max(axis=-2, keepdims=True)):
+        raise ModelError("roof_normalised: a mode has a node at the roof; it cannot be normalised to roof = 1")
+    return modes / roof
+
+
+def sign_changes(modes: np.ndarray) -> np.ndarray:
+    """Number of sign changes along the floors of every mode (Eq 3.17b asks n−1 for mode n).
+
+    Components below 1e-9 of the mode's largest are nodes and are skipped.
+    """
+    modes = np.asarray(modes, dtype=float)
+    cols = np.moveaxis(modes, -2, -1).reshape(-1, modes.shape[-2])
+    out = []
+    for col in cols:
+        sgn = np.sign(col[np.abs(col) > 1e-9 * np.abs(col).max()])
+        out.append(int(np.sum(sgn[1:] != sgn[:-1])))
+    return np.array(out, dtype=int).reshape(modes.shape[:-2] + modes.shape[-1:])
+
+
+@dataclass(frozen=True)
+class ModalSuperstructure:
+    """A fixed-base superstructure described modally.
+
+    Attributes
+    ----------
+    masses : ndarray, shape (N,)
+        Floor masses m_1..m_N [t] (bottom first).
+    frequencies_hz : ndarray, shape (N,)
+    damping : ndarray, shape (N,)
+        Modal damping ratios.
+    modes : ndarray, shape (N, N)
+        Mode shapes as columns, roof component 1 (Table 3.6 normalisation).
+    """
+
+    masses: np.ndarray
+    frequencies_hz: np.ndarray
+    damping: np.ndarray
+    modes: np.ndarray
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.masses, dtype=float)
+        n = m.size
+        for name in ("frequencies_hz", "damping"):
+            if np.shape(getattr(self, name)) != (n,):
+                raise ModelError(f"ModalSuperstructure.{name} must have shape ({n},), got {np.shape(getattr(self, name))}")
+        if np.shape(self.modes) != (n, n):
+            raise ModelError(f"ModalSuperstructure.modes must have shape ({n}, {n}), got {np.shape(self.modes)}")
+        if np.any(~(m > 0)) or np.any(~(np.asarray(self.frequencies_hz) > 0)):
+            raise ModelError("ModalSuperstructure: masses and frequencies must be > 0")
+        z = np.asarray(self.damping, dtype=float)
+        if np.any(~((z >= 0) & (z < 1))):
+            raise ModelError(f"ModalSuperstructure.damping must be in [0, 1), got {z}")
+        for name in ("masses", "frequencies_hz", "damping", "modes"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def n_floors(self) -> int:
+        return self.masses.size
+
+    @property
+    def omegas(self) -> np.ndarray:
+        """Circular frequencies ω_n [rad/s]."""
+        return 2 * np.pi * self.frequencies_hz
+
+    @property
+    def periods(self) -> np.ndarray:
+        return 1 / self.frequencies_hz
+
+    @property
+    def modal_masses(self) -> np.ndarray:
+        """M_n = φ_nᵀ M_ss φ_n [t] (roof-normalised modes)."""
+        return np.einsum("in,i,in->n", self.modes, self.masses, self.modes)
+
+    @property
+    def participation(self) -> np.ndarray:
+        """Γ_n = φ_nᵀ M_ss ι / M_n (Eq 3.16)."""
+        return self.modes.T @ self.masses / self.modal_masses
+
+    @property
+    def superstructure(self) -> Superstructure:
+        """The same superstructure with K_ss and C_ss of Eqs 3.21–3.23 (hbis.model)."""
+        return Superstructure.from_modal(self.masses, self.frequencies_hz, self.damping, self.modes)
+
+
+def modal_superstructure(
+    masses: Sequence[float], periods: Sequence[float], damping: Sequence[float], phi1: Sequence[float]
+) -> ModalSuperstructure:
+    """The stage-2 model of a parameter vector: modes completed by :func:`complete_modes`.
+
+    Parameters
+    ----------
+    masses : sequence of float, length N
+        Floor masses [t].
+    periods : sequence of float, length N
+        Modal periods T_1 > ... > T_N [s].
+    damping : sequence of float, length N
+        Modal damping ratios.
+    phi1 : sequence of float, length N
+        First mode shape (any scale, positive roof).
+    """
+    m = np.asarray(masses, dtype=float)
+    return ModalSuperstructure(
+        masses=m,
+        frequencies_hz=1 / np.asarray(periods, dtype=float),
+        damping=np.asarray(damping, dtype=float),
+        modes=roof_normalised(complete_modes(m, np.asarray(phi1, dtype=float))),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# response
+
+
+def _foh_coefficients(omega: np.ndarray, zeta: np.ndarray, h: float):
+    """Exact one-step matrices of ``q̈ + 2ζω q̇ + ω² q = p`` with p linear over the step.
+
+    ``x_{k+1} = A x_k + (G0 − G1) p_k + G1 p_{k+1}``, x = (q, q̇); returns A (..., 2, 2),
+    B0 = G0 − G1 and B1 = G1 (..., 2). Underdamped (ζ < 1), ω > 0.
+    """
+    wd = omega * np.sqrt(1 - zeta**2)
+    e = np.exp(-zeta * omega * h)
+    c, s = np.cos(wd * h), np.sin(wd * h)
+    zw = zeta * omega
+    A = np.empty(omega.shape + (2, 2))
+    A[..., 0, 0] = e * (c + zw * s / wd)
+    A[..., 0, 1] = e * s / wd
+    A[..., 1, 0] = -e * omega**2 * s / wd
+    A[..., 1, 1] = e * (c - zw * s / wd)
+    w2 = omega**2
+    # G0 = F^-1 (A - I) b, G1 = F^-1 (G0/h - b), b = (0, 1), F^-1 = [[-2ζ/ω, -1/ω²], [1, 0]]
+    g0q = (-2 * zw * A[..., 0, 1] - (A[..., 1, 1] - 1)) / w2
+    g0v = A[..., 0, 1]
+    g1q = (-2 * zw * g0q / h - (g0v / h - 1)) / w2
+    g1v = g0q / h
+    B1 = np.stack([g1q, g1v], axis=-1)
+    B0 = np.stack([g0q - g1q, g0v - g1v], axis=-1)
+    return A, B0, B1
+
+
+@numba.njit(cache=True)
+def _recurrence(A, B0, B1, p, q, v):  # pragma: no cover - compiled
+    n_series, n_t = q.shape
+    for s in range(n_series):
+        a00, a01, a10, a11 = A[s, 0, 0], A[s, 0, 1], A[s, 1, 0], A[s, 1, 1]
+        b0q, b0v, b1q, b1v = B0[s, 0], B0[s, 1], B1[s, 0], B1[s, 1]
+        qk = 0.0
+        vk = 0.0
+        q[s, 0] = 0.0
+        v[s, 0] = 0.0
+        for k in range(n_t - 1):
+            qn = a00 * qk + a01 * vk + b0q * p[k] + b1q * p[k + 1]
+            vn = a10 * qk + a11 * vk + b0v * p[k] + b1v * p[k + 1]
+            q[s, k + 1] = qn
+            v[s, k + 1] = vn
+            qk = qn
+            vk = vn
+
+
+def _unit_modal_response(omega: np.ndarray, zeta: np.ndarray, base_acc: np.ndarray, dt: float):
+    """Response (q, q̇, q̈) of ``q̈ + 2ζωq̇ + ω²q = −a_b`` from rest, shape omega.shape + (n_t,)."""
+    A, B0, B1 = _foh_coefficients(omega, zeta, dt)
+    shape = omega.shape
+    n_t = base_acc.size
+    S = int(np.prod(shape))
+    q = np.empty((S, n_t))
+    v = np.empty((S, n_t))
+    p = -np.ascontiguousarray(base_acc, dtype=float)
+    _recurrence(A.reshape(S, 2, 2), B0.reshape(S, 2), B1.reshape(S, 2), p, q, v)
+    q = q.reshape(shape + (n_t,))
+    v = v.reshape(shape + (n_t,))
+    a = p - 2 * (zeta * omega)[..., None] * v - (omega**2)[..., None] * q
+    return q, v, a
+
+
+def _check_signal(base_acc: np.ndarray, dt: float) -> np.ndarray:
+    a = np.asarray(base_acc, dtype=float)
+    if a.ndim != 1 or a.size < 2:
+        raise ConfigError(f"base acceleration must be a 1-D array of >= 2 samples, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError("base acceleration contains non-finite samples")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigError(f"time step dt = {dt} s must be finite and > 0")
+    return a
+
+
+@dataclass(frozen=True)
+class RelativeResponse:
+    """Floor response relative to the base, from rest at the first sample.
+
+    Attributes
+    ----------
+    u, v, a : ndarray, shape (N, n_samples)
+        Relative displacement [m], velocity [m/s], acceleration [m/s²] of floors 1..N.
+    q, q_dot : ndarray, shape (N, n_samples)
+        Modal coordinates of the roof-normalised modes (u = Φ q) and their rates.
+    dt : float
+    """
+
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    dt: float
+
+
+def _batched_response(masses, omegas, zetas, modes, base_acc, dt):
+    """Relative (u, v, a) of floors for batched models; arrays (..., N) and modes (..., N, N)."""
+    q, qd, qdd = _unit_modal_response(omegas, zetas, base_acc, dt)
+    Mn = np.einsum("...in,...i,...in->...n", modes, masses, modes)
+    gamma = np.einsum("...in,...i->...n", modes, masses) / Mn
+    W = modes * gamma[..., None, :]
+    u = W @ q
+    v = W @ qd
+    a = W @ qdd
+    return u, v, a, gamma[..., :, None] * q, gamma[..., :, None] * qd
+
+
+def relative_response(model: ModalSuperstructure, base_acc: np.ndarray, dt: float) -> RelativeResponse:
+    """Response of the fixed-base model to a sampled base acceleration (Eqs 3.13–3.15).
+
+    Parameters
+    ----------
+    model : ModalSuperstructure
+    base_acc : ndarray, shape (n_samples,)
+        Absolute acceleration of the base a_b(t) [m/s²], linear between samples.
+    dt : float
+        Sampling interval [s].
+
+    Returns
+    -------
+    RelativeResponse
+        Exact (to round-off) for a piecewise-linear a_b, starting from rest.
+    """
+    a_b = _check_signal(base_acc, dt)
+    u, v, a, q, qd = _batched_response(model.masses, model.omegas, model.damping, model.modes, a_b, dt)
+    return RelativeResponse(u=u, v=v, a=a, q=q, q_dot=qd, dt=float(dt))
+
+
+@dataclass(frozen=True)
+class Energies:
+    """Energy histories of the fixed-base model (Eqs 3.19, 3.20) [kN·m].
+
+    Attributes
+    ----------
+    kinetic, strain, damped, input : ndarray, shape (n_samples,)
+        E_K, E_S, E_D and E_I; ``kinetic + strain + damped = input`` up to the trapezoidal rule.
+    modal_input : ndarray, shape (N, n_samples)
+        E_n(t) of Eq 3.20; sums to ``input``.
+    """
+
+    kinetic: np.ndarray
+    strain: np.ndarray
+    damped: np.ndarray
+    input: np.ndarray
+    modal_input: np.ndarray
+
+
+def _cumtrapz(y: np.ndarray, dt: float) -> np.ndarray:
+    out = np.zeros_like(y)
+    out[..., 1:] = np.cumsum(0.5 * dt * (y[..., 1:] + y[..., :-1]), axis=-1)
+    return out
+
+
+def energies(model: ModalSuperstructure, response: RelativeResponse, base_acc: np.ndarray) -> Energies:
+    """Kinetic, strain, damped, input and modal input energies (Eqs 3.19–3.20).
+
+    ``E_n(t) = −(φ_nᵀ M_ss ι) ∫ q̇_n a_b dτ`` is the work of the effective earthquake force on
+    the n-th modal velocity contribution φ_n q̇_n; integrals by the trapezoidal rule.
+    """
+    a_b = _check_signal(base_acc, response.dt)
+    if a_b.size != response.u.shape[-1]:
+        raise ConfigError(f"energies: base acceleration has {a_b.size} samples, response {response.u.shape[-1]}")
+    ss = model.superstructure
+    m = model.masses
+    v, u = response.v, response.u
+    kinetic = 0.5 * np.einsum("it,i,it->t", v, m, v)
+    strain = 0.5 * np.einsum("it,ij,jt->t", u, ss.K, u)
+    damped = _cumtrapz(np.einsum("it,ij,jt->t", v, ss.C, v), response.dt)
+    L = model.modes.T @ m
+    modal = -L[:, None] * _cumtrapz(response.q_dot * a_b, response.dt)
+    return Energies(kinetic=kinetic, strain=strain, damped=damped, input=modal.sum(axis=0), modal_input=modal)
+
+
+# --------------------------------------------------------------------------------------------
+# identification
+
+
+def parameter_names(n_floors: int, *, free_total_mass: bool = False) -> tuple[str, ...]:
+    """Canonical stage-2 parameter names: m1..mN, [m_s], T1..TN, zeta1..zetaN, phi1..phi{N−1}."""
+    n = int(n_floors)
+    if n < 1:
+        raise ConfigError(f"n_floors must be >= 1, got {n_floors}")
+    names = [f"m{i}" for i in range(1, n + 1)]
+    if free_total_mass:
+        names.append("m_s")
+    names += [f"T{i}" for i in range(1, n + 1)]
+    names += [f"zeta{i}" for i in range(1, n + 1)]
+    names += [f"phi{i}" for i in range(1, n)]
+    return tuple(names)
+
+
+_UNITS = {"m": "t", "T": "s", "z": "", "p": ""}
+
+
+def superstructure_space(
+    x0: Mapping[str, float],
+    lower: Mapping[str, float],
+    upper: Mapping[str, float],
+    sigma0: float = 0.25,
+) -> ParameterSpace:
+    """Stage-2 search space from name → value mappings (names of :func:`parameter_names`).
+
+    The number of floors and whether ``m_s`` is a parameter are read from the keys; every
+    mapping must hold exactly the same keys.
+    """
+    keys = set(x0)
+    n = sum(1 for k in keys if k.startswith("T"))
+    names = parameter_names(n, free_total_mass="m_s" in keys)
+    for label, mapping in (("x0", x0), ("lower", lower), ("upper", upper)):
+        if set(mapping) != set(names):
+            missing = sorted(set(names) - set(mapping))
+            extra = sorted(set(mapping) - set(names))
+            raise ConfigError(f"superstructure_space: {label} is missing {missing} / has unknown {extra}")
+    return ParameterSpace(
+        names=names,
+        x0=tuple(x0[k] for k in names),
+        lower=tuple(lower[k] for k in names),
+        upper=tuple(upper[k] for k in names),
+        sigma0=sigma0,
+        units=tuple("t" if k.startswith("m") else _UNITS[k[0]] for k in names),
+    )
+
+
+#: Start point and bounds of Table 3.5 (3 floors; damping as ratios; φ1 roof-normalised:
+#: the printed start [0.014, 0.028, 0.042] is [1/3, 2/3, 1] × 0.042).
+THESIS_TABLE_3_5: dict[str, dict[str, float]] = {
+    "x0": {"m1": 571, "m2": 571, "m3": 248, "m_s": 1390, "T1": 0.15, "T2": 0.07, "T3": 0.05,
+           "zeta1": 0.01, "zeta2": 0.01, "zeta3": 0.01, "phi1": 1 / 3, "phi2": 2 / 3},
+    "lower": {"m1": 400, "m2": 400, "m3": 175, "m_s": 1180, "T1": 0.10, "T2": 0.05, "T3": 0.02,
+              "zeta1": 0.0, "zeta2": 0.0, "zeta3": 0.0, "phi1": 0.0, "phi2": 0.0},
+    "upper": {"m1": 1390, "m2": 1390, "m3": 1390, "m_s": 1600, "T1": 1.0, "T2": 1.0, "T3": 1.0,
+              "zeta1": 0.10, "zeta2": 0.10, "zeta3": 0.10, "phi1": 1.0, "phi2": 1.0},
+}
+
+
+def _split(X: np.ndarray, n: int, free_total_mass: bool):
+    X = np.atleast_2d(X)
+    j = n + int(free_total_mass)
+    masses = X[:, :n]
+    total = X[:, n] if free_total_mass else None
+    periods = X[:, j:j + n]
+    zetas = X[:, j + n:j + 2 * n]
+    phi1 = np.concatenate([X[:, j + 2 * n:], np.ones((X.shape[0], 1))], axis=1)
+    return masses, total, periods, zetas, phi1
+
+
+@dataclass(frozen=True)
+class SuperstructureFitness:
+    """Batched stage-2 fitness (Eq 3.18 + total-mass penalty) for :func:`~hbis.identify.cmaes.minimize`.
+
+    Parameters
+    ----------
+    base_acc : ndarray, shape (n_samples,)
+        Base absolute acceleration [m/s²] over the fitted window, starting at rest.
+    rel_vel, rel_acc : ndarray, shape (N, n_samples)
+        Measured floor velocities [m/s] and accelerations [m/s²] relative to the base.
+    dt : float
+    names : tuple of str
+        Parameter names, :func:`parameter_names` order.
+    total_mass : float, optional
+        m_s [t] of the penalty; required unless ``"m_s"`` is a parameter.
+
+    Candidates with periods not strictly decreasing get :data:`DISORDER_FITNESS` plus their
+    disorder, so that mode n stays the mode with n−1 nodes.
+    """
+
+    base_acc: np.ndarray
+    rel_vel: np.ndarray
+    rel_acc: np.ndarray
+    dt: float
+    names: tuple[str, ...]
+    total_mass: float | None = None
+
+    def __post_init__(self) -> None:
+        a_b = _check_signal(self.base_acc, self.dt)
+        v = np.asarray(self.rel_vel, dtype=float)
+        a = np.asarray(self.rel_acc, dtype=float)
+        if v.ndim != 2 or v.shape != a.shape or v.shape[1] != a_b.size:
+            raise ConfigError(
+                f"stage 2: relative velocities {v.shape} and accelerations {a.shape} must both be "
+                f"(n_floors, {a_b.size}) like the base acceleration"
+            )
+        n = v.shape[0]
+        free = "m_s" in self.names
+        expected = parameter_names(n, free_total_mass=free)
+        if tuple(self.names) != expected:
+            raise ConfigError(f"stage 2: parameters {tuple(self.names)} do not match the {n} floors; expected {expected}")
+        if not free and not (self.total_mass is not None and self.total_mass > 0):
+            raise ConfigError("stage 2: give total_mass (t) or make 'm_s' a parameter (the total-mass penalty needs one)")
+        object.__setattr__(self, "base_acc", a_b)
+        object.__setattr__(self, "rel_vel", v)
+        object.__setattr__(self, "rel_acc", a)
+
+    @property
+    def n_floors(self) -> int:
+        return self.rel_vel.shape[0]
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        n = self.n_floors
+        masses, total, periods, zetas, phi1 = _split(np.asarray(X, dtype=float), n, "m_s" in self.names)
+        disorder = np.sum(np.maximum(np.diff(periods, axis=1), 0.0), axis=1)
+        ordered = disorder == 0
+        f = DISORDER_FITNESS + disorder
+        if np.any(ordered):
+            m, T, z, p = masses[ordered], periods[ordered], zetas[ordered], phi1[ordered]
+            modes = complete_modes(m, p)
+            _, v, a, _, _ = _batched_response(m, 2 * np.pi / T, z, modes, self.base_acc, self.dt)
+            m_s = total[ordered] if total is not None else self.total_mass
+            f[ordered] = superstructure_fitness(self.rel_vel, self.rel_acc, v, a, masses=m, total_mass=m_s)
+        return f
+
+
+@dataclass(frozen=True)
+class SuperstructureIdentification:
+    """Result of :func:`identify_superstructure`.
+
+    Attributes
+    ----------
+    identification : IdentificationResult
+        CMA-ES runs, best parameters, repeatability, bound hits.
+    model : ModalSuperstructure
+        The identified model (modes completed, roof-normalised).
+    node_pattern_ok : bool
+        Whether mode n has n−1 sign changes for every n (Eq 3.17b).
+    nrmse_vel, nrmse_acc : tuple of float
+        NRMSE [%] per floor over the fitted window.
+    nrmse_disp : tuple of float or None
+        Same for relative displacements when they were given (not fitted, Sec 3.5.2).
+    mass_scale_identified : bool
+        Always False: the response fixes mass ratios only; the scale is that of ``m_s``.
+    """
+
+    identification: IdentificationResult
+    model: ModalSuperstructure
+    node_pattern_ok: bool
+    nrmse_vel: tuple[float, ...]
+    nrmse_acc: tuple[float, ...]
+    nrmse_disp: tuple[float, ...] | None
+    mass_scale_identified: bool = False
+
+
+def identify_superstructure(
+    base_acc: np.ndarray,
+    rel_vel: np.ndarray,
+    rel_acc: np.ndarray,
+    dt: float,
+    space: ParameterSpace,
+    *,
+    rel_disp: np.ndarray | None = None,
+    total_mass: float | None = None,
+    window_s: float = 2.0,
+    runs: int = 10,
+    seed: int = 1,
+    popsize: int | None = None,
+    options: Mapping[str, Any] | None = None,
+    scheduler: Any = "local",
+    checkpoint: Any = None,
+    progress: bool | None = None,
+    tol_x: float = 0.005,
+    tol_f: float = 0.01,
+) -> SuperstructureIdentification:
+    """Identify the fixed-base superstructure from the relative floor response (Sec 3.5).
+
+    Parameters
+    ----------
+    base_acc : ndarray, shape (n_samples,)
+        Absolute base (ground-floor) acceleration [m/s²], starting at the release (at rest).
+    rel_vel, rel_acc : ndarray, shape (N, n_samples)
+        Floor velocities [m/s] and accelerations [m/s²] relative to the base (floors 1..N).
+    dt : float
+        Sampling interval [s].
+    space : ParameterSpace
+        Names of :func:`parameter_names` (see :func:`superstructure_space`, :data:`THESIS_TABLE_3_5`).
+    rel_disp : ndarray, shape (N, n_samples), optional
+        Relative displacements [m]; only reported (NRMSE), not fitted (Sec 3.5.2).
+    total_mass : float, optional
+        m_s [t] of the penalty when ``m_s`` is not a parameter.
+    window_s : float
+        Length of the fitted window from the first sample (2 s in Sec 3.5.2).
+    runs, seed, popsize, options, scheduler, checkpoint, progress, tol_x, tol_f
+        Passed to :func:`hbis.identify.cmaes.minimize`.
+
+    Returns
+    -------
+    SuperstructureIdentification
+    """
+    a_b = _check_signal(base_acc, dt)
+    n_w = min(a_b.size, int(round(window_s / dt)) + 1)
+    if n_w < 2:
+        raise ConfigError(f"window_s = {window_s} s holds fewer than 2 samples at dt = {dt} s")
+    v = np.asarray(rel_vel, dtype=float)
+    a = np.asarray(rel_acc, dtype=float)
+    for label, arr in (("rel_vel", v), ("rel_acc", a)) + ((("rel_disp", np.asarray(rel_disp, dtype=float)),) if rel_disp is not None else ()):
+        if arr.ndim != 2 or arr.shape[1] != a_b.size:
+            raise ConfigError(f"stage 2: {label} has shape {arr.shape}; expected (n_floors, {a_b.size})")
+    fitness = SuperstructureFitness(a_b[:n_w], v[:, :n_w], a[:, :n_w], float(dt), space.names, total_mass)
+    result = minimize(
+        fitness, space, runs=runs, seed=seed, popsize=popsize, options=options, scheduler=scheduler,
+        checkpoint=checkpoint, progress=progress, tol_x=tol_x, tol_f=tol_f,
+    )
+    n = fitness.n_floors
+    masses, _, periods, zetas, phi1 = _split(np.asarray(result.best_x), n, "m_s" in space.names)
+    model = modal_superstructure(masses[0], periods[0], zetas[0], phi1[0])
+    resp = relative_response(model, a_b[:n_w], dt)
+    disp = None
+    if rel_disp is not None:
+        disp = tuple(nrmse(np.asarray(rel_disp, dtype=float)[:, :n_w], resp.u).tolist())
+    return SuperstructureIdentification(
+        identification=result,
+        model=model,
+        node_pattern_ok=bool(np.all(sign_changes(model.modes) == np.arange(n))),
+        nrmse_vel=tuple(nrmse(v[:, :n_w], resp.v).tolist()),
+        nrmse_acc=tuple(nrmse(a[:, :n_w], resp.a).tolist()),
+        nrmse_disp=disp,
+    )

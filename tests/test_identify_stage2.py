@@ -1,0 +1,278 @@
+"""Stage 2: mode completion, K_ss/C_ss against Eq 3.24, exact response, energies, identification."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from scipy import signal
+from scipy.optimize import minimize as scipy_minimize
+
+from hbis.errors import ConfigError, ModelError
+from hbis.identify.fitness import nrmse
+from hbis.identify.stage2 import (
+    THESIS_TABLE_3_5,
+    ModalSuperstructure,
+    SuperstructureFitness,
+    complete_modes,
+    energies,
+    identify_superstructure,
+    modal_superstructure,
+    node_reference_shapes,
+    parameter_names,
+    relative_response,
+    roof_normalised,
+    sign_changes,
+    superstructure_space,
+)
+from conftest import shared_path
+
+# Table 3.6, test 9
+M9 = np.array([667.0, 536.0, 254.0])  # t
+F9 = np.array([3.7, 11.6, 18.1])  # Hz
+Z9 = np.array([0.032, 0.063, 0.025])
+PHI1_9 = np.array([0.452, 0.812, 1.0])
+# Eq 3.24
+K324 = np.array([[4.22, -2.45, 0.25], [-2.45, 3.73, -1.68], [0.25, -1.68, 1.39]]) * 1e6  # kN/m
+C324 = np.array([[4.65, -0.62, -1.14], [-0.62, 2.02, -0.70], [-1.14, -0.70, 1.47]]) * 1e3  # kN s/m
+
+
+def eq324_modes() -> np.ndarray:
+    """The thesis' completed test-9 modes: eigenvectors of the printed K_ss with Table 3.6 masses."""
+    _, V = sl.eigh(K324, np.diag(M9))
+    return V / V[-1]
+
+
+def rounding_bound(build, p, delta, printed_half_unit):
+    """Linearised effect of the inputs' rounding (half a printed unit) on build(p), + print rounding."""
+    base = build(p)
+    bound = np.zeros_like(base)
+    for i in range(p.size):
+        dp = np.zeros_like(p)
+        dp[i] = 1e-3 * delta[i]
+        bound += np.abs(build(p + dp) - base) / 1e-3
+    return base, bound + printed_half_unit
+
+
+def test_node_reference_shapes():
+    np.testing.assert_array_equal(node_reference_shapes(3), [[-1, 1], [0, -1], [1, 1]])
+    for n in range(2, 8):
+        np.testing.assert_array_equal(sign_changes(node_reference_shapes(n)), np.arange(1, n))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 8])
+def test_completed_modes_are_mass_orthonormal(n):
+    rng = np.random.default_rng(n)
+    masses = rng.uniform(100, 900, size=(4, n))
+    phi1 = np.sort(rng.uniform(0.05, 1, size=(4, n)), axis=1)
+    phi1[:, -1] = 1.0
+    modes = complete_modes(masses, phi1)
+    assert modes.shape == (4, n, n)
+    for m, Phi, p in zip(masses, modes, phi1):
+        np.testing.assert_allclose(Phi.T @ np.diag(m) @ Phi, np.eye(n), atol=1e-10)
+        np.testing.assert_allclose(Phi[:, 0] / Phi[-1, 0], p, rtol=1e-12)
+
+
+def test_completion_solves_the_constrained_problem():
+    # independent reference: SLSQP on  min sum ||phi_n - r_n||_M^2  s.t. Phi^T M Phi = I, phi_1 given
+    M = np.diag(M9)
+    phi1 = PHI1_9 / np.sqrt(PHI1_9 @ M @ PHI1_9)
+    R = node_reference_shapes(3)
+    R = R / np.sqrt(np.einsum("ik,ij,jk->k", R, M, R))
+
+    def obj(z):
+        Y = z.reshape(3, 2)
+        return np.einsum("ik,ij,jk->", Y - R, M, Y - R)
+
+    def cons(z):
+        Phi = np.column_stack([phi1, z.reshape(3, 2)])
+        G = Phi.T @ M @ Phi - np.eye(3)
+        return G[np.triu_indices(3)][1:]  # all except the fixed (0, 0)
+
+    sol = scipy_minimize(obj, R.ravel(), constraints={"type": "eq", "fun": cons}, method="SLSQP",
+                         options={"ftol": 1e-14, "maxiter": 500})
+    assert sol.success
+    np.testing.assert_allclose(complete_modes(M9, PHI1_9)[:, 1:], sol.x.reshape(3, 2), atol=1e-6)
+
+
+def test_test9_modes_against_eq_3_24():
+    modes = roof_normalised(complete_modes(M9, PHI1_9))
+    ref = eq324_modes()
+    # mode 1 is the identified phi_1 of Table 3.6 (given to 3 decimals)
+    np.testing.assert_allclose(modes[:, 0], PHI1_9, atol=5e-4)
+    np.testing.assert_allclose(ref[:, 0], PHI1_9, atol=2e-3)
+    # modes 2, 3: Eq 3.17 does not determine them (a rotation is free) and the thesis does not
+    # state how fmincon chose; the node-pattern rule lands within 0.02 of the thesis' modes
+    # (measured: |diff| max 0.0200, at phi_13 0.652 vs 0.632)
+    np.testing.assert_allclose(modes[:, 1:], ref[:, 1:], atol=0.025)
+    np.testing.assert_array_equal(sign_changes(modes), [0, 1, 2])
+
+
+def test_stiffness_and_damping_matrices_eq_3_24():
+    # Eqs 3.21/3.23 with the thesis' own modes reproduce the printed K_ss and C_ss within the
+    # rounding of Table 3.6 (m 1 t, f 0.1 Hz, zeta 0.1 %) and of Eq 3.24 (0.01 x 10^6, 10^3)
+    modes = eq324_modes()
+
+    def build(p, which):
+        s = ModalSuperstructure(p[:3], p[3:6], p[6:9], modes).superstructure
+        return s.K if which == "K" else s.C
+
+    p = np.concatenate([M9, F9, Z9])
+    delta = np.array([0.5] * 3 + [0.05] * 3 + [0.0005] * 3)
+    K, bK = rounding_bound(lambda q: build(q, "K"), p, delta, 0.005e6)
+    C, bC = rounding_bound(lambda q: build(q, "C"), p, delta, 0.005e3)
+    assert np.all(np.abs(K - K324) <= bK), (K - K324) / 1e6
+    assert np.all(np.abs(C - C324) <= bC), (C - C324) / 1e3
+    # with the modes completed here: C within the rounding bound, K within 0.05e6 kN/m
+    # (measured max 0.045e6 at k12, vs a rounding bound of 0.028e6 there: the completion rule)
+    s = modal_superstructure(M9, 1 / F9, Z9, PHI1_9).superstructure
+    assert np.all(np.abs(s.C - C324) <= bC)
+    assert np.abs(s.K - K324).max() <= 0.05e6
+
+
+def model_n(n: int, seed: int = 0) -> ModalSuperstructure:
+    rng = np.random.default_rng(seed)
+    masses = rng.uniform(200, 800, n)
+    freqs = np.sort(rng.uniform(2, 40, n))
+    phi1 = np.sort(rng.uniform(0.2, 1, n))
+    phi1[-1] = 1
+    return modal_superstructure(masses, 1 / freqs, rng.uniform(0.005, 0.08, n), phi1)
+
+
+def base_input(n_t=1500, dt=0.002, seed=3):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_t) * dt
+    return t, np.exp(-t) * np.sin(2 * np.pi * 0.7 * t) * 1.5 + 0.3 * rng.standard_normal(n_t)
+
+
+@pytest.mark.parametrize("n", [3, 4])
+def test_response_matches_lsim_of_the_full_model(n):
+    # independent reference: scipy.signal.lsim (matrix exponential, linear interpolation of the
+    # input) on the coupled M, C, K of Eq 3.13 from hbis.model
+    model = model_n(n)
+    t, ab = base_input()
+    dt = t[1] - t[0]
+    resp = relative_response(model, ab, dt)
+    ss = model.superstructure
+    Minv = np.diag(1 / ss.masses)
+    Z, I = np.zeros((n, n)), np.eye(n)
+    A = np.block([[Z, I], [-Minv @ ss.K, -Minv @ ss.C]])
+    B = np.r_[np.zeros(n), -np.ones(n)][:, None]
+    Cm = np.block([[I, Z], [Z, I], [-Minv @ ss.K, -Minv @ ss.C]])
+    D = np.r_[np.zeros(2 * n), -np.ones(n)][:, None]
+    _, y, _ = signal.lsim((A, B, Cm, D), ab, t, interp=True)
+    for k, got in enumerate((resp.u, resp.v, resp.a)):
+        ref = y[:, k * n:(k + 1) * n].T
+        assert np.abs(got - ref).max() <= 1e-8 * np.abs(ref).max()
+
+
+def test_mass_scale_is_not_identifiable():
+    model = model_n(3)
+    t, ab = base_input()
+    scaled = ModalSuperstructure(model.masses * 1.7, model.frequencies_hz, model.damping, model.modes)
+    a, b = relative_response(model, ab, t[1]), relative_response(scaled, ab, t[1])
+    assert np.abs(a.a - b.a).max() <= 1e-12 * np.abs(a.a).max()
+
+
+def test_energy_balance_and_modal_energies():
+    model = model_n(3)
+    t, ab = base_input(n_t=4000, dt=0.001)
+    resp = relative_response(model, ab, 0.001)
+    E = energies(model, resp, ab)
+    # Eq 3.19: E_K + E_S + E_D = E_I; trapezoidal integrals, O(h^2)
+    scale = np.abs(E.input).max()
+    assert np.abs(E.kinetic + E.strain + E.damped - E.input).max() <= 1e-3 * scale
+    # Eq 3.20: the modal input energies add up to E_I (each computed from its own mode)
+    np.testing.assert_allclose(E.modal_input.sum(axis=0), E.input, atol=1e-12 * scale)
+    # the kinetic energy from modal velocities: E_K = 1/2 sum_n M_n qdot_n^2 (M-orthogonality)
+    np.testing.assert_allclose(
+        E.kinetic, 0.5 * np.einsum("n,nt->t", model.modal_masses, resp.q_dot**2), rtol=1e-9, atol=1e-12 * scale
+    )
+
+
+def test_twin_superstructure_reproduces_independent_simulator():
+    # ../shared/data/reference/test09_free.npz: noise-free test 9 of the augusta twin from its
+    # independent event-driven simulator. Driven by its base acceleration, the fixed-base model
+    # with the declared superstructure must give its relative floor response.
+    ref = np.load(shared_path("reference", "test09_free.npz"))
+    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())["declared_model"]["superstructure"]
+    masses = np.array(truth["masses_t_at_2400"][1:])  # test 9: m_total = 2400 t, no scaling
+    model = ModalSuperstructure(masses, np.array(truth["fixed_base_freq_hz"]), np.array(truth["damping_ratio"]),
+                                np.array(truth["mode_shapes_columns"]))
+    dt = ref["time"][1] - ref["time"][0]
+    resp = relative_response(model, ref["a_abs"][:, 0], dt)
+    rel = {k: (ref[k][:, 1:] - ref[k][:, [0]]).T for k in ("u", "v", "a_abs")}
+    # measured NRMSE 0.44-0.46 % (u), 0.58-0.68 % (v), 0.42-0.55 % (a): the base acceleration is
+    # sampled at 1 kHz but jumps at stick/slip events, which a linear-between-samples input
+    # smooths over one step; lsim of the twin's own K, C gives the same figures
+    for got, key in ((resp.u, "u"), (resp.v, "v"), (resp.a, "a_abs")):
+        assert np.all(nrmse(rel[key], got) < 1.0), (key, nrmse(rel[key], got))
+
+
+def synthetic_test9(noise=0.02, seed=0):
+    ref = np.load(shared_path("reference", "test09_free.npz"))
+    ab = ref["a_abs"][:, 0]
+    dt = float(ref["time"][1] - ref["time"][0])
+    true = modal_superstructure([733.3, 589.5, 279.6], 1 / np.array([4.1, 12.8, 19.9]),
+                                [0.0352, 0.0697, 0.028], [0.452, 0.812, 1.0])
+    resp = relative_response(true, ab, dt)
+    rng = np.random.default_rng(seed)
+
+    def noisy(x):
+        return x + noise * np.sqrt(np.mean(x**2, axis=1, keepdims=True)) * rng.standard_normal(x.shape)
+
+    return true, ab, dt, noisy(resp.u), noisy(resp.v), noisy(resp.a)
+
+
+def table35_space(free_total_mass=False):
+    pick = (lambda d: d) if free_total_mass else (lambda d: {k: v for k, v in d.items() if k != "m_s"})
+    return superstructure_space(pick(THESIS_TABLE_3_5["x0"]), pick(THESIS_TABLE_3_5["lower"]),
+                                pick(THESIS_TABLE_3_5["upper"]))
+
+
+def test_identify_synthetic_superstructure():
+    true, ab, dt, u, v, a = synthetic_test9()
+    res = identify_superstructure(ab, v, a, dt, table35_space(), rel_disp=u, total_mass=true.masses.sum(),
+                                  runs=3, seed=1, scheduler=None)
+    got = res.model
+    # targets: frequencies within 1 %, first mode within 0.02 (measured 0.03 % and 2e-4);
+    # damping within 0.5 points (measured 0.03 points); mass ratios within 1 % (measured 0.15 %)
+    np.testing.assert_allclose(got.frequencies_hz, true.frequencies_hz, rtol=0.01)
+    np.testing.assert_allclose(got.modes[:, 0], true.modes[:, 0], atol=0.02)
+    np.testing.assert_allclose(got.damping, true.damping, atol=0.005)
+    np.testing.assert_allclose(got.masses / got.masses.sum(), true.masses / true.masses.sum(), rtol=0.01)
+    assert res.node_pattern_ok and not res.mass_scale_identified
+    assert len(res.nrmse_vel) == 3 and res.nrmse_disp is not None
+    assert res.identification.best_f < 1e-3
+    assert len(res.identification.runs) == 3
+
+
+def test_fitness_orders_modes_and_validates():
+    true, ab, dt, u, v, a = synthetic_test9(noise=0.0)
+    space = table35_space()
+    fit = SuperstructureFitness(ab[:2001], v[:, :2001], a[:, :2001], dt, space.names, total_mass=true.masses.sum())
+    x_true = np.concatenate([true.masses, true.periods, true.damping, true.modes[:2, 0]])
+    swapped = x_true.copy()
+    swapped[[3, 4]] = swapped[[4, 3]]  # T1 < T2
+    f = fit(np.stack([x_true, swapped]))
+    assert f[0] < 1e-20 and f[1] >= 10.0
+    with pytest.raises(ConfigError, match="total_mass"):
+        SuperstructureFitness(ab, v, a, dt, space.names)
+    with pytest.raises(ConfigError, match="do not match the 3 floors"):
+        SuperstructureFitness(ab, v, a, dt, parameter_names(2), total_mass=1.0)
+    with pytest.raises(ConfigError, match="must both be"):
+        SuperstructureFitness(ab, v[:, :10], a, dt, space.names, total_mass=1.0)
+    with pytest.raises(ConfigError, match="missing"):
+        superstructure_space({"m1": 1, "T1": 1}, {"m1": 0}, {"m1": 2})
+    with pytest.raises(ModelError, match="damping"):
+        ModalSuperstructure([1.0], [1.0], [1.2], [[1.0]])
+    with pytest.raises(ConfigError, match="non-finite"):
+        relative_response(true, np.array([0.0, np.nan, 1.0]), dt)
+    # with m_s as a parameter (Table 3.5) the penalty uses it
+    free = table35_space(free_total_mass=True)
+    assert free.names[3] == "m_s"
+    fit_free = SuperstructureFitness(ab[:2001], v[:, :2001], a[:, :2001], dt, free.names)
+    x_free = np.insert(x_true, 3, 2 * true.masses.sum())  # penalty (2S - S)^2/(2S)^2 = 1/4
+    assert fit_free(x_free[None])[0] == pytest.approx(0.25, abs=1e-12)
