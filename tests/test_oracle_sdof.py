@@ -251,6 +251,16 @@ def test_tangential_velocity_zero_keeps_sliding():
     _assert_events_match(_event_rows([slip]), events_ref, dt_tol=1e-8, du_tol=1e-9)
 
 
+@pytest.mark.parametrize("excess", [0.0, 1e-13, -1e-13])
+def test_load_peaking_at_the_friction_bound_keeps_rest(excess):
+    """A push that just reaches F_f0 at a load breakpoint and falls again must not move the block."""
+    system = augusta_rigid_case().system
+    load = PiecewiseLinearLoad((0.0, 1.0, 2.0), (0.0, system.F_f0 * (1.0 + excess), 0.0))
+    sol = simulate(system, SdofState(0.0), load, t_end=3.0, dt=1e-3)
+    assert sol.events == () and np.all(sol.u == 0.0) and np.all(sol.a == 0.0)
+    assert np.max(np.abs(sol.F_f - load(sol.time))) <= 1e-12
+
+
 # --- (4) the Augusta test-9 release on a rigid superstructure ------------------------------------
 
 

@@ -78,10 +78,13 @@ _SAMPLES_PER_SCALE = 20.0
 _MIN_SAMPLES = 8
 #: Relative tolerance of a force equality (yield surface, friction bound) at a phase start.
 _FORCE_RTOL = 1e-10
-#: Gap below which an event time is snapped onto the next forcing breakpoint, s.
+#: Gap below which an event time is snapped onto the next forcing breakpoint, s (relative to
+#: max(1, |t|)); a breakaway that close to a breakpoint is decided by the next load slope, since
+#: the load excess it acts on moves the block by a negligible ~ṗ δ³ / m.
 _SNAP_S = 1e-14
-#: Longest run of pieces and events before the oracle gives up (chattering guard).
-_MAX_PIECES = 5_000_000
+_SNAP_SLIP_S = 1e-9
+#: Most pieces and events before the oracle gives up (chattering guard).
+_MAX_STEPS = 5_000_000
 _BRENT_RTOL = 4.0 * np.finfo(float).eps
 _BRENT_XTOL = 1e-15
 
@@ -317,18 +320,22 @@ class SdofSolution:
 
 
 def _damped_kernels(tau: np.ndarray, sigma: float, D: float) -> tuple[np.ndarray, np.ndarray]:
-    """``exp(-σ τ) S(τ)`` and ``exp(-σ τ) S'(τ)`` with ``S'' = -D S``, ``S(0) = 0``, ``S'(0) = 1``."""
+    """``exp(-σ τ) S(τ)`` and ``exp(-σ τ) S'(τ) - 1`` with ``S'' = -D S``, ``S(0) = 0``, ``S'(0) = 1``.
+
+    The second is formed without cancellation, so that the motion a moment after a breakaway
+    from rest (velocity of order τ²) keeps its relative accuracy.
+    """
     if D > 0.0:
         w = math.sqrt(D)
         decay = np.exp(-sigma * tau)
-        return decay * np.sin(w * tau) / w, decay * np.cos(w * tau)
+        cos = np.cos(w * tau)
+        return decay * np.sin(w * tau) / w, np.expm1(-sigma * tau) * cos - 2.0 * np.sin(w * tau / 2.0) ** 2
     if D == 0.0:
-        decay = np.exp(-sigma * tau)
-        return decay * tau, decay
+        return np.exp(-sigma * tau) * tau, np.expm1(-sigma * tau)
     g = math.sqrt(-D)
     slow = np.exp((g - sigma) * tau)
     fast = np.expm1(-2.0 * g * tau)
-    return slow * (-fast) / (2.0 * g), slow * (2.0 + fast) / 2.0
+    return slow * (-fast) / (2.0 * g), np.expm1((g - sigma) * tau) + slow * fast / 2.0
 
 
 def _relaxation_kernels(tau: np.ndarray, lam: float) -> tuple[np.ndarray, ...]:
@@ -361,11 +368,11 @@ def _motion(system: SdofSystem, k: float, q0: float, q1: float, u0: float, v0: f
     if k > 0.0:
         sigma = c / (2.0 * m)
         w2 = k / m
-        e_s, e_c = _damped_kernels(tau, sigma, w2 - sigma**2)
+        e_s, e_c1 = _damped_kernels(tau, sigma, w2 - sigma**2)
         x0 = u0 - (q0 / k - c * q1 / k**2)
         xv0 = v0 - q1 / k
-        u = u0 + (q1 / k) * tau + x0 * (e_c - 1.0) + (xv0 + sigma * x0) * e_s
-        v = v0 + xv0 * (e_c - 1.0) - (sigma * xv0 + w2 * x0) * e_s
+        u = u0 + (q1 / k) * tau + x0 * e_c1 + (xv0 + sigma * x0) * e_s
+        v = v0 + xv0 * e_c1 - (sigma * xv0 + w2 * x0) * e_s
     else:
         g0, g1, g2, g3 = _relaxation_kernels(tau, c / m)
         u = u0 + v0 * g1 + (q0 / m) * g2 + (q1 / m) * g3
@@ -499,21 +506,21 @@ def _trajectory(system: SdofSystem, initial: SdofState, load: PiecewiseLinearLoa
     forces = load(breaks)
     slopes = np.diff(forces) / np.diff(breaks)
 
-    t, u, v, u_p = t_start, initial.u, initial.v, initial.u_p
+    t, u, v, u_p = float(t_start), initial.u, initial.v, initial.u_p
     j = 0
     F_e0 = system.k_e * (u - u_p)
-    friction = int(np.sign(v)) if v != 0.0 else _friction_from_rest(system, forces[0], slopes[0], F_e0)
+    friction = int(np.sign(v)) if v != 0.0 else _friction_from_rest(system, float(forces[0]), float(slopes[0]), F_e0)
     rubber = _rubber_from_state(system, friction, u, u_p)
     pieces: list[Piece] = []
     events: list[Event] = []
 
-    while t < t_end:
-        if len(pieces) > _MAX_PIECES:
-            raise SolverError(f"sdof oracle: more than {_MAX_PIECES} pieces before t = {t!r} s (chattering?)")
-        t_break = breaks[j + 1]
+    for _ in range(_MAX_STEPS):
+        if t >= t_end:
+            break
+        t_break = float(breaks[j + 1])
         length = t_break - t
-        p0 = forces[j] + slopes[j] * (t - breaks[j])
-        p1 = slopes[j]
+        p0 = float(forces[j] + slopes[j] * (t - breaks[j]))
+        p1 = float(slopes[j])
         kind = None
         if friction == 0:
             F_e = system.k_e * (u - u_p)
@@ -559,9 +566,15 @@ def _trajectory(system: SdofSystem, initial: SdofState, load: PiecewiseLinearLoa
         if tau > 0.0:
             pieces.append(Piece(t, t + tau, piece_friction, piece_rubber, u, v, u_p, u1, v1, u_p1, p0, p1))
         t, u, v, u_p = t + tau, u1, v1, u_p1
-        if kind is None or t_break - t <= _SNAP_S * max(1.0, abs(t_break)):
+        snap = _SNAP_SLIP_S if kind is not None and kind.startswith("slip") else _SNAP_S
+        if kind is None or t_break - t <= snap * max(1.0, abs(t_break)):
             t = t_break
             j += 1
+        if kind is not None and kind.startswith("slip") and t == t_break and j < slopes.size:
+            # breakaway on a load breakpoint: the next slope decides
+            friction = _friction_from_rest(system, float(load(t)), float(slopes[j]), system.k_e * (u - u_p))
+            rubber = _rubber_from_state(system, friction, u, u_p)
+            kind = None if friction == 0 else ("slip+" if friction > 0 else "slip-")
         if kind is None or kind.startswith("slip"):
             if kind is not None:
                 events.append(Event(t, kind, u, friction, rubber))
@@ -569,12 +582,14 @@ def _trajectory(system: SdofSystem, initial: SdofState, load: PiecewiseLinearLoa
         if kind.startswith("yield"):
             rubber = friction
         else:
-            slope = slopes[j] if j < slopes.size else 0.0
+            slope = float(slopes[j]) if j < slopes.size else 0.0
             before = friction
             friction = _friction_from_rest(system, float(load(t)), slope, system.k_e * (u - u_p))
             rubber = _rubber_from_state(system, friction, u, u_p)
             kind = "stick" if friction == 0 else ("reversal" if friction == -before else "v0")
         events.append(Event(t, kind, u, friction, rubber))
+    else:
+        raise SolverError(f"sdof oracle: more than {_MAX_STEPS} pieces and events before t = {t!r} s (chattering?)")
     if pieces:
         last = pieces[-1]
         pieces[-1] = replace(last, t1=t_end)
