@@ -79,6 +79,10 @@ def test_automatic_window_lands_on_the_true_motion(twin, tid):
     t_end = t_rel + truth[tid]["true_response"]["motion_end_after_release_s"]
     assert abs(p.t1 - t_rel) <= 0.01
     assert abs(p.t2_base - t_end) <= 0.2
+    # t1 is the onset of the base motion: the end of the stick while the push load
+    # drops by twice the friction force (truth's first event, ~3.5 ms after the ramp starts)
+    t_slip = t_rel + truth[tid]["true_response"]["events"][0]["t"]
+    assert abs(p.t1 - t_slip) <= 0.002
     assert p.windows["GFL-25X"].automatic and p.windows["GFL-25X"].t2 == p.t2_base
     # floors ring on after the base sticks: they never end before it
     assert all(w.t2 >= p.t2_base for w in p.windows.values())
