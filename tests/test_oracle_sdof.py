@@ -65,7 +65,8 @@ def _ivp_reference(system, initial, load, t_end, time):
     t, y = 0.0, np.array([initial.u, initial.v, initial.u_p])
     s, r = 0, 0
     required = load(0.0) - k_e * (y[0] - y[2])
-    if abs(required) > F_f0 + 1e-9 or (abs(required) > F_f0 - 1e-9 and np.sign(load(1e-9) - load(0.0)) == np.sign(required)):
+    pushing_out = np.sign(load(1e-9) - load(0.0)) == np.sign(required)
+    if abs(required) > F_f0 + 1e-9 or (abs(required) > F_f0 - 1e-9 and pushing_out):
         s = int(np.sign(required))
     segments, events = [], []
     while t < t_end - 1e-12:
@@ -223,7 +224,8 @@ def test_stick_slip_case_matches_dop853(k1):
 def test_ground_motion_with_yield_and_stick_matches_dop853():
     rng = np.random.default_rng(3)
     t = np.arange(0.0, 4.0, 0.01)
-    ag = 3.0 * np.sin(2 * np.pi * 0.7 * t) * np.exp(-0.3 * t) + np.convolve(rng.normal(0, 1.5, t.size), np.ones(4) / 4, "same")
+    noise = np.convolve(rng.normal(0, 1.5, t.size), np.ones(4) / 4, "same")
+    ag = 3.0 * np.sin(2 * np.pi * 0.7 * t) * np.exp(-0.3 * t) + noise  # m/s²
     base = augusta_rigid_case().system
     system = replace(base, c=damping_coefficient(0.02, base.m, base.k0))
     load = ground_acceleration_load(system.m, ag, 0.01)

@@ -39,7 +39,21 @@ check at sampled local minima, then refined by ``brentq`` to about 1e-15 s. Even
 ``yield+``/``yield-``  :math:`|F_p|` reaches :math:`F_y` while elastic and moving.
 
 Every event records the friction and rubber modes that hold after it. Forcing breakpoints split
-pieces but are not events. The module imports nothing from :mod:`hbis.engine`; units are kN, m, s, t.
+pieces but are not events. At rest exactly on the friction bound the right-hand slope of the load
+decides: the block slides only if the load pushes outwards (so a push held at ``F_e + F_f0`` and
+then released stays stuck until ``2 F_f0`` of it are gone).
+
+Ready cases for the engine tests (:class:`RigidCase`):
+
+* :func:`augusta_rigid_case`: test 9 released on a rigid superstructure; slip- at 3.548 ms,
+  yield- 0.4925 s, reversal 1.0668 s, reversal 1.9033 s, stick 2.7397 s at u = 15.78 mm. After the
+  ramp p = 0, so in the rigid model a stick is final and the earlier reversals are direct; the
+  stick phase at every reversal in truth.json comes from the flexible superstructure.
+* :func:`low_friction_case`: the same with μ = 0.1 %: six direct reversals in 6 s, no rest.
+* :func:`stick_slip_case`: a slow triangular push with 10 % damping; every reversal passes
+  through a stick phase (5 in 20 s) and the rubber yields in each half cycle.
+
+The module imports nothing from :mod:`hbis.engine`; units are kN, m, s, t.
 """
 
 from __future__ import annotations
@@ -432,7 +446,7 @@ def _scan(event, tau: np.ndarray) -> tuple[str, float, float] | None:
             slope = event(tau[[i - 1, i + 1]])[1]
             if not slope[0] < 0.0 < slope[1]:
                 continue
-            lowest = float(brentq(lambda x: float(event(np.float64(x))[1]), tau[i - 1], tau[i + 1], xtol=_BRENT_XTOL, rtol=_BRENT_RTOL))
+            lowest = _root(lambda x: -float(event(np.float64(x))[1]), float(tau[i - 1]), float(tau[i + 1]))
             value = float(event(np.float64(lowest))[0])
             if value <= rounding:
                 return ("touch", lowest, lowest) if value >= -rounding else ("cross", float(tau[i - 1]), lowest)
@@ -474,7 +488,9 @@ def _first_root(event, length: float, scale: float) -> float | None:
             if g(left) > 0.0:
                 break
         else:
-            raise SolverError(f"sdof oracle: event function is not positive after the phase start (length {length!r} s)")
+            raise SolverError(
+                f"sdof oracle: event function is not positive after the phase start (length {length!r} s)"
+            )
     return _root(g, left, right)
 
 
@@ -553,7 +569,8 @@ def _trajectory(system: SdofSystem, initial: SdofState, load: PiecewiseLinearLoa
 
                 def to_yield(x, k=k, q0=q0, s=s, reserve=reserve):
                     motion = _motion(system, k, q0, p1, u, v, x)
-                    return reserve - s * system.k_e * (motion[0] - u_p), -s * system.k_e * motion[1], -s * system.k_e * motion[2]
+                    scaled = -s * system.k_e
+                    return reserve + scaled * (motion[0] - u_p), scaled * motion[1], scaled * motion[2]
 
                 root = _first_root(to_yield, tau, scale)
                 if root is not None and (kind is None or root < tau):
@@ -657,7 +674,9 @@ def simulate(
     for name, value in (("t_end", t_end), ("dt", dt), ("t_start", t_start)):
         _finite("simulate", name, value)
     if dt <= 0.0 or t_end <= t_start:
-        raise ModelError(f"simulate needs dt > 0 and t_end > t_start, got dt={dt!r}, t_start={t_start!r}, t_end={t_end!r}")
+        raise ModelError(
+            f"simulate needs dt > 0 and t_end > t_start, got dt={dt!r}, t_start={t_start!r}, t_end={t_end!r}"
+        )
     steps = round((t_end - t_start) / dt)
     if abs(steps * dt - (t_end - t_start)) > 1e-9 * max(1.0, abs(t_end)):
         raise ModelError(f"simulate: t_end - t_start = {t_end - t_start!r} s is not a multiple of dt = {dt!r} s")
@@ -747,8 +766,8 @@ def augusta_rigid_case(
 
 
 def low_friction_case(*, mu: float = 0.001, **kwargs: float) -> RigidCase:
-    """Test 9 with little friction (0.1 % by default): reversals happen without rest for several
-    seconds (the first stop of the default case is after 6 s). Other keywords as
+    """Test 9 with little friction (0.1 % by default): every reversal is direct, without rest
+    (the default case reverses 31 times and first stops at t = 27.06 s). Other keywords as
     :func:`augusta_rigid_case`."""
     return augusta_rigid_case(mu=mu, **kwargs)
 
