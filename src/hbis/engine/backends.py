@@ -19,6 +19,9 @@ solver at every call).  Unknown or uninstalled names raise
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol
@@ -52,12 +55,16 @@ class Backend:
         enough for the cross-backend agreement that the tests check).
     exact : bool
         True for solvers whose answer has no iteration tolerance.
+    check_tol : float
+        Largest accepted KKT residual of an answer (fraction of capacity); the
+        option ``check_tol`` overrides it.
     """
 
     name: str
     setup: Callable[..., Session]
     defaults: Mapping[str, Any] = field(default_factory=dict)
     exact: bool = False
+    check_tol: float = 1e-4
 
 
 class _NativeSession:
@@ -94,6 +101,22 @@ class _QpsolversSession:
         return np.asarray(sol.x, dtype=float), True
 
 
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level writes to stdout (OSQP prints polishing notes even when
+    ``verbose`` is off)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
 class _OsqpSession:
     """OSQP kept set up across steps: only q changes, warm-started from x0."""
 
@@ -109,10 +132,34 @@ class _OsqpSession:
     def solve(self, q, x0):
         self.solver.update(q=q)
         self.solver.warm_start(x=x0)
-        res = self.solver.solve()
+        with _quiet_stdout():
+            res = self.solver.solve()
         status = str(res.info.status).lower()
         ok = status in ("solved", "osqp_solved")
         return np.asarray(res.x, dtype=float), ok
+
+
+class _DaqpSession:
+    """DAQP called directly (qpsolvers' adapter adds its problem checks and
+    conversions at every call); bounds given as simple bounds."""
+
+    def __init__(self, P, lb, ub, options):
+        import daqp
+        from ctypes import c_int
+
+        self._solve = daqp.solve
+        self.P = np.ascontiguousarray(P, dtype=float)
+        self.A = np.zeros((0, P.shape[0]))
+        self.lb, self.ub = np.array(lb, dtype=float), np.array(ub, dtype=float)
+        self.sense = np.zeros(P.shape[0], dtype=c_int)
+        self.options = dict(options)
+
+    def solve(self, q, x0):
+        if self.options:
+            x, _, flag, _ = self._solve(self.P, q, self.A, self.ub, self.lb, self.sense, **self.options)
+        else:
+            x, _, flag, _ = self._solve(self.P, q, self.A, self.ub, self.lb, self.sense)
+        return x, flag >= 1
 
 
 def _qpsolvers_backend(name: str, defaults: Mapping[str, Any]) -> Backend:
@@ -124,10 +171,12 @@ def _qpsolvers_backend(name: str, defaults: Mapping[str, Any]) -> Backend:
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 200000,
              "verbose": False},
-    "proxqp": {"eps_abs": 1e-12, "eps_rel": 0.0},
+    "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
     "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12, "tol_ktratio": 1e-10},
-    "piqp": {"eps_abs": 1e-12, "eps_rel": 1e-12},
-    "highs": {},
+    "piqp": {"eps_abs": 1e-12, "eps_rel": 1e-12, "eps_duality_gap_abs": 1e-12,
+             "eps_duality_gap_rel": 1e-12},
+    "highs": {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10,
+              "output_flag": False},
     "daqp": {},
     "quadprog": {},
 }
@@ -145,6 +194,8 @@ def _build_table() -> dict[str, Backend]:
     for name in qpsolvers.available_solvers:
         if name == "osqp":
             table[name] = Backend(name, _OsqpSession, _DEFAULTS["osqp"])
+        elif name == "daqp":
+            table[name] = Backend(name, _DaqpSession, _DEFAULTS["daqp"], exact=True)
         else:
             table[name] = _qpsolvers_backend(name, _DEFAULTS.get(name, {}))
     return table

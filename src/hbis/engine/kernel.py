@@ -25,8 +25,28 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import threading
+
 import numba as nb
 import numpy as np
+
+#: Backend sessions of the simulation running in this thread (object mode).
+_ACTIVE = threading.local()
+
+
+def _solve_callback(b: int, q: np.ndarray, x: np.ndarray) -> int:
+    """Solve the step's QP with backend ``b`` of the active chain, warm-started
+    from ``x``; write the answer into ``x``.  Returns 1 if the backend reports
+    success, 0 otherwise (called from :func:`run_backends` in object mode).
+    Sessions must not modify ``q`` or ``x``."""
+    xb, ok = _ACTIVE.sessions[b].solve(q, x)
+    if ok:
+        x[:] = xb  # a non-finite answer fails the KKT check that follows
+    return int(ok)
+
+#: A backend's friction unknown closer than this to ±1 (fraction of capacity)
+#: counts as sliding; farther inside the box, as stuck.
+ACTIVE_TOL = 1e-6
 
 #: Feasibility and sign tolerance of the native box solver, relative to the
 #: normalised bounds (±1) and to the size of the linear term.  It only absorbs
@@ -293,6 +313,41 @@ def _solve_box(D, q, act, x, work, iwork):
     return max(_solve_pattern(D, q, act, x, A, b, idx), 0.0)
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def kkt_residual(D, q, x, ub):
+    """Jacobi-scaled natural residual ‖x − clip(x − (Dx + q)/diag(D), −ub, ub)‖∞.
+
+    Component k is how far x_k lies from the minimiser along its own coordinate,
+    as a fraction of the device's capacity; zero at the KKT point.
+    """
+    m = q.size
+    res = 0.0
+    for k in range(m):
+        g = q[k]
+        for c in range(m):
+            g += D[k, c] * x[c]
+        y = min(max(x[k] - g / D[k, k], -ub[k]), ub[k])
+        res = max(res, abs(x[k] - y))
+    return res
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _loop_arrays(sd, n, act):
+    """Work arrays of a time loop: x (initial guess from ``act``), q, the box
+    half-widths ub (1, or 0 where the capacity is 0), v*, stick flags, and the
+    native solver's work arrays."""
+    R = sd.ke.size
+    F = sd.fdof.size
+    m = R + F
+    x = np.zeros(m)
+    ub = np.zeros(m)
+    for k in range(m):
+        x[k] = act[k]
+        ub[k] = 1.0 if sd.U[k] > 0 else 0.0
+    return (x, np.zeros(m), ub, np.zeros(n), np.zeros(F, dtype=np.bool_),
+            np.empty((m + 3, max(m, 1))), np.empty((3, m), dtype=np.int64))
+
+
 @nb.njit(cache=True, error_model="numpy")
 def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
     """The whole time loop with the native exact box solver (compiled).
@@ -300,19 +355,53 @@ def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
     Row 0 of every array holds the initial state; ``act`` the initial active
     pattern (int64, length m).  ``kkt[i+1]`` receives the KKT violation of step i.
     """
-    nsteps = P.shape[0] - 1
-    n = u.shape[1]
     R = sd.ke.size
     F = sd.fdof.size
-    x = np.zeros(R + F)
-    q = np.zeros(R + F)
-    vstar = np.zeros(n)
-    stuck = np.zeros(F, dtype=np.bool_)
-    work = np.empty((R + F + 3, max(R + F, 1)))
-    iwork = np.empty((3, R + F), dtype=np.int64)
-    for i in range(nsteps):
+    x, q, ub, vstar, stuck, work, iwork = _loop_arrays(sd, u.shape[1], act)
+    for i in range(P.shape[0] - 1):
         predict(i, sd, P, u, v, up, Fe, vstar, q)
         kkt[i + 1] = _solve_box(sd.Dn, q, act, x, work, iwork)
         for j in range(F):
             stuck[j] = act[R + j] == 0
         correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used):
+    """The time loop with a chain of Python backends (compiled loop).
+
+    Each step calls the backends of the active chain through
+    :func:`_solve_callback` (object mode) in order, until one returns an answer
+    whose KKT residual is at most its tolerance ``tols[b]``; ``used[b]`` counts
+    the steps each solved.  Arguments as :func:`run_native`.
+
+    Returns
+    -------
+    int
+        −1 when every step was solved, else the index of the step that failed.
+    """
+    R = sd.ke.size
+    F = sd.fdof.size
+    m = R + F
+    x, q, ub, vstar, stuck, work, iwork = _loop_arrays(sd, u.shape[1], act)
+    for i in range(P.shape[0] - 1):
+        predict(i, sd, P, u, v, up, Fe, vstar, q)
+        solved = False
+        for b in range(tols.size):
+            with nb.objmode(status="int64"):
+                status = _solve_callback(b, q, x)
+            if status == 1:
+                res = kkt_residual(sd.Dn, q, x, ub)
+                if res <= tols[b]:
+                    kkt[i + 1] = res
+                    used[b] += 1
+                    solved = True
+                    break
+        if not solved:
+            return i
+        for k in range(m):
+            x[k] = min(max(x[k], -ub[k]), ub[k])
+        for j in range(F):
+            stuck[j] = abs(x[R + j]) < 1.0 - ACTIVE_TOL
+        correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)
+    return -1

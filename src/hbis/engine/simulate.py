@@ -25,11 +25,6 @@ from hbis.model import Assembly, Building
 
 __all__ = ["SimulationResult", "simulate_model", "step_data", "check_positive_definite"]
 
-#: A backend's friction unknown closer than this to ±1 (fraction of capacity)
-#: counts as sliding; farther inside the box, as stuck.
-ACTIVE_TOL = 1e-6
-#: Largest accepted KKT residual of a backend answer (fraction of capacity).
-CHECK_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -227,12 +222,29 @@ def simulate_model(
     act[:R] = np.where(np.abs(Fp[0]) >= asm.rubber.F_y * (1 - 1e-12), np.sign(Fp[0]), 0).astype(np.int64)
     act[R:] = np.where(asm.friction.F_f0 > 0, np.sign(s0.Ff), 0).astype(np.int64)
     kkt = np.zeros(nt)
+    sessions, tols = [], np.zeros(len(chain))
+    if chain[0].name != "native":
+        ub = (sd.U > 0).astype(float)
+        for k, b in enumerate(chain):
+            opts = {**b.defaults, **options.get(b.name, {})}
+            tols[k] = float(opts.pop("check_tol", b.check_tol))
+            sessions.append(b.setup(sd.Dn, -ub, ub, opts))
+    used = np.zeros(len(chain), dtype=np.int64)
+    kernel._ACTIVE.sessions = sessions
     start = _time.perf_counter()
     if chain[0].name == "native":
         kernel.run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt)
-        counts = {"native": nt - 1}
+        failed = -1
     else:
-        counts = _python_loop(chain, options, sd, P, t, act, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, kkt)
+        try:
+            failed = kernel.run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used)
+        finally:
+            kernel._ACTIVE.sessions = []
+    if failed >= 0:
+        names = " → ".join(b.name for b in chain)
+        raise StepError(f"step {failed} (t = {t[failed + 1]:.6f} s): solver {names} failed or was "
+                        f"inaccurate (KKT residual above {', '.join(f'{x:.0e}' for x in tols)})")
+    counts = {"native": nt - 1} if chain[0].name == "native" else {b.name: int(k) for b, k in zip(chain, used)}
     wall = _time.perf_counter() - start
     ug = load.ground_acceleration(t)
     stick = np.zeros((nt, F), dtype=bool)
@@ -246,40 +258,3 @@ def simulate_model(
         solver=used[0] if len(used) == 1 else "+".join(used), solver_steps=counts,
         max_kkt_residual=float(kkt.max()), wall_s=wall,
     )
-
-
-def _kkt_residual(Dn, q, x, lb, ub) -> float:
-    """Natural residual ‖x − clip(x − (Dn x + q))‖∞ of the box QP."""
-    return float(np.max(np.abs(x - np.clip(x - (Dn @ x + q), lb, ub)), initial=0.0))
-
-
-def _python_loop(chain, options, sd, P, t, act, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, kkt):
-    """Step loop calling a backend between the compiled predictor and corrector."""
-    R = sd.ke.size
-    m = sd.U.size
-    ub = (sd.U > 0).astype(float)
-    lb = -ub
-    sessions = {}
-    counts = {b.name: 0 for b in chain}
-    x = act.astype(float)
-    vstar, q = np.zeros(u.shape[1]), np.zeros(m)
-    for i in range(P.shape[0] - 1):
-        kernel.predict(i, sd, P, u, v, up, Fe, vstar, q)
-        for b in chain:
-            if b.name not in sessions:
-                opts = {**b.defaults, **options.get(b.name, {})}
-                sessions[b.name] = b.setup(sd.Dn, lb, ub, opts)
-            xi, ok = sessions[b.name].solve(q, x)
-            res = _kkt_residual(sd.Dn, q, xi, lb, ub) if ok and np.all(np.isfinite(xi)) else np.inf
-            if res <= CHECK_TOL:
-                break
-        else:
-            why = "failed" if not np.isfinite(res) else f"inaccurate (KKT residual {res:.2e} > {CHECK_TOL:.0e})"
-            names = " → ".join(b.name for b in chain)
-            raise StepError(f"step {i} (t = {t[i + 1]:.6f} s): solver {names} {why}")
-        counts[b.name] += 1
-        kkt[i + 1] = res
-        x = np.clip(xi, lb, ub)
-        stuck = np.abs(x[R:m]) < 1.0 - ACTIVE_TOL
-        kernel.correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)
-    return counts

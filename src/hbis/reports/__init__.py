@@ -1,0 +1,1 @@
+"""Figures and tables (matplotlib is imported inside the plotting functions)."""
