@@ -183,3 +183,43 @@ def test_bad_driver_arguments():
         minimize(lambda X: np.full(len(X), np.nan), space, runs=1, scheduler=None)
     with pytest.raises(ConfigError, match="scheduler"):
         minimize(sphere, space, runs=1, scheduler=3.5)
+
+
+def test_cross_test_statistics_table_3_3():
+    from hbis.identify.stats import cross_test_statistics
+
+    # Table 3.3, tests 1, 3, 4, 10, 9, 8, 5, 6
+    names = ("m", "k0", "k1", "Q", "mu")
+    values = np.array([
+        [2226, 3269, 700, 28.8, 0.77],
+        [2326, 2794, 834, 29.1, 0.96],
+        [2282, 2728, 683, 31.6, 0.83],
+        [2400, 2127, 600, 39.5, 1.15],
+        [2400, 2116, 600, 40.2, 1.13],
+        [2373, 2013, 701, 34.8, 1.30],
+        [2387, 2093, 616, 41.8, 1.23],
+        [2400, 2041, 600, 44.0, 1.33],
+    ])
+    s = cross_test_statistics(names, values)
+    # printed avg 2349, 2398, 667, 36.2, 1.09; st.d. 66, 470, 82, 5.9, 0.21; c.o.v. 3, 20, 12, 16, 20 %
+    assert np.all(np.abs(np.array(s.mean) - [2349, 2398, 667, 36.2, 1.09]) <= [0.5, 0.5, 0.5, 0.05, 0.005])
+    # sample std (ddof 1). The inputs are printed to half a unit h, which moves a sample std by
+    # at most h sqrt(n/(n-1)); plus the printed std's own rounding h (measured: m 65.4 vs 66,
+    # k1 81.5 vs 82)
+    h = np.array([0.5, 0.5, 0.5, 0.05, 0.005])
+    assert np.all(np.abs(np.array(s.std) - [66, 470, 82, 5.9, 0.21]) <= h + h * np.sqrt(8 / 7))
+    np.testing.assert_allclose(100 * np.array(s.cov), [3, 20, 12, 16, 20], atol=0.5)
+    with pytest.raises(ConfigError, match="at least 2"):
+        cross_test_statistics(names, values[:1])
+
+
+def test_repeatability_counts_by_hand():
+    from hbis.identify.stats import repeatability
+
+    xs = np.array([[100.0, 0.0], [100.4, 1e-9], [101.0, 0.0], [100.0, 0.5]])
+    fs = np.array([1.000, 1.004, 1.000, 1.5])
+    r = repeatability(xs, fs, scale=np.array([50.0, 1.0]), tol_x=0.005, tol_f=0.01)
+    # run 0 best; run 1: |0.4|/100 = 0.4 % <= 0.5 %, second parameter ~0 judged on the range;
+    # run 2: 1 % > 0.5 % (fitness equal); run 3: second parameter 0.5 of range 1 (and f off by 50 %)
+    assert (r.n, r.k_x, r.k_f, r.k) == (4, 2, 3, 2)
+    assert str(r) == "2/4"
