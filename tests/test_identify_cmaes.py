@@ -208,7 +208,10 @@ def test_cross_test_statistics_table_3_3():
     # k1 81.5 vs 82)
     h = np.array([0.5, 0.5, 0.5, 0.05, 0.005])
     assert np.all(np.abs(np.array(s.std) - [66, 470, 82, 5.9, 0.21]) <= h + h * np.sqrt(8 / 7))
-    np.testing.assert_allclose(100 * np.array(s.cov), [3, 20, 12, 16, 20], atol=0.5)
+    # c.o.v.: the same input rounding propagated through std/mean, plus half a printed percent
+    mean, std = np.array(s.mean), np.array(s.std)
+    dcov = 100 * (h * np.sqrt(8 / 7) / mean + std * h / mean**2) + 0.5
+    assert np.all(np.abs(100 * np.array(s.cov) - [3, 20, 12, 16, 20]) <= dcov)
     with pytest.raises(ConfigError, match="at least 2"):
         cross_test_statistics(names, values[:1])
 
