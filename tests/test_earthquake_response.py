@@ -18,7 +18,7 @@ from scipy.signal import lsim
 import hbis
 from conftest import DATA, ROOT
 from hbis.config import parse_config
-from hbis.earthquake.response import histories, run_record, run_study, summarise
+from hbis.earthquake.response import run_record, run_study, summarise
 from hbis.engine import available_backends
 from hbis.errors import ConfigError
 from hbis.io.ground_motion import GroundMotionRecord, read_ground_motion

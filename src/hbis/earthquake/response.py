@@ -23,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-import hbis
+from hbis.config import simulate
 from hbis.earthquake.scaling import ScalingResult
 from hbis.engine.loads import GroundAcceleration
 from hbis.errors import ConfigError
@@ -292,7 +292,7 @@ def run_record(
 
     Parameters
     ----------
-    config : hbis Config
+    config : hbis.Config
         Model configuration (its own load is replaced by the record).
     record : GroundMotionRecord
     scale : float
@@ -312,7 +312,7 @@ def run_record(
     if not (np.isfinite(tail_s) and tail_s >= 0):
         raise ConfigError(f"tail_s must be >= 0 s, got {tail_s!r}")
     load = GroundAcceleration(record.dt, record.acc, scale=float(scale))
-    return hbis.simulate(config, solver=solver, dt=dt, load=load, duration=record.duration + tail_s)
+    return simulate(config, solver=solver, dt=dt, load=load, duration=record.duration + tail_s)
 
 
 def run_study(
@@ -336,7 +336,7 @@ def run_study(
 
     Parameters
     ----------
-    config : hbis Config
+    config : hbis.Config
     records : sequence of GroundMotionRecord
     scales : sequence of float, optional
         Factor of each record (default 1, as recorded; or ``scaling.factors``).

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 import gzip
-import io
 import json
 import re
 from dataclasses import dataclass, field
@@ -47,7 +46,6 @@ DT_RTOL = 1e-3
 #: Unit words found in AT2 line 3 -> unit names of :data:`hbis.io.units.UNITS`.
 _AT2_UNITS = {
     "G": "g",
-    "G.": "g",
     "CM/S/S": "cm/s2",
     "CM/SEC/SEC": "cm/s2",
     "CM/S2": "cm/s2",
@@ -242,6 +240,7 @@ def read_acc_csv(path: str | Path) -> GroundMotionRecord:
     GroundMotionRecord
         Acceleration in m/s², name = ``record_id`` of the sidecar or the file stem;
         ``metadata`` is the sidecar plus ``format``, ``unit`` and ``t0`` (first time, s).
+        The record is re-based to start at t = 0 (its first sample is ü_g(0)).
 
     Raises
     ------
@@ -265,7 +264,7 @@ def read_acc_csv(path: str | Path) -> GroundMotionRecord:
 
     opener = gzip.open if path.name.lower().endswith(".gz") else open
     with opener(path, "rt", encoding="utf-8", newline="") as handle:
-        rows = list(csv.reader(io.StringIO(handle.read())))
+        rows = list(csv.reader(handle))
     rows = [row for row in rows if any(cell.strip() for cell in row)]
     if not rows:
         raise RecordError(f"{path}: empty file")
