@@ -70,11 +70,12 @@ class Backend:
 class _NativeSession:
     def __init__(self, P, lb, ub, options):
         self.P = np.ascontiguousarray(P)
+        self.lb, self.ub = np.array(lb, dtype=float), np.array(ub, dtype=float)
         self.act = np.zeros(P.shape[0], dtype=np.int64)
 
     def solve(self, q, x0):
         x = np.zeros_like(q)
-        viol = kernel.solve_box_native(self.P, np.ascontiguousarray(q), self.act, x)
+        viol = kernel.solve_box_native(self.P, np.ascontiguousarray(q), self.act, x, self.lb, self.ub)
         return x, bool(viol <= 1e-9)
 
 

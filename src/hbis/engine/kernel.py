@@ -189,9 +189,10 @@ def correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _solve_pattern(D, q, act, x, A, b, idx):
-    """Solve the box QP with the bounds of ``act`` (−1 lower, +1 upper, 0 free)
-    imposed as equalities; return the largest KKT violation (≤ 0 when optimal).
+def _solve_pattern(D, q, act, x, lo, hi, A, b, idx):
+    """Solve the box QP lo ≤ x ≤ hi with the bounds of ``act`` (−1 lower,
+    +1 upper, 0 free) imposed as equalities; return the largest KKT violation
+    (≤ 0 when optimal).  A variable with lo = hi is fixed whatever ``act`` says.
 
     ``A``, ``b``, ``idx`` are work arrays of size m×m, m, m.  The reduced system
     is solved by Cholesky (D is positive definite, so is every principal block).
@@ -199,15 +200,17 @@ def _solve_pattern(D, q, act, x, A, b, idx):
     m = q.size
     nf = 0
     for k in range(m):
-        if act[k] == 0:
+        if lo[k] == hi[k]:
+            x[k] = lo[k]
+        elif act[k] == 0:
             idx[nf] = k
             nf += 1
         else:
-            x[k] = float(act[k])
+            x[k] = hi[k] if act[k] > 0 else lo[k]
     for r in range(nf):
         acc = -q[idx[r]]
         for k in range(m):
-            if act[k] != 0:
+            if act[k] != 0 or lo[k] == hi[k]:
                 acc -= D[idx[r], k] * x[k]
         b[r] = acc
         for s in range(nf):
@@ -242,8 +245,10 @@ def _solve_pattern(D, q, act, x, A, b, idx):
     gscale = 1.0 + qmax
     viol = -1.0
     for k in range(m):
+        if lo[k] == hi[k]:
+            continue
         if act[k] == 0:
-            viol = max(viol, abs(x[k]) - 1.0)
+            viol = max(viol, x[k] - hi[k], lo[k] - x[k])
         else:
             g = q[k]
             for c in range(m):
@@ -253,8 +258,8 @@ def _solve_pattern(D, q, act, x, A, b, idx):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def solve_box_native(D, q, act, x):
-    """Exact solution of min ½xᵀDx + qᵀx subject to −1 ≤ x ≤ 1 (D positive definite).
+def solve_box_native(D, q, act, x, lo, hi):
+    """Exact solution of min ½xᵀDx + qᵀx subject to lo ≤ x ≤ hi (D positive definite).
 
     Active-set search: the previous step's pattern ``act`` first, then every
     pattern one change away, then all 3^m patterns.  The strictly convex QP has
@@ -266,11 +271,11 @@ def solve_box_native(D, q, act, x):
     m = q.size
     work = np.empty((m + 3, max(m, 1)))
     idx = np.empty((3, m), dtype=np.int64)
-    return _solve_box(D, q, act, x, work, idx)
+    return _solve_box(D, q, act, x, lo, hi, work, idx)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _solve_box(D, q, act, x, work, iwork):
+def _solve_box(D, q, act, x, lo, hi, work, iwork):
     """:func:`solve_box_native` on preallocated work arrays: ``work`` (m+3, m)
     float, ``iwork`` (3, m) int64."""
     m = q.size
@@ -279,7 +284,7 @@ def _solve_box(D, q, act, x, work, iwork):
     A = work[:m]
     b = work[m]
     idx, trial, best = iwork[0], iwork[1], iwork[2]
-    v0 = _solve_pattern(D, q, act, x, A, b, idx)
+    v0 = _solve_pattern(D, q, act, x, lo, hi, A, b, idx)
     if v0 <= NATIVE_TOL:
         return max(v0, 0.0)
     best[:] = act
@@ -290,7 +295,7 @@ def _solve_box(D, q, act, x, work, iwork):
                 continue
             trial[:] = act
             trial[k] = s
-            vv = _solve_pattern(D, q, trial, x, A, b, idx)
+            vv = _solve_pattern(D, q, trial, x, lo, hi, A, b, idx)
             if vv <= NATIVE_TOL:
                 act[:] = trial
                 return max(vv, 0.0)
@@ -302,7 +307,7 @@ def _solve_box(D, q, act, x, work, iwork):
         for k in range(m):
             trial[k] = c % 3 - 1
             c //= 3
-        vv = _solve_pattern(D, q, trial, x, A, b, idx)
+        vv = _solve_pattern(D, q, trial, x, lo, hi, A, b, idx)
         if vv <= NATIVE_TOL:
             act[:] = trial
             return max(vv, 0.0)
@@ -310,7 +315,7 @@ def _solve_box(D, q, act, x, work, iwork):
             best_v = vv
             best[:] = trial
     act[:] = best
-    return max(_solve_pattern(D, q, act, x, A, b, idx), 0.0)
+    return max(_solve_pattern(D, q, act, x, lo, hi, A, b, idx), 0.0)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -334,8 +339,8 @@ def kkt_residual(D, q, x, ub):
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _loop_arrays(sd, n, act):
     """Work arrays of a time loop: x (initial guess from ``act``), q, the box
-    half-widths ub (1, or 0 where the capacity is 0), v*, stick flags, and the
-    native solver's work arrays."""
+    half-widths ub (1, or 0 where the capacity is 0), v*, stick flags, the
+    native solver's work arrays, and the lower bounds −ub."""
     R = sd.ke.size
     F = sd.fdof.size
     m = R + F
@@ -345,7 +350,7 @@ def _loop_arrays(sd, n, act):
         x[k] = act[k]
         ub[k] = 1.0 if sd.U[k] > 0 else 0.0
     return (x, np.zeros(m), ub, np.zeros(n), np.zeros(F, dtype=np.bool_),
-            np.empty((m + 3, max(m, 1))), np.empty((3, m), dtype=np.int64))
+            np.empty((m + 3, max(m, 1))), np.empty((3, m), dtype=np.int64), -ub)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -357,10 +362,10 @@ def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
     """
     R = sd.ke.size
     F = sd.fdof.size
-    x, q, ub, vstar, stuck, work, iwork = _loop_arrays(sd, u.shape[1], act)
+    x, q, ub, vstar, stuck, work, iwork, lb = _loop_arrays(sd, u.shape[1], act)
     for i in range(P.shape[0] - 1):
         predict(i, sd, P, u, v, up, Fe, vstar, q)
-        kkt[i + 1] = _solve_box(sd.Dn, q, act, x, work, iwork)
+        kkt[i + 1] = _solve_box(sd.Dn, q, act, x, lb, ub, work, iwork)
         for j in range(F):
             stuck[j] = act[R + j] == 0
         correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)
@@ -383,7 +388,7 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used):
     R = sd.ke.size
     F = sd.fdof.size
     m = R + F
-    x, q, ub, vstar, stuck, work, iwork = _loop_arrays(sd, u.shape[1], act)
+    x, q, ub, vstar, stuck, work, iwork, lb = _loop_arrays(sd, u.shape[1], act)
     for i in range(P.shape[0] - 1):
         predict(i, sd, P, u, v, up, Fe, vstar, q)
         solved = False

@@ -105,16 +105,18 @@ class Building:
     Parameters
     ----------
     base_mass : float
-        Mass of the base slab just above the isolation, t.
-    superstructure : Superstructure
-        The floors above the base.
+        Mass of the base slab just above the isolation, t (for a rigid
+        superstructure, the whole building mass).
+    superstructure : Superstructure or None
+        The floors above the base; ``None`` for the rigid-superstructure model
+        of Eq 3.3 (one DOF).
     bearings : tuple of BilinearBearing
     sliders : tuple of CoulombSliders
     dampers : tuple of ViscousDamper
     """
 
     base_mass: float
-    superstructure: Superstructure
+    superstructure: Superstructure | None = None
     bearings: tuple[BilinearBearing, ...] = field(default=())
     sliders: tuple[CoulombSliders, ...] = field(default=())
     dampers: tuple[ViscousDamper, ...] = field(default=())
@@ -122,7 +124,7 @@ class Building:
     def __post_init__(self):
         name = type(self).__name__
         object.__setattr__(self, "base_mass", check.positive(name, "base_mass", self.base_mass))
-        if not isinstance(self.superstructure, Superstructure):
+        if self.superstructure is not None and not isinstance(self.superstructure, Superstructure):
             raise ModelError(f"{name}.superstructure must be a Superstructure, got {self.superstructure!r}")
         for fld, kind in (("bearings", BilinearBearing), ("sliders", CoulombSliders), ("dampers", ViscousDamper)):
             items = tuple(getattr(self, fld))
@@ -136,21 +138,23 @@ class Building:
     @property
     def n_dof(self) -> int:
         """Number of degrees of freedom: base + floors."""
-        return 1 + self.superstructure.n_floors
+        return 1 + (self.superstructure.n_floors if self.superstructure is not None else 0)
 
     @property
     def total_mass(self) -> float:
         """Base plus floor masses, t."""
-        return self.base_mass + float(self.superstructure.masses.sum())
+        return self.base_mass + (float(self.superstructure.masses.sum()) if self.superstructure else 0.0)
 
     def assemble(self) -> Assembly:
         """Return the global M, C, K (Eqs 4.6–4.8) and the lumped device groups."""
         n = self.n_dof
         ss = self.superstructure
-        Ts = np.hstack([-np.ones((n - 1, 1)), np.eye(n - 1)])
-        M = np.diag(np.concatenate([[self.base_mass], ss.masses]))
-        K = Ts.T @ ss.K @ Ts
-        C = Ts.T @ ss.C @ Ts
+        M = np.diag(np.concatenate([[self.base_mass], ss.masses if ss is not None else []]))
+        K, C = np.zeros((n, n)), np.zeros((n, n))
+        if ss is not None:
+            Ts = np.hstack([-np.ones((n - 1, 1)), np.eye(n - 1)])
+            K = Ts.T @ ss.K @ Ts
+            C = Ts.T @ ss.C @ Ts
         for d in self.dampers:
             C[d.dof, d.dof] += d.c * d.count
         return Assembly(M, C, K, _lump_rubber(self.bearings, n), _lump_friction(self.sliders, n))
