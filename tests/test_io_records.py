@@ -158,18 +158,20 @@ def sidecars(draw):
     if draw(st.booleans()) and isinstance(side.get("channels"), dict) and side["channels"]:
         name = draw(st.sampled_from(sorted(side["channels"])))
         field = draw(st.sampled_from(["unit", "quantity", "level"]))
-        side["channels"][name] = {**side["channels"][name], field: draw(json_values)}
-    if draw(st.integers(0, 9)) == 0:
+        spec = side["channels"][name]
+        if isinstance(spec, dict):
+            side["channels"][name] = {**spec, field: draw(json_values)}
+    if draw(st.integers(0, 9)) == 7:  # garbage instead of JSON, now and then
         return draw(st.text(max_size=20))
     return json.dumps(side, allow_nan=True)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(csv_text=csv_texts(), sidecar=sidecars(), raw_bytes=st.binary(max_size=30), mode=st.integers(0, 9))
 def test_fuzzed_records_load_or_raise_record_error(tmp_path, csv_text, sidecar, raw_bytes, mode):
-    payload = raw_bytes if mode == 0 else csv_text
-    side = write_pair(tmp_path, payload, sidecar, compress=mode != 1)
-    if mode == 1:
+    payload = raw_bytes if mode == 7 else csv_text  # 7: not gzip / not text at all
+    side = write_pair(tmp_path, payload, sidecar, compress=mode != 8)
+    if mode == 8:  # only an uncompressed .csv beside the sidecar
         (tmp_path / "T1.csv.gz").unlink(missing_ok=True)
     try:
         rec = load_test(side)

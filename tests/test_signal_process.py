@@ -143,3 +143,38 @@ def test_manual_overrides_are_used_and_reported(twin):
         process_test(r, story_heights_m=(4.25, 3.0))
     with pytest.raises(RecordError, match="outside the record"):
         process_test(r, t1_s=1e6)
+
+
+def _superstructure_matrices(truth_all, tid):
+    """M, K, C of the floors from the twin's declared modal model (K = M Σ ω²φφᵀ/M_n M)."""
+    model = truth_all["declared_model"]["superstructure"]
+    scale = truth_all["tests"][tid]["params"]["m_total"] / 2400.0
+    M = np.diag(np.array(model["masses_t_at_2400"][1:]) * scale)
+    phi = np.array(model["mode_shapes_columns"])  # rows: floors, columns: modes
+    K, C = np.zeros((3, 3)), np.zeros((3, 3))
+    for j in range(3):
+        p = phi[:, j]
+        w = 2 * np.pi * model["fixed_base_freq_hz"][j]
+        P = M @ np.outer(p, p) @ M / (p @ M @ p)
+        K += w**2 * P
+        C += 2 * model["damping_ratio"][j] * w * P
+    return M, K, C
+
+
+@pytest.mark.parametrize("tid", IDS)
+def test_relative_displacement_peaks_match_the_floor_equilibrium(twin, tid):
+    """Reference without integration: M ü_abs + C u̇_rel + K u_rel = 0 for the floors of the
+    linear superstructure, so u_rel = −K⁻¹(M ü_abs + C u̇_rel).  Over the first second (the
+    strong part, Sec 2.6.1) the peaks of the integrated relative displacements must agree
+    within 6 % (the reference carries the accelerometer noise, 2–4 % of the peak, unintegrated)."""
+    from conftest import shared_path
+
+    truth_all = json.loads((shared_path("augusta-twin") / "truth.json").read_text())
+    _, processed, _ = twin
+    p = processed[tid]
+    M, K, C = _superstructure_matrices(truth_all, tid)
+    ref = -np.linalg.solve(K, M @ p.acc[1:] + C @ p.rel_vel[1:])
+    first = slice(0, round(1.0 / p.dt))
+    peak_ref = np.abs(ref[:, first]).max(axis=1)
+    for rel in (p.rel_disp, p.rel_disp_filtered):
+        np.testing.assert_allclose(np.abs(rel[1:, first]).max(axis=1), peak_ref, rtol=0.06)

@@ -197,6 +197,10 @@ def detect_end(
        the first run from t_c on where d stays within the threshold for
        IN_BAND_S: normally t_c itself; later if a slow creep to rest, which the
        acceleration envelope cannot see, runs into the trend interval.
+    4. Within that run, t2 moves on to the first sample where v − v_lin changes
+       sign (if any): v(t2) then equals the trend's value, so the exact
+       condition v(t2) = 0 of Eq 2.3e removes the robust baseline estimate, not
+       the phase of a ringing below the noise.
 
     Parameters
     ----------
@@ -263,4 +267,9 @@ def detect_end(
     starts, ends = _runs(inband[k:])
     long = ((ends - starts) * dt >= IN_BAND_S) | (k + ends == len(inband))
     i2 = int(j[k + starts[long][0]]) if long.any() else ia
+    # Inside that run, move on to where v crosses its trend line: there the single
+    # raw sample v(t2), which Eq 2.3e removes, equals the trend's robust value.
+    g = gap[i2 - i_from:i2 - i_from + round(IN_BAND_S / dt) + 1]
+    cross = np.flatnonzero(g * g[0] <= 0)
+    i2 += int(cross[0]) if cross.size else 0
     return i2, thr / vmax, trend, sigma
