@@ -237,9 +237,7 @@ def load_config(path) -> Config:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     try:
         return parse_config(data, path)
-    except HbisError as exc:
-        raise type(exc)(f"{path}: {exc}") from None
-    except ValueError as exc:
+    except (HbisError, ValueError, TypeError) as exc:
         raise ConfigError(f"{path}: {exc}") from None
 
 
