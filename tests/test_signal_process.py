@@ -14,10 +14,10 @@ import json
 import numpy as np
 import pytest
 
-from hbis.errors import RecordError
+from hbis.errors import ConfigError, RecordError
 from hbis.io.records import load_dataset
 from hbis.io.units import G
-from hbis.signal import baseline_fit, integrate, process_test
+from hbis.signal import baseline_fit, integrate, log_decrement, process_test
 
 IDS = ["01", "04", "05", "06", "09", "10"]
 
@@ -143,6 +143,25 @@ def test_manual_overrides_are_used_and_reported(twin):
         process_test(r, story_heights_m=(4.25, 3.0))
     with pytest.raises(RecordError, match="outside the record"):
         process_test(r, t1_s=1e6)
+    with pytest.raises(ConfigError, match="unknown processing option"):
+        process_test(r, eps_1=0.1)
+
+
+def test_damped_period_and_damping_from_the_adjusted_base_displacement(twin):
+    """Table 1.2 from the processed record of test 09: T_1D between the first two positive
+    peaks (u0 at release, then the second base reversal, where the base sticks for 35 ms:
+    the peak may lie anywhere on that plateau) and ζ from Eq 1.1."""
+    _, processed, truth = twin
+    p, true = processed["09"], truth["09"]["true_response"]
+    res = log_decrement(p.disp[0], p.dt, from_start=True)
+    t_stick = true["base_reversal_times_after_release_s"][1]
+    t_slip = min(e["t"] for e in true["events"] if e["t"] > t_stick and e["kind"].startswith("slip"))
+    since_release = res.period_s + p.t1 - truth["09"]["scenario"]["t_release_s"]
+    assert t_stick - 0.01 <= since_release <= t_slip + 0.01
+    delta = np.log(true["u0_m"] / true["u_max_after_first_reversal_m"])
+    assert res.delta == pytest.approx(delta, rel=0.01)
+    # truth: ζ = 20.1 % (the real test 9 gave 20.8 %, thesis Table 1.2)
+    assert res.zeta_exact == pytest.approx(delta / np.sqrt(4 * np.pi**2 + delta**2), rel=0.01)
 
 
 def _superstructure_matrices(truth_all, tid):

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hbis.errors import RecordError
+from hbis.errors import ConfigError, RecordError
 from hbis.io.records import TestRecord
 from hbis.io.units import G
 from hbis.signal.baseline import baseline_fit, end_conditions
@@ -233,8 +233,16 @@ def process_test(record: TestRecord, options: ProcessOptions | None = None, **ov
     ------
     RecordError
         If the record lacks what the chain needs or a window cannot be placed.
+    ConfigError
+        If ``overrides`` names an unknown option.
     """
-    options = ProcessOptions(**{**(options or ProcessOptions()).__dict__, **overrides})
+    base_options = options or ProcessOptions()
+    unknown = sorted(set(overrides) - set(base_options.__dict__))
+    if unknown:
+        raise ConfigError(
+            f"unknown processing option(s) {unknown}; known: {sorted(base_options.__dict__)}"
+        )
+    options = ProcessOptions(**{**base_options.__dict__, **overrides})
     names, disp_name = _level_channels(record)
     dt = record.dt
     base = record.data[names[0]]

@@ -71,7 +71,7 @@ class LogDecrement:
     zeta_exact: float
 
 
-def log_decrement(x, dt: float, *, sign: int = 1) -> LogDecrement:
+def log_decrement(x, dt: float, *, sign: int = 1, from_start: bool = False) -> LogDecrement:
     """Logarithmic decrement of the first two peaks of a free vibration.
 
     Parameters
@@ -82,9 +82,14 @@ def log_decrement(x, dt: float, *, sign: int = 1) -> LogDecrement:
         Time step (s).
     sign : {1, -1}
         1 for positive peaks (maxima), −1 for negative ones.
+    from_start : bool
+        Count the first sample as the first peak: a release from a displaced
+        rest (u(0) = u0, Table 1.2) starts on a peak that has no left side.
     """
     y = sign * np.asarray(x, dtype=float)
     idx, _ = find_peaks(y, prominence=0.05 * np.max(np.abs(y)))
+    if from_start:
+        idx = np.concatenate([[0], idx])
     idx = idx[y[idx] > 0]
     if idx.size < 2:
         raise RecordError("fewer than two peaks of that sign: no logarithmic decrement")
