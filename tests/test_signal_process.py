@@ -197,3 +197,19 @@ def test_relative_displacement_peaks_match_the_floor_equilibrium(twin, tid):
     peak_ref = np.abs(ref[:, first]).max(axis=1)
     for rel in (p.rel_disp, p.rel_disp_filtered):
         np.testing.assert_allclose(np.abs(rel[1:, first]).max(axis=1), peak_ref, rtol=0.06)
+
+
+def test_same_targets_on_the_vfriction_twins():
+    """The undeclared velocity-dependent friction changes the motion, not the processing."""
+    from conftest import shared_path
+
+    folder = shared_path("augusta-twin-vfriction")
+    truth = json.loads((folder / "truth.json").read_text())["tests"]
+    for rec in load_dataset(folder):
+        p, true = process_test(rec), truth[rec.test_id]
+        t_rel = true["scenario"]["t_release_s"]
+        assert p.e2 <= 0.02
+        assert p.peaks()["GFL-25X"]["vel_mps"] == pytest.approx(
+            true["true_response"]["peak_base_velocity_mps"], rel=0.01)
+        assert abs(p.t1 - t_rel) <= 0.01
+        assert abs(p.t2_base - t_rel - true["true_response"]["motion_end_after_release_s"]) <= 0.2
