@@ -213,3 +213,19 @@ def test_same_targets_on_the_vfriction_twins():
             true["true_response"]["peak_base_velocity_mps"], rel=0.01)
         assert abs(p.t1 - t_rel) <= 0.01
         assert abs(p.t2_base - t_rel - true["true_response"]["motion_end_after_release_s"]) <= 0.2
+
+
+def test_a_record_without_motion_is_rejected_with_its_name(tmp_path):
+    import gzip
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 20, 0.001)
+    rows = "\n".join(f"{ti:.3f},{x:.6g}" for ti, x in zip(t, 1e-3 * rng.standard_normal(t.size)))
+    (tmp_path / "q.csv.gz").write_bytes(gzip.compress(("time,B\n" + rows).encode()))
+    (tmp_path / "q.json").write_text(json.dumps({
+        "test_id": "q", "kind": "release", "u0_m": 0.1, "u_res_m": 0.0,
+        "channels": {"B": {"quantity": "acceleration", "unit": "g", "level": 0}}}))
+    from hbis.io.records import load_test
+
+    with pytest.raises(RecordError, match=r"q\.csv\.gz: channel 'B': no strong motion"):
+        process_test(load_test(tmp_path / "q.json"), story_heights_m=())

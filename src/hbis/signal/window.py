@@ -154,6 +154,11 @@ def detect_onset(acc, dt: float, *, eps1: float | None = None) -> tuple[int, flo
     if sigma <= 0:
         raise RecordError("acceleration has no measurable noise level (constant samples)")
     dev = a - np.median(a[:i_pk]) if i_pk >= 500 else dev
+    if abs(dev[i_pk]) < 10 * sigma:
+        raise RecordError(
+            f"no strong motion: the largest deviation {abs(dev[i_pk]):.3g} is below 10 times "
+            f"the noise level {sigma:.3g}"
+        )
     csa_max = float(np.sum(dev**2) * dt)
     w = max(1, round(ONSET_SMOOTH_S / dt))
     rate = moving_mean(dev**2, w) / csa_max  # smoothed dCSA_n/dt at the window start
