@@ -67,15 +67,15 @@ def energy_terms(asm, P, u, v, Fe, Fh, up) -> EnergyTerms:
     """
     rb, fr = asm.rubber, asm.friction
     M = np.diag(asm.M)
-    kin = 0.5 * np.einsum("ti,i,ti->t", v, M, v)
-    es = 0.5 * np.einsum("ti,ij,tj->t", u, asm.K, u)
+    kin = 0.5 * ((v * v) @ M)
+    es = 0.5 * np.sum((u @ asm.K) * u, axis=1)
     er = 0.5 * (Fe**2 / rb.k_e + Fh**2 / rb.k_h).sum(axis=1)
     du = np.diff(u, axis=0)
     vm = 0.5 * (v[1:] + v[:-1])
-    dt_visc = np.einsum("ti,ij,tj->t", vm, asm.C, du)  # h v̄ᵀCv̄ = Δuᵀ C v̄
-    dwp = np.einsum("ti,ti->t", du, 0.5 * (P[1:] + P[:-1]))
-    dplast = (np.abs(np.diff(up, axis=0)) * rb.F_y).sum(axis=1)
-    dfric = (np.abs(du @ fr.B) * fr.F_f0).sum(axis=1)
+    dt_visc = np.sum((vm @ asm.C) * du, axis=1)  # h v̄ᵀCv̄ = Δuᵀ C v̄
+    dwp = np.sum(du * (0.5 * (P[1:] + P[:-1])), axis=1)
+    dplast = np.abs(np.diff(up, axis=0)) @ rb.F_y
+    dfric = np.abs(du @ fr.B) @ fr.F_f0
 
     def cum(x):
         return np.concatenate([[0.0], np.cumsum(x)])
