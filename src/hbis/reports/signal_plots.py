@@ -14,7 +14,7 @@ from hbis.io.records import TestRecord
 from hbis.io.units import G
 from hbis.signal.baseline import integrate
 from hbis.signal.process import ProcessedTest
-from hbis.signal.window import csa_normalised
+from hbis.signal.window import ONSET_SMOOTH_S, csa_normalised, csa_rate
 
 __all__ = ["plot_processed"]
 
@@ -92,14 +92,17 @@ def plot_processed(record: TestRecord, p: ProcessedTest, folder) -> list[Path]:
 
     base = record.data[p.channels[0]]
     win = p.windows[p.channels[0]]
-    csa = csa_normalised(base - np.median(base), p.dt)
+    i_pre = round((win.t1 - record.time[0]) / p.dt)
+    dev = base - np.median(base[:i_pre])
+    csa = csa_normalised(dev, p.dt)
+    rate = np.concatenate([csa_rate(dev, p.dt), np.full(round(ONSET_SMOOTH_S / p.dt) - 1, np.nan)])
     span = (record.time >= p.t1 - 2.0) & (record.time <= p.t2 + 2.0)
     fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
     axes[0].plot(record.time[span], csa[span], color="k")
     axes[0].set_ylabel("CSA_n")
-    axes[1].semilogy(record.time[span][1:], np.maximum(np.diff(csa[span]) / p.dt, 1e-12), color="k", lw=0.6)
+    axes[1].semilogy(record.time[span], rate[span], color="k", lw=0.6)
     axes[1].axhline(win.eps1, color="tab:blue", ls=":", label=f"ε1 = {win.eps1:.3g} 1/s")
-    axes[1].set_ylabel("dCSA_n/dt (1/s)")
+    axes[1].set_ylabel(f"dCSA_n/dt over {ONSET_SMOOTH_S * 1e3:.0f} ms (1/s)")
     axes[1].set_xlabel("record time (s)")
     for ax in axes:
         ax.axvline(win.t1, color="tab:green", ls="--")

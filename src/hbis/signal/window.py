@@ -23,6 +23,7 @@ __all__ = [
     "noise_sigma",
     "moving_mean",
     "csa_normalised",
+    "csa_rate",
     "detect_onset",
     "detect_end",
 ]
@@ -97,6 +98,17 @@ def csa_normalised(acc, dt: float) -> np.ndarray:
     return csa / csa[-1]
 
 
+def csa_rate(dev, dt: float, smooth_s: float = ONSET_SMOOTH_S) -> np.ndarray:
+    """dCSA_n/dt (1/s) averaged over ``smooth_s``: mean of dev² over the window / CSA(t_max).
+
+    Entry j covers samples j … j + w − 1 (w = smooth_s / dt); the result is
+    shorter than ``dev`` by w − 1.
+    """
+    dev = np.asarray(dev, dtype=float)
+    w = max(1, round(smooth_s / dt))
+    return moving_mean(dev**2, w) / float(np.sum(dev**2) * dt)
+
+
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Start and (exclusive) end indices of the True runs of ``mask``."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
@@ -161,7 +173,7 @@ def detect_onset(acc, dt: float, *, eps1: float | None = None) -> tuple[int, flo
         )
     csa_max = float(np.sum(dev**2) * dt)
     w = max(1, round(ONSET_SMOOTH_S / dt))
-    rate = moving_mean(dev**2, w) / csa_max  # smoothed dCSA_n/dt at the window start
+    rate = csa_rate(dev, dt)
     eps = (K_ONSET * sigma) ** 2 / csa_max if eps1 is None else float(eps1)
     starts, ends = _runs(rate[: max(i_pk - w + 1, 0)] < eps)
     long = (ends - starts) * dt >= PRE_QUIET_S
