@@ -180,15 +180,15 @@ def _index(record: TestRecord, t_s: float, what: str) -> int:
     return i
 
 
-def _window(record, name, acc, i1, eps1, sigma1, options, *, i_from, override_end=None):
+def _window(record, name, acc, i1, eps1, options, *, i_from, override_end=None):
     """End detection for one signal, and its StrongMotionWindow."""
     trend = None
     if options.trend_interval_s is not None:
         a, b = options.trend_interval_s
         trend = (_index(record, a, "trend start"), _index(record, b, "trend end"))
     try:
-        i2, eps_v, trend, _ = detect_end(acc, record.dt, i1, i_from=i_from, eps_v=options.eps_v,
-                                         trend_interval=trend)
+        i2, eps_v, trend, sigma = detect_end(acc, record.dt, i1, i_from=i_from,
+                                             eps_v=options.eps_v, trend_interval=trend)
     except RecordError as exc:
         raise RecordError(f"{record.path}: signal {name!r}: {exc}") from None
     if override_end is not None:
@@ -197,7 +197,7 @@ def _window(record, name, acc, i1, eps1, sigma1, options, *, i_from, override_en
     win = StrongMotionWindow(
         t1=float(record.time[i1]), t2=float(record.time[i2]), eps1=eps1, eps_v=eps_v,
         trend_interval=(float(record.time[trend[0]]), float(record.time[trend[1]])),
-        sigma=sigma1, automatic=auto,
+        sigma=sigma, automatic=auto,
     )
     return i2, win
 
@@ -251,27 +251,27 @@ def process_test(record: TestRecord, options: ProcessOptions | None = None, **ov
     base = record.data[names[0]]
     if options.t1_s is None:
         try:
-            i1, eps1, sigma1 = detect_onset(base, dt, eps1=options.eps1)
+            i1, eps1, _ = detect_onset(base, dt, eps1=options.eps1)
         except RecordError as exc:
             raise RecordError(f"{record.path}: channel {names[0]!r}: {exc}") from None
     else:
         i1 = _index(record, options.t1_s, "t1")
-        eps1, sigma1 = float("nan"), float("nan")
+        eps1 = float("nan")
     i2_override = None if options.t2_s is None else _index(record, options.t2_s, "t2")
     if i2_override is not None and i2_override <= i1 + 4:
         raise RecordError(f"t2 = {options.t2_s!r} s must lie after t1 = {record.time[i1]!r} s")
-    i2b, win = _window(record, names[0], base, i1, eps1, sigma1, options, i_from=i1,
+    i2b, win = _window(record, names[0], base, i1, eps1, options, i_from=i1,
                        override_end=i2_override)
     windows = {names[0]: win}
     ends = {names[0]: i2b}
     for name in names[1:]:
-        ends[name], windows[name] = _window(record, name, record.data[name], i1, eps1, sigma1,
-                                            options, i_from=i2b)
+        ends[name], windows[name] = _window(record, name, record.data[name], i1, eps1, options,
+                                            i_from=i2b)
     rel_raw = {name: record.data[name] - base for name in names[1:]}
     windows_rel, ends_rel = {}, {}
     for name, acc in rel_raw.items():
         ends_rel[name], windows_rel[name] = _window(record, f"{name} - {names[0]}", acc, i1, eps1,
-                                                    sigma1, options, i_from=i2b)
+                                                    options, i_from=i2b)
     i_end = max(list(ends.values()) + list(ends_rel.values()))
     n = i_end - i1 + 1
     acc, vel, disp = (np.empty((len(names), n)) for _ in range(3))
