@@ -226,3 +226,18 @@ def test_repeatability_counts_by_hand():
     # run 2: 1 % > 0.5 % (fitness equal); run 3: second parameter 0.5 of range 1 (and f off by 50 %)
     assert (r.n, r.k_x, r.k_f, r.k) == (4, 2, 3, 2)
     assert str(r) == "2/4"
+
+
+def test_log_scaled_parameters():
+    space = ParameterSpace(("T", "k"), (0.05, 5.0), (0.02, 1.0), (1.0, 10.0), 0.2, log_scale=(True, False))
+    # normalised coordinates: log for T (0.02 -> 0, 1 -> 1, sqrt(0.02) -> 0.5), linear for k
+    np.testing.assert_allclose(space.to_unit([np.sqrt(0.02), 5.5]), [0.5, 0.5], rtol=1e-12)
+    np.testing.assert_allclose(space.from_unit(space.to_unit([0.0731, 2.5])), [0.0731, 2.5], rtol=1e-12)
+    assert space.from_unit([0.0, 0.0])[0] >= 0.02 and space.from_unit([1.0, 1.0])[0] <= 1.0
+    # optimum at T = 0.03 (near the bottom of a 50x range), k = 7
+    res = minimize(lambda X: np.log(X[:, 0] / 0.03) ** 2 + (X[:, 1] - 7) ** 2, space, runs=1, seed=1, scheduler=None)
+    np.testing.assert_allclose(res.best_x, [0.03, 7.0], rtol=1e-6)
+    with pytest.raises(ConfigError, match="'k': log-scaled, so its lower bound -1.0 must be > 0"):
+        ParameterSpace(("T", "k"), (0.05, 5.0), (0.02, -1.0), (1.0, 10.0), log_scale=(True, True))
+    with pytest.raises(ConfigError, match="log_scale has 1 entries"):
+        ParameterSpace(("T", "k"), (0.05, 5.0), (0.02, 1.0), (1.0, 10.0), log_scale=(True,))

@@ -107,12 +107,18 @@ class ParameterSpace:
         One value for all parameters or one per parameter, each in (0, 1].
     units : sequence of str, optional
         Unit of every parameter (for reports), e.g. ``("t", "kN/m", ...)``; "" if not given.
+    log_scale : sequence of bool, optional
+        Search these parameters in log coordinates (``lower > 0`` required): for parameters
+        whose range spans decades, e.g. modal periods from 0.02 to 1 s, so that a relative
+        step means the same everywhere in the range. ``sigma0`` and the on-bound test then refer
+        to the log range.
 
     Raises
     ------
     ConfigError
         Lengths differ, a value is not finite, ``lower >= upper``, ``x0`` outside its bounds,
-        ``sigma0`` outside (0, 1], or a name repeats; the message names the parameter.
+        ``sigma0`` outside (0, 1], a log-scaled parameter with ``lower <= 0``, or a name repeats;
+        the message names the parameter.
     """
 
     names: tuple[str, ...]
@@ -121,6 +127,7 @@ class ParameterSpace:
     upper: tuple[float, ...]
     sigma0: float | tuple[float, ...] = 0.25
     units: tuple[str, ...] = field(default=())
+    log_scale: tuple[bool, ...] = field(default=())
 
     def __post_init__(self) -> None:
         names = tuple(str(n) for n in self.names)
@@ -139,6 +146,9 @@ class ParameterSpace:
         units = tuple(str(u) for u in self.units) if self.units else ("",) * n
         if len(units) != n:
             raise ConfigError(f"ParameterSpace: units has {len(units)} entries, expected {n}")
+        log_scale = tuple(bool(v) for v in self.log_scale) if len(self.log_scale) else (False,) * n
+        if len(log_scale) != n:
+            raise ConfigError(f"ParameterSpace: log_scale has {len(log_scale)} entries, expected {n}")
         sig = np.broadcast_to(np.asarray(sigma0, dtype=float), (n,))
         for i, name in enumerate(names):
             lo, hi, x, s = lower[i], upper[i], x0[i], sig[i]
@@ -148,6 +158,8 @@ class ParameterSpace:
                 )
             if not lo < hi:
                 raise ConfigError(f"parameter {name!r}: lower bound {lo} is not below upper bound {hi}")
+            if log_scale[i] and not lo > 0:
+                raise ConfigError(f"parameter {name!r}: log-scaled, so its lower bound {lo} must be > 0")
             if not lo <= x <= hi:
                 raise ConfigError(f"parameter {name!r}: start point {x} is outside its bounds [{lo}, {hi}]")
             if not 0 < s <= 1:
@@ -155,7 +167,7 @@ class ParameterSpace:
                     f"parameter {name!r}: sigma0 {s} must be in (0, 1] (a fraction of the bound range)"
                 )
         for attr, value in (("names", names), ("x0", x0), ("lower", lower), ("upper", upper),
-                            ("sigma0", sigma0), ("units", units)):
+                            ("sigma0", sigma0), ("units", units), ("log_scale", log_scale)):
             object.__setattr__(self, attr, value)
 
     @property
@@ -175,16 +187,27 @@ class ParameterSpace:
         except ValueError:
             raise ConfigError(f"no parameter {name!r} in {self.names}") from None
 
+    def _coords(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        log = np.asarray(self.log_scale)
+        lo = np.where(log, np.log(np.where(log, self.lower, 1.0)), self.lower)
+        hi = np.where(log, np.log(np.where(log, self.upper, 1.0)), self.upper)
+        return log, lo, hi - lo
+
     def to_unit(self, x: np.ndarray) -> np.ndarray:
-        """Physical values → normalised coordinates in [0, 1]."""
-        return (np.asarray(x, dtype=float) - np.asarray(self.lower)) / self.span
+        """Physical values → normalised coordinates in [0, 1] (log coordinates where asked)."""
+        log, lo, width = self._coords()
+        x = np.asarray(x, dtype=float)
+        return (np.where(log, np.log(np.where(log, x, 1.0)), x) - lo) / width
 
     def from_unit(self, z: np.ndarray) -> np.ndarray:
         """Normalised coordinates → physical values."""
-        return np.asarray(self.lower) + np.asarray(z, dtype=float) * self.span
+        log, lo, width = self._coords()
+        y = lo + np.asarray(z, dtype=float) * width
+        x = np.where(log, np.exp(np.where(log, y, 0.0)), y)
+        return np.where(log, np.clip(x, self.lower, self.upper), x)
 
     def on_bound(self, x: np.ndarray, fraction: float = ON_BOUND_FRACTION) -> tuple[str | None, ...]:
-        """``"lower"``/``"upper"`` for every value of ``x`` within ``fraction`` of the range of a bound."""
+        """``"lower"``/``"upper"`` for every value of ``x`` within ``fraction`` of the (log) range of a bound."""
         z = self.to_unit(x)
         return tuple("lower" if zi <= fraction else "upper" if zi >= 1 - fraction else None for zi in z)
 

@@ -67,11 +67,6 @@ __all__ = [
     "identify_superstructure",
 ]
 
-#: Fitness given to candidates whose periods are not strictly decreasing (T1 > T2 > ... ), far
-#: above any fitness of an ordered candidate (Eq 3.18 is ≲ 2 for any sensible model).
-DISORDER_FITNESS = 10.0
-
-
 # --------------------------------------------------------------------------------------------
 # modes
 
@@ -469,11 +464,14 @@ def superstructure_space(
     lower: Mapping[str, float],
     upper: Mapping[str, float],
     sigma0: float = 0.25,
+    log_periods: bool = True,
 ) -> ParameterSpace:
     """Stage-2 search space from name → value mappings (names of :func:`parameter_names`).
 
     The number of floors and whether ``m_s`` is a parameter are read from the keys; every
-    mapping must hold exactly the same keys.
+    mapping must hold exactly the same keys. With ``log_periods`` (default) the periods are
+    searched in log coordinates: Table 3.5's period ranges span up to 50× (0.02–1 s), and in
+    linear coordinates the basin of a 20 Hz mode is a fraction of a percent of its range.
     """
     keys = set(x0)
     n = sum(1 for k in keys if k.startswith("T"))
@@ -490,6 +488,7 @@ def superstructure_space(
         upper=tuple(upper[k] for k in names),
         sigma0=sigma0,
         units=tuple("t" if k.startswith("m") else _UNITS[k[0]] for k in names),
+        log_scale=tuple(log_periods and k.startswith("T") for k in names),
     )
 
 
@@ -532,8 +531,10 @@ class SuperstructureFitness:
     total_mass : float, optional
         m_s [t] of the penalty; required unless ``"m_s"`` is a parameter.
 
-    Candidates with periods not strictly decreasing get :data:`DISORDER_FITNESS` plus their
-    disorder, so that mode n stays the mode with n−1 nodes.
+    Mode n is the completed mode with n−1 nodes and gets period T_n; the periods are not
+    forced to decrease (Table 3.5's ranges overlap, as here). A wall on disordered periods was
+    tried and biases the search towards the lower bound of T3 (measured on twin test 09 and its
+    synthetic copy: 2 of 17 runs reached the optimum with the wall, 7 of 17 without).
     """
 
     base_acc: np.ndarray
@@ -570,16 +571,10 @@ class SuperstructureFitness:
     def __call__(self, X: np.ndarray) -> np.ndarray:
         n = self.n_floors
         masses, total, periods, zetas, phi1 = _split(np.asarray(X, dtype=float), n, "m_s" in self.names)
-        disorder = np.sum(np.maximum(np.diff(periods, axis=1), 0.0), axis=1)
-        ordered = disorder == 0
-        f = DISORDER_FITNESS + disorder
-        if np.any(ordered):
-            m, T, z, p = masses[ordered], periods[ordered], zetas[ordered], phi1[ordered]
-            modes = complete_modes(m, p)
-            _, v, a, _, _ = _batched_response(m, 2 * np.pi / T, z, modes, self.base_acc, self.dt)
-            m_s = total[ordered] if total is not None else self.total_mass
-            f[ordered] = superstructure_fitness(self.rel_vel, self.rel_acc, v, a, masses=m, total_mass=m_s)
-        return f
+        modes = complete_modes(masses, phi1)
+        _, v, a, _, _ = _batched_response(masses, 2 * np.pi / periods, zetas, modes, self.base_acc, self.dt)
+        m_s = total if total is not None else self.total_mass
+        return superstructure_fitness(self.rel_vel, self.rel_acc, v, a, masses=masses, total_mass=m_s)
 
 
 @dataclass(frozen=True)
@@ -594,6 +589,8 @@ class SuperstructureIdentification:
         The identified model (modes completed, roof-normalised).
     node_pattern_ok : bool
         Whether mode n has n−1 sign changes for every n (Eq 3.17b).
+    periods_decreasing : bool
+        Whether T_1 > T_2 > ... (the n−1-node mode is the n-th slowest).
     nrmse_vel, nrmse_acc : tuple of float
         NRMSE [%] per floor over the fitted window.
     nrmse_disp : tuple of float or None
@@ -605,6 +602,7 @@ class SuperstructureIdentification:
     identification: IdentificationResult
     model: ModalSuperstructure
     node_pattern_ok: bool
+    periods_decreasing: bool
     nrmse_vel: tuple[float, ...]
     nrmse_acc: tuple[float, ...]
     nrmse_disp: tuple[float, ...] | None
@@ -681,6 +679,7 @@ def identify_superstructure(
         identification=result,
         model=model,
         node_pattern_ok=bool(np.all(sign_changes(model.modes) == np.arange(n))),
+        periods_decreasing=bool(np.all(np.diff(model.periods) < 0)),
         nrmse_vel=tuple(nrmse(v[:, :n_w], resp.v).tolist()),
         nrmse_acc=tuple(nrmse(a[:, :n_w], resp.a).tolist()),
         nrmse_disp=disp,
