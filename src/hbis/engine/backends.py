@@ -134,7 +134,7 @@ class _OsqpSession:
         self.solver.update(q=q)
         self.solver.warm_start(x=x0)
         with _quiet_stdout():
-            res = self.solver.solve()
+            res = self.solver.solve(raise_error=False)
         status = str(res.info.status).lower()
         ok = status in ("solved", "osqp_solved")
         return np.asarray(res.x, dtype=float), ok
