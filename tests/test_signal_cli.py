@@ -35,6 +35,10 @@ def test_json_plot_and_npz(main, tmp_path, capsys):
     truth = json.loads((rec.parent / "truth.json").read_text())["tests"]["01"]["true_response"]
     assert obj["peaks"]["GFL-25X"]["vel_mps"] == pytest.approx(truth["peak_base_velocity_mps"], rel=0.01)
     assert {"acc_g", "vel_mps", "disp_m", "rel_acc_g", "drift"} <= set(obj["peaks"]["3FL-X"])
+    # the isolation frequency: one damped cycle of the base, 1/T_1D (second reversal of the truth)
+    f_iso = 1 / truth["base_reversal_times_after_release_s"][1]
+    assert min(obj["spectral_peaks_hz"]["GFL-25X"], key=lambda f: abs(f - f_iso)) == pytest.approx(
+        f_iso, abs=1.0 / obj["td"]["3FL-X"])  # within one frequency bin of the window
     pngs = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
     assert pngs == ["01_acceleration.png", "01_csa.png", "01_displacement.png",
                     "01_relative.png", "01_velocity.png"]

@@ -10,7 +10,13 @@ import numpy as np
 
 from hbis.errors import ConfigError, RecordError
 from hbis.io.records import load_dataset, load_test
-from hbis.signal import AUGUSTA_STORY_HEIGHTS_M, ProcessedTest, process_test
+from hbis.signal import (
+    AUGUSTA_STORY_HEIGHTS_M,
+    ProcessedTest,
+    fourier_amplitude,
+    process_test,
+    spectral_peaks,
+)
 
 
 def register(subparsers) -> None:
@@ -64,6 +70,10 @@ def summary(p: ProcessedTest) -> dict:
         "u_res": p.u_res,
         "e2": p.e2,
         "peaks": p.peaks(),
+        "spectral_peaks_hz": {
+            name: spectral_peaks(*fourier_amplitude(p.acc[lev], p.dt), n=4, f_min=0.2).tolist()
+            for lev, name in enumerate(p.channels)
+        },
     }
 
 
