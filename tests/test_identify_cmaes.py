@@ -146,7 +146,9 @@ def test_dask_client_gives_the_same_result():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         res = minimize(sphere, sphere_space(), runs=2, seed=4, scheduler=client)
+        by_address = minimize(sphere, sphere_space(), runs=2, seed=4, scheduler=cluster.scheduler_address)
     assert res.runs == ref.runs
+    assert by_address.runs == ref.runs
 
 
 @pytest.mark.parametrize(
@@ -241,3 +243,23 @@ def test_log_scaled_parameters():
         ParameterSpace(("T", "k"), (0.05, 5.0), (0.02, -1.0), (1.0, 10.0), log_scale=(True, True))
     with pytest.raises(ConfigError, match="log_scale has 1 entries"):
         ParameterSpace(("T", "k"), (0.05, 5.0), (0.02, 1.0), (1.0, 10.0), log_scale=(True,))
+
+
+def test_local_sensitivity_finds_the_trade_off():
+    from hbis.identify.stats import local_sensitivity
+
+    space = ParameterSpace(("x", "y", "w"), (0.5, 0.5, 0.5), (0, 0, 0), (2, 2, 1))
+    # x and y trade against each other (only x + y is well determined); w is well determined.
+    # In normalised coordinates z = x/2, y/2, w: f = 4 (z_x + z_y - 0.5)^2 + 4e-4 (z_x - z_y)^2 + (w - 0.3)^2
+    def f(X):
+        return (X[:, 0] + X[:, 1] - 1) ** 2 + 1e-4 * (X[:, 0] - X[:, 1]) ** 2 + (X[:, 2] - 0.3) ** 2
+
+    s = local_sensitivity(f, space, (0.5, 0.5, 0.3))
+    # exact Hessian in z: [[8 + 8e-4, 8 - 8e-4, 0], [8 - 8e-4, 8 + 8e-4, 0], [0, 0, 2]]
+    np.testing.assert_allclose(s.hessian, [[8.0008, 7.9992, 0], [7.9992, 8.0008, 0], [0, 0, 2]], atol=1e-6)
+    np.testing.assert_allclose(s.eigenvalues, [1.6e-3, 2.0, 16.0], rtol=1e-6)
+    assert s.weak_directions(ratio=1e-3) == ("+0.71 x -0.71 y",)
+    # a point on a bound: the stencil moves inside, every evaluated point is feasible
+    seen = []
+    local_sensitivity(lambda X: seen.append(X) or f(X), space, (0.0, 1.0, 1.0))
+    assert seen[0].min() >= 0 and seen[0][:, 2].max() <= 1

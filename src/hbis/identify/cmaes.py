@@ -555,7 +555,7 @@ def minimize(
                 _save(path, state)
             bar.update(len(Z))
             best = min([r.f for r in state.finished] + [r.es.result.fbest for r in still])
-            bar.set_postfix(best=f"{best:.4g}", runs=f"{len(state.finished)}/{runs}")
+            bar.set_postfix(best=f"{best:.4g}", runs=f"{len(state.finished)}/{runs}", refresh=False)
 
     finished = sorted(state.finished, key=lambda r: r.popsize)
     xs = np.array([r.x for r in finished])

@@ -9,6 +9,8 @@ Three jobs, all plain functions on numbers:
   identified parameters across tests (last rows of Tables 3.3 and 3.6).
 * :func:`isolation_properties` — the derived properties of Table 3.4 (Eqs 3.7–3.8) from the
   identified bilinear rubber bearing and Coulomb slider parameters.
+* :func:`local_sensitivity` — curvature of a fitness at a solution and its weak directions
+  (parameters that trade against each other, e.g. μ against ζ).
 
 Units: kN, m, s, t.
 """
@@ -30,6 +32,8 @@ __all__ = [
     "IsolationProperties",
     "isolation_properties",
     "kelly_damping_ratio",
+    "LocalSensitivity",
+    "local_sensitivity",
 ]
 
 
@@ -298,3 +302,89 @@ def kelly_damping_ratio(k0: float, k1: float, Q: float, D: float) -> tuple[float
     zeta = 2 * a / math.pi * (y - 1) / ((y + a) * y)
     zeta_max = 2 * a / math.pi / (2 * math.sqrt(1 + a) + 2 + a)
     return zeta, zeta_max
+
+
+@dataclass(frozen=True)
+class LocalSensitivity:
+    """Curvature of the fitness at a solution, in the search's normalised coordinates.
+
+    Attributes
+    ----------
+    names : tuple of str
+    hessian : ndarray, shape (n, n)
+        Finite-difference Hessian of the fitness with respect to the normalised coordinates
+        (each parameter's bound range, or log range, mapped to [0, 1]).
+    eigenvalues : ndarray, shape (n,)
+        Ascending.
+    directions : ndarray, shape (n, n)
+        Unit eigenvectors as columns, in normalised coordinates.
+    f0 : float
+        Fitness at the stencil centre.
+    """
+
+    names: tuple[str, ...]
+    hessian: np.ndarray
+    eigenvalues: np.ndarray
+    directions: np.ndarray
+    f0: float
+
+    def weak_directions(self, ratio: float = 1e-3) -> tuple[str, ...]:
+        """Directions whose curvature is below ``ratio`` times the largest, described by their
+        components above 0.2 (e.g. ``"+0.71 mu -0.70 zeta"``): parameters that trade against
+        each other, or (one component) a parameter the fitness barely sees."""
+        top = max(float(self.eigenvalues.max()), 1e-300)
+        out = []
+        for lam, vec in zip(self.eigenvalues, self.directions.T):
+            if lam < ratio * top:
+                vec = vec * np.sign(vec[np.argmax(np.abs(vec))])
+                parts = [f"{c:+.2f} {n}" for c, n in zip(vec, self.names) if abs(c) > 0.2]
+                out.append(" ".join(parts))
+        return tuple(out)
+
+
+def local_sensitivity(evaluate, space, x, step: float = 1e-3) -> LocalSensitivity:
+    """Hessian of a batched fitness at ``x`` and its eigen-directions (weak identifiability).
+
+    Central differences with step ``step`` in the normalised coordinates of ``space``
+    (:class:`~hbis.identify.cmaes.ParameterSpace`), all 2n² + 1 points in one ``evaluate`` call. A
+    parameter closer than ``step`` to a bound has its stencil centred ``step`` inside the bound, so
+    every evaluated point is feasible.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(X) -> f`` as for :func:`~hbis.identify.cmaes.minimize`.
+    space : ParameterSpace
+    x : sequence of float
+        Solution (physical units), e.g. ``IdentificationResult.best_x``.
+    step : float
+        Finite-difference step as a fraction of the (log) bound range.
+
+    Returns
+    -------
+    LocalSensitivity
+    """
+    if not 0 < step < 0.25:
+        raise ConfigError(f"local_sensitivity: step = {step} must be in (0, 0.25)")
+    n = space.n
+    z0 = np.clip(space.to_unit(np.asarray(x, dtype=float)), step, 1 - step)
+    eye = np.eye(n) * step
+    pts = [z0]
+    for i in range(n):
+        pts += [z0 + eye[i], z0 - eye[i]]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    for i, j in pairs:
+        pts += [z0 + eye[i] + eye[j], z0 + eye[i] - eye[j], z0 - eye[i] + eye[j], z0 - eye[i] - eye[j]]
+    F = np.asarray(evaluate(space.from_unit(np.array(pts))), dtype=float)
+    if F.shape != (len(pts),) or not np.all(np.isfinite(F)):
+        raise ConfigError(f"local_sensitivity: evaluate returned shape {F.shape} or non-finite values")
+    f0 = F[0]
+    H = np.empty((n, n))
+    for i in range(n):
+        H[i, i] = (F[1 + 2 * i] - 2 * f0 + F[2 + 2 * i]) / step**2
+    base = 1 + 2 * n
+    for k, (i, j) in enumerate(pairs):
+        pp, pm, mp, mm = F[base + 4 * k: base + 4 * k + 4]
+        H[i, j] = H[j, i] = (pp - pm - mp + mm) / (4 * step**2)
+    lam, vec = np.linalg.eigh(H)
+    return LocalSensitivity(names=tuple(space.names), hessian=H, eigenvalues=lam, directions=vec, f0=float(f0))
