@@ -265,8 +265,8 @@ def test_identify_synthetic_superstructure():
     res = identify_superstructure(ab, v, a, dt, table35_space(), rel_disp=u, total_mass=true.masses.sum(),
                                   runs=3, seed=2, scheduler=None)
     got = res.model
-    # targets: frequencies within 1 %, first mode within 0.02 (measured 0.03 % and 2e-4);
-    # damping within 0.5 points (measured 0.03 points); mass ratios within 1 % (measured 0.15 %)
+    # targets: frequencies within 1 %, first mode within 0.02 (measured 0.01 % and 2e-4);
+    # damping within 0.5 points (measured 0.004 points); mass ratios within 1 % (measured 0.1 %)
     np.testing.assert_allclose(got.frequencies_hz, true.frequencies_hz, rtol=0.01)
     np.testing.assert_allclose(got.modes[:, 0], true.modes[:, 0], atol=0.02)
     np.testing.assert_allclose(got.damping, true.damping, atol=0.005)
