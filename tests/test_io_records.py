@@ -77,6 +77,11 @@ def test_malformed_records_are_rejected(tmp_path, csv_text, side_patch, fragment
     assert "T1." in str(info.value)
 
 
+def test_byte_order_marks_are_tolerated(tmp_path):
+    side = write_pair(tmp_path, "\ufeff" + CSV, "\ufeff" + json.dumps(SIDE))
+    assert load_test(side).data["X"][2] == pytest.approx(0.098)
+
+
 def test_missing_partner_and_bad_json(tmp_path):
     (tmp_path / "lone.json").write_text(json.dumps(SIDE))
     with pytest.raises(RecordError, match="file not found"):

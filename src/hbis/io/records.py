@@ -152,7 +152,7 @@ def _pair(path) -> tuple[Path, Path]:
 
 def _read_sidecar(path: Path) -> dict:
     try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
+        meta = json.loads(path.read_text(encoding="utf-8-sig"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise RecordError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(meta, dict):
@@ -212,7 +212,7 @@ def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
                 raw = fh.read()
         else:
             raw = path.read_bytes()
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # tolerate a byte-order mark
     except (OSError, EOFError, zlib.error, UnicodeDecodeError) as exc:
         raise RecordError(f"{path}: cannot read ({exc})") from None
     lines = text.splitlines()
