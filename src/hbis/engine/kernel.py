@@ -261,8 +261,8 @@ def _solve_pattern(D, q, act, x, lo, hi, A, b, idx):
 def solve_box_native(D, q, act, x, lo, hi):
     """Exact solution of min ½xᵀDx + qᵀx subject to lo ≤ x ≤ hi (D positive definite).
 
-    Active-set search: the previous step's pattern ``act`` first, then every
-    pattern one change away, then all 3^m patterns.  The strictly convex QP has
+    Active-set search: the previous step's pattern ``act`` first, then all 3^m
+    patterns.  The strictly convex QP has
     one KKT point; the pattern that satisfies the KKT conditions to round-off
     gives it exactly (a Cholesky solve, no iteration tolerance).  ``act`` and
     ``x`` are updated in place; returns the KKT violation of the answer (0 when
@@ -289,19 +289,6 @@ def _solve_box(D, q, act, x, lo, hi, work, iwork):
         return max(v0, 0.0)
     best[:] = act
     best_v = v0
-    for k in range(m):
-        for s in (-1, 0, 1):
-            if s == act[k]:
-                continue
-            trial[:] = act
-            trial[k] = s
-            vv = _solve_pattern(D, q, trial, x, lo, hi, A, b, idx)
-            if vv <= NATIVE_TOL:
-                act[:] = trial
-                return max(vv, 0.0)
-            if vv < best_v:
-                best_v = vv
-                best[:] = trial
     for code in range(3**m):
         c = code
         for k in range(m):
