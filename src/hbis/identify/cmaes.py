@@ -48,7 +48,7 @@ import os
 import pickle
 import sys
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -297,7 +297,6 @@ def ipop_seeds(seed: int, runs: int) -> tuple[int, ...]:
 class _Run:
     """Mutable state of an active run (lives only inside :func:`minimize` and its checkpoint)."""
 
-    index: int
     popsize: int
     seed: int
     es: cma.CMAEvolutionStrategy
@@ -316,7 +315,7 @@ def _signature(space: ParameterSpace, runs: int, seed: int, popsize: int, option
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _new_run(index: int, space: ParameterSpace, popsize: int, seed: int, options: Mapping) -> _Run:
+def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping) -> _Run:
     sig = np.broadcast_to(np.asarray(space.sigma0, dtype=float), (space.n,))
     opts = {
         **options,
@@ -331,7 +330,7 @@ def _new_run(index: int, space: ParameterSpace, popsize: int, seed: int, options
         "CMA_stds": (sig / sig.max()).tolist(),
     }
     es = cma.CMAEvolutionStrategy(space.to_unit(space.x0).tolist(), float(sig.max()), opts)
-    return _Run(index=index, popsize=popsize, seed=seed, es=es)
+    return _Run(popsize=popsize, seed=seed, es=es)
 
 
 def _finish(run: _Run, space: ParameterSpace) -> RunResult:
@@ -442,12 +441,30 @@ def _checked(F: np.ndarray, n: int) -> np.ndarray:
     return F
 
 
-def _progress_bar(enabled: bool | None, runs: int):
+def _progress_bar(enabled: bool | None):
     from tqdm.auto import tqdm
 
     if enabled is None:
         enabled = sys.stderr.isatty()
     return tqdm(total=None, unit="eval", desc="CMA-ES", disable=not enabled, leave=False)
+
+
+def _generation(state: _State, evaluator: _Evaluator, space: ParameterSpace) -> int:
+    """Advance every active run by one generation on one batch; returns the evaluations used."""
+    batches = [np.asarray(run.es.ask()) for run in state.active]
+    Z = np.concatenate(batches)
+    F = _checked(evaluator(space.from_unit(Z)), len(Z))
+    still, start = [], 0
+    for run, Zr in zip(state.active, batches):
+        run.es.tell(list(Zr), F[start:start + len(Zr)].tolist())
+        start += len(Zr)
+        if run.es.stop():
+            state.finished.append(_finish(run, space))
+        else:
+            still.append(run)
+    state.active = still
+    state.generation += 1
+    return len(Z)
 
 
 def minimize(
@@ -528,34 +545,20 @@ def minimize(
     if state is None:
         state = _State(
             signature=signature,
-            active=[_new_run(r, space, popsize * 2**r, s, options) for r, s in enumerate(ipop_seeds(seed, runs))],
+            active=[_new_run(space, popsize * 2**r, s, options) for r, s in enumerate(ipop_seeds(seed, runs))],
             finished=[],
         )
     else:
         log.info("resuming %s at generation %d (%d runs finished)", path, state.generation, len(state.finished))
 
-    with _Evaluator(evaluate, scheduler) as evaluator, _progress_bar(progress, runs) as bar:
-        while state.active:
-            batches = [np.asarray(run.es.ask()) for run in state.active]
-            Z = np.concatenate(batches)
-            F = _checked(evaluator(space.from_unit(Z)), len(Z))
-            still = []
-            start = 0
-            for run, Zr in zip(state.active, batches):
-                Fr = F[start:start + len(Zr)]
-                start += len(Zr)
-                run.es.tell(list(Zr), Fr.tolist())
-                if run.es.stop():
-                    state.finished.append(_finish(run, space))
-                else:
-                    still.append(run)
-            state.active = still
-            state.generation += 1
-            if path is not None:
-                _save(path, state)
-            bar.update(len(Z))
-            best = min([r.f for r in state.finished] + [r.es.result.fbest for r in still])
-            bar.set_postfix(best=f"{best:.4g}", runs=f"{len(state.finished)}/{runs}", refresh=False)
+    if state.active:
+        with _Evaluator(evaluate, scheduler) as evaluator, _progress_bar(progress) as bar:
+            while state.active:
+                bar.update(_generation(state, evaluator, space))
+                if path is not None:
+                    _save(path, state)
+                best = min([r.f for r in state.finished] + [r.es.result.fbest for r in state.active])
+                bar.set_postfix(best=f"{best:.4g}", runs=f"{len(state.finished)}/{runs}", refresh=False)
 
     finished = sorted(state.finished, key=lambda r: r.popsize)
     xs = np.array([r.x for r in finished])
