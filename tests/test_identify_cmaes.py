@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import numpy as np
@@ -38,6 +39,9 @@ def test_sphere_optimum_and_repeatability():
     assert tuple(r.seed for r in res.runs) == ipop_seeds(3, 3)
     assert all(r.stop for r in res.runs)
     assert res.evaluations == sum(r.evaluations for r in res.runs)
+    d = json.loads(json.dumps(res.as_dict()))
+    assert d["repeat"] == "3/3" and d["parameters"]["a"] == res.best_x[0] and len(d["runs"]) == 3
+    assert d["runs"][1]["popsize"] == 2 * p0 and d["error"] == res.best_f
 
 
 def test_rosenbrock_known_optimum():

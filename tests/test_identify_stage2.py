@@ -281,6 +281,11 @@ def test_identify_synthetic_superstructure():
         sides = dict(zip(space.names, space.on_bound(np.array(r.x))))
         assert sides["T3"] == "lower" and sides["zeta3"] == "upper"
     assert res.identification.repeat.k == 3 - len(trapped)
+    d = json.loads(json.dumps(res.as_dict()))
+    np.testing.assert_allclose(d["parameters"]["frequencies"], got.frequencies_hz)
+    np.testing.assert_allclose(d["parameters"]["damping"], 100 * got.damping)
+    np.testing.assert_allclose(np.array(d["parameters"]["modes"])[0], got.modes[:, 0])
+    assert d["repeat"] == str(res.identification.repeat) and len(d["runs"]) == 3
 
 
 def test_fitness_and_validation():

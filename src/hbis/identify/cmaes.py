@@ -281,6 +281,26 @@ class IdentificationResult:
         """Total fitness evaluations of all runs."""
         return sum(r.evaluations for r in self.runs)
 
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: best parameters, ``error`` (best fitness), ``repeat`` "k/n",
+        the parameter-only and fitness-only counts, bound hits, and every run."""
+        names = self.space.names
+        return {
+            "parameters": self.best,
+            "units": dict(zip(names, self.space.units)),
+            "error": self.best_f,
+            "repeat": str(self.repeat),
+            "repeat_parameters": f"{self.repeat.k_x}/{self.repeat.n}",
+            "repeat_fitness": f"{self.repeat.k_f}/{self.repeat.n}",
+            "on_bound": self.bound_hits,
+            "evaluations": self.evaluations,
+            "runs": [
+                {"parameters": dict(zip(names, r.x)), "error": r.f, "evaluations": r.evaluations,
+                 "iterations": r.iterations, "stop": list(r.stop), "popsize": r.popsize, "seed": r.seed}
+                for r in self.runs
+            ],
+        }
+
 
 def default_popsize(n: int) -> int:
     """pycma's default population size ``4 + floor(3 ln n)``."""

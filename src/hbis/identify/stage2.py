@@ -608,6 +608,27 @@ class SuperstructureIdentification:
     nrmse_disp: tuple[float, ...] | None
     mass_scale_identified: bool = False
 
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: ``masses`` [t], ``frequencies`` [Hz], ``damping`` [%], ``modes``
+        (columns, roof = 1), ``error``, ``repeat``, ``runs`` and the checks."""
+        out = self.identification.as_dict()
+        m = self.model
+        out["parameters"] = {
+            "masses": m.masses.tolist(),
+            "frequencies": m.frequencies_hz.tolist(),
+            "damping": (100 * m.damping).tolist(),
+            "modes": m.modes.T.tolist(),
+        }
+        out.update(
+            node_pattern_ok=self.node_pattern_ok,
+            periods_decreasing=self.periods_decreasing,
+            mass_scale_identified=self.mass_scale_identified,
+            nrmse_vel=list(self.nrmse_vel),
+            nrmse_acc=list(self.nrmse_acc),
+            nrmse_disp=None if self.nrmse_disp is None else list(self.nrmse_disp),
+        )
+        return out
+
 
 def identify_superstructure(
     base_acc: np.ndarray,
