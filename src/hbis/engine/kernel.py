@@ -75,27 +75,68 @@ class StepData(NamedTuple):
     U: np.ndarray  # (m,) box bounds F_y, F_f0 (kN)
     scale: np.ndarray  # (m,) normalisation of the unknowns (U, or 1 where U = 0)
     Dn: np.ndarray  # (m, m) D in normalised unknowns: diag(scale) D diag(scale)
+    Dinv: np.ndarray  # (2^m, m, m) inverses of the principal blocks of Dn
     fdof: np.ndarray  # (F,) DOF index of each friction group
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _matvec(A, x, out, add):
-    """out = A x (add=False) or out += A x (add=True), without allocation."""
-    for r in range(A.shape[0]):
-        acc = 0.0
-        for c in range(A.shape[1]):
-            acc += A[r, c] * x[c]
-        out[r] = out[r] + acc if add else acc
+@nb.njit(cache=True, error_model="numpy")
+def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, fdof, h):
+    """The :class:`StepData` of a model at time step ``h`` (see the module docstring).
+
+    Parameters: diagonal masses ``m`` (n,), ``C``, ``K`` (n, n), rubber map ``Br``
+    (n, R) with ``ke``, ``kh``, ``Fy`` (R,), friction map ``Bf`` (n, F) with
+    ``Ff0`` (F,) and the DOF of each friction group ``fdof`` (F,).  If D is not
+    positive definite, ``Dinv`` is left zero (callers check D).
+    """
+    n = m.size
+    R = ke.size
+    F = Ff0.size
+    k1 = ke * kh / (ke + kh)
+    Kr = (Br * k1) @ Br.T
+    M = np.diag(m)
+    S = M / h + 0.5 * C + 0.25 * h * (K + Kr)
+    Sinv = np.linalg.inv(S)
+    Av = M / h - 0.5 * C - 0.25 * h * (K + Kr)
+    Au = -(K + 0.5 * Kr)
+    alpha = ke / (ke + kh)
+    G = np.empty((n, R + F))
+    G[:, :R] = Br * (0.5 * alpha)
+    G[:, R:] = Bf
+    D = G.T @ (Sinv @ G)
+    for r in range(R):
+        D[r, r] += 1.0 / (h * (ke[r] + kh[r]))
+    U = np.concatenate((Fy, Ff0))
+    scale = np.where(U > 0, U, 1.0)
+    Dn = np.empty_like(D)
+    for r in range(R + F):
+        for c in range(R + F):
+            Dn[r, c] = 0.5 * (D[r, c] + D[c, r]) * scale[r] * scale[c]
+    return StepData(h, 1.0 / m, np.ascontiguousarray(C), np.ascontiguousarray(K),
+                    np.ascontiguousarray(Sinv @ Av), np.ascontiguousarray(Sinv @ Au),
+                    np.ascontiguousarray(Sinv @ Br), np.ascontiguousarray(Sinv),
+                    np.ascontiguousarray(Sinv @ G), G, np.ascontiguousarray(Br), np.ascontiguousarray(Bf),
+                    ke.copy(), kh.copy(), alpha, U, scale, Dn,
+                    free_set_inverses(Dn) if is_positive_definite(Dn) else np.zeros((2 ** (R + F), R + F, R + F)),
+                    fdof.copy())
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _matTvec(A, x, out):
-    """out = Aᵀ x, without allocation."""
-    for c in range(A.shape[1]):
-        acc = 0.0
-        for r in range(A.shape[0]):
-            acc += A[r, c] * x[r]
-        out[c] = acc
+@nb.njit(cache=True, error_model="numpy")
+def is_positive_definite(D):
+    """True if the symmetric matrix D has a Cholesky factor."""
+    m = D.shape[0]
+    L = np.zeros((m, m))
+    for r in range(m):
+        for c in range(r + 1):
+            acc = D[r, c]
+            for k in range(c):
+                acc -= L[r, k] * L[c, k]
+            if r == c:
+                if acc <= 0.0:
+                    return False
+                L[r, r] = np.sqrt(acc)
+            else:
+                L[r, c] = acc / L[c, c]
+    return True
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -106,16 +147,18 @@ def predict(i, sd, P, u, v, up, Fe, vstar, q):
     n = vstar.size
     R = sd.ke.size
     h = sd.h
-    _matvec(sd.SAv, v[i], vstar, False)
-    _matvec(sd.SAu, u[i], vstar, True)
     for k in range(n):
         acc = 0.0
         for c in range(n):
-            acc += sd.Sinv[k, c] * 0.5 * (P[i, c] + P[i + 1, c])
+            acc += sd.SAv[k, c] * v[i, c] + sd.SAu[k, c] * u[i, c] + sd.Sinv[k, c] * 0.5 * (P[i, c] + P[i + 1, c])
         for r in range(R):
             acc -= sd.SBr[k, r] * 0.5 * Fe[i, r]
-        vstar[k] += acc
-    _matTvec(sd.G, vstar, q)
+        vstar[k] = acc
+    for j in range(q.size):
+        acc = 0.0
+        for k in range(n):
+            acc += sd.G[k, j] * vstar[k]
+        q[j] = acc
     for r in range(R):
         bu = 0.0
         bv = 0.0
@@ -139,111 +182,119 @@ def correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm):
     R = sd.ke.size
     F = sd.fdof.size
     m = R + F
-    v1 = v[i + 1]
-    u1 = u[i + 1]
     for k in range(n):
         acc = vstar[k]
         for j in range(m):
             acc -= sd.SG[k, j] * sd.scale[j] * x[j]
-        v1[k] = acc
+        v[i + 1, k] = acc
     for j in range(F):
         if stuck[j]:
             # stick: the flow rule makes the slip rate zero; remove round-off
-            v1[sd.fdof[j]] = 0.0
+            v[i + 1, sd.fdof[j]] = 0.0
     for k in range(n):
-        u1[k] = u[i, k] + 0.5 * h * (v[i, k] + v1[k])
+        u[i + 1, k] = u[i, k] + 0.5 * h * (v[i, k] + v[i + 1, k])
     for r in range(R):
         bu1 = 0.0
         for k in range(n):
-            bu1 += sd.Br[k, r] * u1[k]
+            bu1 += sd.Br[k, r] * u[i + 1, k]
         Fpr = sd.scale[r] * x[r]
         up[i + 1, r] = (sd.ke[r] * bu1 - Fpr) / (sd.ke[r] + sd.kh[r])
         Fe[i + 1, r] = sd.ke[r] * (bu1 - up[i + 1, r])
         Fh[i + 1, r] = sd.kh[r] * up[i + 1, r]
         Fp[i + 1, r] = Fpr
     # forces other than friction, for the end-of-step friction and acceleration
-    a1 = a[i + 1]
     for k in range(n):
         acc = P[i + 1, k]
         for c in range(n):
-            acc -= sd.C[k, c] * v1[c] + sd.K[k, c] * u1[c]
+            acc -= sd.C[k, c] * v[i + 1, c] + sd.K[k, c] * u[i + 1, c]
         for r in range(R):
             acc -= sd.Br[k, r] * Fe[i + 1, r]
-        a1[k] = acc
+        a[i + 1, k] = acc
     for j in range(F):
         d = sd.fdof[j]
         f0 = sd.U[R + j]
+        r_d = a[i + 1, d]
         Ffm[i + 1, j] = sd.scale[R + j] * x[R + j]
-        if stuck[j] and abs(a1[d]) <= f0:
+        if stuck[j] and abs(r_d) <= f0:
             # Table 4.2: the DOF stays at rest while |required friction| <= F_f0
-            Ff[i + 1, j] = a1[d]
+            Ff[i + 1, j] = r_d
         elif stuck[j]:
-            Ff[i + 1, j] = f0 if a1[d] > 0 else -f0
-        elif v1[d] != 0.0:
-            Ff[i + 1, j] = f0 if v1[d] > 0 else -f0
+            Ff[i + 1, j] = f0 if r_d > 0 else -f0
+        elif v[i + 1, d] != 0.0:
+            Ff[i + 1, j] = f0 if v[i + 1, d] > 0 else -f0
         else:
             Ff[i + 1, j] = Ffm[i + 1, j]
-        a1[d] -= Ff[i + 1, j]
+        a[i + 1, d] -= Ff[i + 1, j]
     for k in range(n):
-        a1[k] *= sd.minv[k]
+        a[i + 1, k] *= sd.minv[k]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def free_set_inverses(D):
+    """Inverses of every principal block of D: ``Dinv[mask]`` holds the inverse
+    of D restricted to the indices set in the bit mask (other entries 0).
+
+    D is constant over a simulation, so the 2^m reduced systems of the
+    active-set search are factorised once instead of at every step.
+    """
+    m = D.shape[0]
+    Dinv = np.zeros((2**m, m, m))
+    idx = np.empty(m, dtype=np.int64)
+    for mask in range(1, 2**m):
+        nf = 0
+        for k in range(m):
+            if mask >> k & 1:
+                idx[nf] = k
+                nf += 1
+        sub = np.empty((nf, nf))
+        for r in range(nf):
+            for c in range(nf):
+                sub[r, c] = D[idx[r], idx[c]]
+        inv = np.linalg.inv(sub)
+        for r in range(nf):
+            for c in range(nf):
+                Dinv[mask, idx[r], idx[c]] = inv[r, c]
+    return Dinv
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _solve_pattern(D, q, act, x, lo, hi, A, b, idx):
+def _solve_pattern(D, Dinv, q, act, x, lo, hi, b, idx):
     """Solve the box QP lo ≤ x ≤ hi with the bounds of ``act`` (−1 lower,
     +1 upper, 0 free) imposed as equalities; return the largest KKT violation
-    (≤ 0 when optimal).  A variable with lo = hi is fixed whatever ``act`` says.
-
-    ``A``, ``b``, ``idx`` are work arrays of size m×m, m, m.  The reduced system
-    is solved by Cholesky (D is positive definite, so is every principal block).
+    (0 when the pattern is optimal).  A variable with lo = hi is fixed whatever
+    ``act`` says.  ``Dinv`` from :func:`free_set_inverses`; ``b``, ``idx`` are
+    work arrays of size m.
     """
     m = q.size
+    if m == 0:
+        return 0.0
     nf = 0
+    mask = 0
     for k in range(m):
         if lo[k] == hi[k]:
             x[k] = lo[k]
         elif act[k] == 0:
             idx[nf] = k
             nf += 1
+            mask |= 1 << k
         else:
             x[k] = hi[k] if act[k] > 0 else lo[k]
     for r in range(nf):
         acc = -q[idx[r]]
         for k in range(m):
-            if act[k] != 0 or lo[k] == hi[k]:
+            if not (mask >> k & 1):
                 acc -= D[idx[r], k] * x[k]
         b[r] = acc
-        for s in range(nf):
-            A[r, s] = D[idx[r], idx[s]]
-    # in-place Cholesky A = L Lᵀ (lower triangle) and the two triangular solves
     for r in range(nf):
-        for s in range(r + 1):
-            acc = A[r, s]
-            for k in range(s):
-                acc -= A[r, k] * A[s, k]
-            if r == s:
-                if acc <= 0.0:
-                    return np.inf
-                A[r, r] = np.sqrt(acc)
-            else:
-                A[r, s] = acc / A[s, s]
-    for r in range(nf):
-        acc = b[r]
-        for k in range(r):
-            acc -= A[r, k] * b[k]
-        b[r] = acc / A[r, r]
-    for r in range(nf - 1, -1, -1):
-        acc = b[r]
-        for k in range(r + 1, nf):
-            acc -= A[k, r] * b[k]
-        b[r] = acc / A[r, r]
-    for r in range(nf):
-        x[idx[r]] = b[r]
+        acc = 0.0
+        for c in range(nf):
+            acc += Dinv[mask, idx[r], idx[c]] * b[c]
+        x[idx[r]] = acc
     qmax = 0.0
     for k in range(m):
         qmax = max(qmax, abs(q[k]))
     gscale = 1.0 + qmax
-    viol = -1.0
+    viol = 0.0
     for k in range(m):
         if lo[k] == hi[k]:
             continue
@@ -265,28 +316,32 @@ def solve_box_native(D, q, act, x, lo, hi):
     patterns.  The strictly convex QP has
     one KKT point; the pattern that satisfies the KKT conditions to round-off
     gives it exactly (a Cholesky solve, no iteration tolerance).  ``act`` and
-    ``x`` are updated in place; returns the KKT violation of the answer (0 when
-    the KKT conditions hold to :data:`NATIVE_TOL`).
+    ``x`` are updated in place; returns the KKT violation of the answer (at most
+    :data:`NATIVE_TOL` when the KKT conditions hold).
     """
     m = q.size
-    work = np.empty((m + 3, max(m, 1)))
-    idx = np.empty((3, m), dtype=np.int64)
-    return _solve_box(D, q, act, x, lo, hi, work, idx)
+    return _solve_box(D, free_set_inverses(D), q, act, x, lo, hi, np.empty(m), np.empty(m, dtype=np.int64),
+                      np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64))
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _solve_box(D, q, act, x, lo, hi, work, iwork):
-    """:func:`solve_box_native` on preallocated work arrays: ``work`` (m+3, m)
-    float, ``iwork`` (3, m) int64."""
+def _solve_box(D, Dinv, q, act, x, lo, hi, b, idx, trial, best):
+    """:func:`solve_box_native` with the block inverses ``Dinv`` and preallocated
+    work arrays ``b`` (m,) and int64 ``idx``, ``trial``, ``best`` (m,).  The previous pattern is
+    tried inline; the search over all patterns, rarely needed, is a separate
+    call.  (No array views are made here: in the hot loop each view costs a
+    reference-count update.)"""
+    v0 = _solve_pattern(D, Dinv, q, act, x, lo, hi, b, idx)
+    if v0 > NATIVE_TOL:
+        v0 = _search_patterns(D, Dinv, q, act, x, lo, hi, b, idx, trial, best, v0)
+    return v0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _search_patterns(D, Dinv, q, act, x, lo, hi, b, idx, trial, best, v0):
+    """Try all 3^m active patterns; keep the first that satisfies the KKT
+    conditions, or the least violating one."""
     m = q.size
-    if m == 0:
-        return 0.0
-    A = work[:m]
-    b = work[m]
-    idx, trial, best = iwork[0], iwork[1], iwork[2]
-    v0 = _solve_pattern(D, q, act, x, lo, hi, A, b, idx)
-    if v0 <= NATIVE_TOL:
-        return max(v0, 0.0)
     best[:] = act
     best_v = v0
     for code in range(3**m):
@@ -294,15 +349,15 @@ def _solve_box(D, q, act, x, lo, hi, work, iwork):
         for k in range(m):
             trial[k] = c % 3 - 1
             c //= 3
-        vv = _solve_pattern(D, q, trial, x, lo, hi, A, b, idx)
+        vv = _solve_pattern(D, Dinv, q, trial, x, lo, hi, b, idx)
         if vv <= NATIVE_TOL:
             act[:] = trial
-            return max(vv, 0.0)
+            return vv
         if vv < best_v:
             best_v = vv
             best[:] = trial
     act[:] = best
-    return max(_solve_pattern(D, q, act, x, lo, hi, A, b, idx), 0.0)
+    return _solve_pattern(D, Dinv, q, act, x, lo, hi, b, idx)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -327,7 +382,7 @@ def kkt_residual(D, q, x, ub):
 def _loop_arrays(sd, n, act):
     """Work arrays of a time loop: x (initial guess from ``act``), q, the box
     half-widths ub (1, or 0 where the capacity is 0), v*, stick flags, the
-    native solver's work arrays, and the lower bounds −ub."""
+    lower bounds −ub, and the native solver's work arrays."""
     R = sd.ke.size
     F = sd.fdof.size
     m = R + F
@@ -336,8 +391,8 @@ def _loop_arrays(sd, n, act):
     for k in range(m):
         x[k] = act[k]
         ub[k] = 1.0 if sd.U[k] > 0 else 0.0
-    return (x, np.zeros(m), ub, np.zeros(n), np.zeros(F, dtype=np.bool_),
-            np.empty((m + 3, max(m, 1))), np.empty((3, m), dtype=np.int64), -ub)
+    return (x, np.zeros(m), ub, np.zeros(n), np.zeros(F, dtype=np.bool_), -ub,
+            np.empty(m), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64))
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -349,10 +404,14 @@ def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
     """
     R = sd.ke.size
     F = sd.fdof.size
-    x, q, ub, vstar, stuck, work, iwork, lb = _loop_arrays(sd, u.shape[1], act)
+    x, q, ub, vstar, stuck, lb, b, idx, trial, best = _loop_arrays(sd, u.shape[1], act)
     for i in range(P.shape[0] - 1):
         predict(i, sd, P, u, v, up, Fe, vstar, q)
-        kkt[i + 1] = _solve_box(sd.Dn, q, act, x, lb, ub, work, iwork)
+        # _solve_box written out: the nested inline call costs ~100 ns per step
+        viol = _solve_pattern(sd.Dn, sd.Dinv, q, act, x, lb, ub, b, idx)
+        if viol > NATIVE_TOL:
+            viol = _search_patterns(sd.Dn, sd.Dinv, q, act, x, lb, ub, b, idx, trial, best, viol)
+        kkt[i + 1] = viol
         for j in range(F):
             stuck[j] = act[R + j] == 0
         correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)
@@ -375,7 +434,7 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used):
     R = sd.ke.size
     F = sd.fdof.size
     m = R + F
-    x, q, ub, vstar, stuck, work, iwork, lb = _loop_arrays(sd, u.shape[1], act)
+    x, q, ub, vstar, stuck, lb, b, idx, trial, best = _loop_arrays(sd, u.shape[1], act)
     for i in range(P.shape[0] - 1):
         predict(i, sd, P, u, v, up, Fe, vstar, q)
         solved = False

@@ -76,27 +76,40 @@ class Release:
 
     def initial_state(self, asm: Assembly) -> InitialState:
         """State at the end of a monotonic push from zero to ``u0``."""
-        n = asm.n_dof
-        u = np.full(n, float(self.u0_m))
-        rb = asm.rubber
-        bu = rb.B.T @ u
+        rb, fr = asm.rubber, asm.friction
+        u, up, Ff, _ = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_f0)
+        return InitialState(u, np.zeros(asm.n_dof), up, Ff)
+
+    def pushed_state(self, n, Br, ke, kh, Fy, Bf, Ff0):
+        """Displacements, plastic slips, friction forces and push load P0 at
+        release, for device parameters of any leading (batch) shape.
+
+        Parameters: ``n`` DOFs; ``Br`` (n, R), ``Bf`` (n, F) device maps;
+        ``ke, kh, Fy`` (..., R) and ``Ff0`` (..., F).  Returns u (..., n),
+        up (..., R), Ff (..., F), P0 (..., n).  The superstructure is undeformed,
+        so K·u = 0 and P0 = B_e F_e + B_f F_f.
+        """
+        ke = np.asarray(ke, dtype=float)
+        u = np.full(ke.shape[:-1] + (n,), float(self.u0_m))
+        bu = u @ Br
         # monotonic loading: elastic while |k_e u| <= F_y, then on the yield branch
-        Fp = np.clip(rb.k_e * bu, -rb.F_y, rb.F_y)
-        up = (rb.k_e * bu - Fp) / (rb.k_e + rb.k_h)
-        Ff = asm.friction.F_f0 * np.sign(self.u0_m)
-        return InitialState(u, np.zeros(n), up, Ff)
+        Fp = np.clip(ke * bu, -Fy, Fy)
+        up = (ke * bu - Fp) / (ke + kh)
+        Ff = np.asarray(Ff0, dtype=float) * np.sign(self.u0_m)
+        P0 = (ke * (bu - up)) @ Br.T + Ff @ Bf.T
+        return u, up, Ff, P0
+
+    def time_function(self, time: np.ndarray) -> np.ndarray:
+        """Fraction of the push load acting at each time: 1 falling linearly to 0."""
+        if self.ramp_s > 0:
+            return np.clip(1.0 - time / self.ramp_s, 0.0, 1.0)
+        return (time <= 0).astype(float)
 
     def forces(self, asm: Assembly, time: np.ndarray) -> np.ndarray:
         """P(t): the push load holding the initial state, released linearly."""
-        s = self.initial_state(asm)
-        rb = asm.rubber
-        Fe = rb.k_e * (rb.B.T @ s.u - s.up)
-        P0 = rb.B @ Fe + asm.friction.B @ s.Ff + asm.K @ s.u
-        if self.ramp_s > 0:
-            ramp = np.clip(1.0 - time / self.ramp_s, 0.0, 1.0)
-        else:
-            ramp = (time <= 0).astype(float)
-        return ramp[:, None] * P0[None, :]
+        rb, fr = asm.rubber, asm.friction
+        P0 = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_f0)[3]
+        return self.time_function(time)[:, None] * P0[None, :]
 
     def ground_acceleration(self, time: np.ndarray) -> np.ndarray:
         """Ground acceleration ü_g(t), m/s² (zero: the foundation does not move)."""

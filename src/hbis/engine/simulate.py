@@ -131,31 +131,16 @@ def check_positive_definite(D: np.ndarray) -> None:
 
 
 def step_data(asm: Assembly, h: float) -> kernel.StepData:
-    """Precompute the step-independent arrays of the MLF step (see ``kernel``)."""
-    M, C, K = asm.M, asm.C, asm.K
+    """Precompute the step-independent arrays of the MLF step (see ``kernel``);
+    raise :class:`ModelError` if D is not positive definite."""
     rb, fr = asm.rubber, asm.friction
-    k1 = rb.k1
-    Kr = (rb.B * k1) @ rb.B.T
-    S = M / h + 0.5 * C + 0.25 * h * (K + Kr)
-    Sinv = np.linalg.inv(S)
-    Av = M / h - 0.5 * C - 0.25 * h * (K + Kr)
-    Au = -(K + 0.5 * Kr)
-    alpha = rb.k_e / (rb.k_e + rb.k_h)
-    G = np.hstack([rb.B * (0.5 * alpha), fr.B])
-    E = np.concatenate([1.0 / (h * (rb.k_e + rb.k_h)), np.zeros(fr.F_f0.size)])
-    D = G.T @ Sinv @ G + np.diag(E)
-    D = 0.5 * (D + D.T)
-    if D.size:
-        check_positive_definite(D)
-    U = np.concatenate([rb.F_y, fr.F_f0])
-    scale = np.where(U > 0, U, 1.0)
-    Dn = D * np.outer(scale, scale)
     fdof = np.array([int(np.flatnonzero(fr.B[:, j])[0]) for j in range(fr.F_f0.size)], dtype=np.int64)
     c = np.ascontiguousarray
-    return kernel.StepData(
-        float(h), c(1.0 / np.diag(M)), c(C), c(K), c(Sinv @ Av), c(Sinv @ Au), c(Sinv @ rb.B), c(Sinv),
-        c(Sinv @ G), c(G), c(rb.B), c(fr.B), c(rb.k_e), c(rb.k_h), c(alpha), c(U), c(scale), c(Dn), fdof,
-    )
+    sd = kernel.build_step_data(c(np.diag(asm.M)), c(asm.C), c(asm.K), c(rb.B), c(rb.k_e), c(rb.k_h),
+                                c(rb.F_y), c(fr.B), c(fr.F_f0), fdof, float(h))
+    if sd.Dn.size:
+        check_positive_definite(sd.Dn)
+    return sd
 
 
 def _time_grid(dt: float, duration: float) -> np.ndarray:

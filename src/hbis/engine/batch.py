@@ -1,0 +1,195 @@
+"""Batched simulation: a whole population of candidate models in one compiled call.
+
+Identification evaluates thousands of candidate models of one topology (same
+DOFs, same device columns, different parameters).  :func:`simulate_batch` builds
+every candidate's step matrices and runs its time loop inside one numba
+function, in parallel over candidates (``prange``), with the native exact box
+solver.  It shares every line of physics with :func:`hbis.engine.simulate_model`
+(:func:`hbis.engine.kernel.build_step_data` and
+:func:`hbis.engine.kernel.run_native`), so a batch row equals the single
+simulation of that candidate to round-off (the compiler may order the same
+floating-point operations differently in the parallel function).
+
+Loads must be separable, P(t) = P0 · f(t): the release of a push load
+(:class:`~hbis.engine.loads.Release`, P0 from each candidate's pushed state) and
+a ground acceleration (:class:`~hbis.engine.loads.GroundAcceleration`, P0 = −M·1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from hbis.engine import kernel
+from hbis.engine.loads import GroundAcceleration, Release
+from hbis.engine.simulate import _time_grid
+from hbis.errors import ConfigError, ModelError
+
+__all__ = ["BatchModel", "BatchResult", "simulate_batch"]
+
+
+@dataclass(frozen=True)
+class BatchModel:
+    """Parameters of ``nc`` candidate models of one topology.
+
+    Attributes
+    ----------
+    m : ndarray (nc, n)
+        Diagonal masses, t.
+    C, K : ndarray (nc, n, n)
+        Damping (kN·s/m) and stiffness (kN/m) matrices.
+    Br : ndarray (n, R)
+        Rubber device map (shared).
+    ke, kh, Fy : ndarray (nc, R)
+        Rubber springs (kN/m) and plastic strengths (kN).
+    Bf : ndarray (n, F)
+        Friction device map (shared).
+    Ff0 : ndarray (nc, F)
+        Sliding forces, kN.
+    """
+
+    m: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Br: np.ndarray
+    ke: np.ndarray
+    kh: np.ndarray
+    Fy: np.ndarray
+    Bf: np.ndarray
+    Ff0: np.ndarray
+
+    @property
+    def size(self) -> int:
+        """Number of candidates."""
+        return self.m.shape[0]
+
+    @classmethod
+    def from_buildings(cls, buildings) -> "BatchModel":
+        """Stack the assemblies of buildings that share one topology."""
+        asms = [b.assemble() for b in buildings]
+        if not asms:
+            raise ModelError("a batch needs at least one building")
+        first = asms[0]
+        for k, a in enumerate(asms[1:], 1):
+            if (a.M.shape != first.M.shape or not np.array_equal(a.rubber.B, first.rubber.B)
+                    or not np.array_equal(a.friction.B, first.friction.B)):
+                raise ModelError(f"building {k} of the batch has another topology (DOFs or device groups)")
+        return cls(
+            np.array([np.diag(a.M) for a in asms]), np.array([a.C for a in asms]), np.array([a.K for a in asms]),
+            first.rubber.B, np.array([a.rubber.k_e for a in asms]), np.array([a.rubber.k_h for a in asms]),
+            np.array([a.rubber.F_y for a in asms]), first.friction.B, np.array([a.friction.F_f0 for a in asms]),
+        )
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Responses of a batch; arrays (nc, nt, n) relative to the ground.
+
+    Attributes
+    ----------
+    time : ndarray (nt,)
+    u, v, a : ndarray (nc, nt, n)
+        m, m/s, m/s².
+    a_abs : ndarray (nc, nt, n)
+        Absolute accelerations, m/s².
+    ok : ndarray (nc,) of bool
+        False where a candidate's D matrix is not positive definite (its
+        response is then left at zero).
+    """
+
+    time: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    a_abs: np.ndarray
+    ok: np.ndarray
+
+
+@nb.njit(parallel=True, cache=True, error_model="numpy")
+def _run_batch(m, C, K, Br, ke, kh, Fy, Bf, Ff0, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
+    nc, nt, n = u.shape
+    R = ke.shape[1]
+    F = Ff0.shape[1]
+    for c in nb.prange(nc):
+        sd = kernel.build_step_data(m[c], C[c], K[c], Br, ke[c], kh[c], Fy[c], Bf, Ff0[c], fdof, h)
+        if not kernel.is_positive_definite(sd.Dn):
+            ok[c] = False
+            continue
+        P = np.empty((nt, n))
+        for i in range(nt):
+            for k in range(n):
+                P[i, k] = P0[c, k] * f[i]
+        up = np.zeros((nt, R))
+        Fe = np.zeros((nt, R))
+        Fh = np.zeros((nt, R))
+        Fp = np.zeros((nt, R))
+        Ff = np.zeros((nt, F))
+        Ffm = np.zeros((nt, F))
+        act = np.zeros(R + F, dtype=np.int64)
+        uc, vc, ac = u[c], v[c], a[c]
+        for k in range(n):
+            uc[0, k] = u0[c, k]
+        res = P[0] - C[c] @ vc[0] - K[c] @ uc[0]
+        for r in range(R):
+            up[0, r] = up0[c, r]
+            bu = 0.0
+            for k in range(n):
+                bu += Br[k, r] * uc[0, k]
+            Fe[0, r] = ke[c, r] * (bu - up[0, r])
+            Fh[0, r] = kh[c, r] * up[0, r]
+            Fp[0, r] = Fe[0, r] - Fh[0, r]
+            if abs(Fp[0, r]) >= Fy[c, r] * (1 - 1e-12) and Fy[c, r] > 0:
+                act[r] = 1 if Fp[0, r] > 0 else -1
+            for k in range(n):
+                res[k] -= Br[k, r] * Fe[0, r]
+        for j in range(F):
+            Ff[0, j] = Ff_init[c, j]
+            Ffm[0, j] = Ff_init[c, j]
+            if Ff0[c, j] > 0 and Ff_init[c, j] != 0:
+                act[R + j] = 1 if Ff_init[c, j] > 0 else -1
+            for k in range(n):
+                res[k] -= Bf[k, j] * Ff_init[c, j]
+        for k in range(n):
+            ac[0, k] = res[k] / m[c, k]
+        kkt = np.zeros(nt)
+        kernel.run_native(sd, P, uc, vc, ac, up, Fe, Fh, Fp, Ff, Ffm, act, kkt)
+        ok[c] = True
+
+
+def simulate_batch(batch: BatchModel, load, dt: float, duration: float) -> BatchResult:
+    """Simulate every candidate of ``batch`` under ``load`` (native solver).
+
+    Parameters
+    ----------
+    batch : BatchModel
+    load : Release or GroundAcceleration
+    dt, duration : float
+        Time step and simulated time, s.
+    """
+    t = _time_grid(dt, duration)
+    nc, n = batch.m.shape
+    if isinstance(load, Release):
+        u0, up0, Ff_init, P0 = load.pushed_state(n, batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, batch.Ff0)
+        f = load.time_function(t)
+        ug = np.zeros_like(t)
+    elif isinstance(load, GroundAcceleration):
+        u0 = np.zeros((nc, n))
+        up0 = np.zeros_like(batch.ke)
+        Ff_init = np.zeros_like(batch.Ff0)
+        P0 = -batch.m
+        f = ug = load.ground_acceleration(t)
+    else:
+        raise ConfigError(f"simulate_batch takes a Release or a GroundAcceleration load, got {type(load).__name__}")
+    fdof = np.array([int(np.flatnonzero(batch.Bf[:, j])[0]) for j in range(batch.Bf.shape[1])], dtype=np.int64)
+    u = np.zeros((nc, t.size, n))
+    v = np.zeros_like(u)
+    a = np.zeros_like(u)
+    ok = np.zeros(nc, dtype=np.bool_)
+    c = np.ascontiguousarray
+    _run_batch(c(batch.m, dtype=float), c(batch.C, dtype=float), c(batch.K, dtype=float), c(batch.Br, dtype=float),
+               c(batch.ke, dtype=float), c(batch.kh, dtype=float), c(batch.Fy, dtype=float),
+               c(batch.Bf, dtype=float), c(batch.Ff0, dtype=float), fdof, float(dt), c(P0, dtype=float),
+               c(f, dtype=float), c(u0, dtype=float), c(up0, dtype=float), c(Ff_init, dtype=float), u, v, a, ok)
+    return BatchResult(t, u, v, a, a + ug[None, :, None], ok)
