@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 __all__ = ["EnergyTerms", "energy_terms"]
@@ -66,21 +67,51 @@ def energy_terms(asm, P, u, v, Fe, Fh, up) -> EnergyTerms:
         Rubber forces (kN) and plastic slips (m) per group.
     """
     rb, fr = asm.rubber, asm.friction
-    M = np.diag(asm.M)
-    kin = 0.5 * ((v * v) @ M)
-    es = 0.5 * np.sum((u @ asm.K) * u, axis=1)
-    er = 0.5 * (Fe**2 / rb.k_e + Fh**2 / rb.k_h).sum(axis=1)
-    du = np.diff(u, axis=0)
-    vm = 0.5 * (v[1:] + v[:-1])
-    dt_visc = np.sum((vm @ asm.C) * du, axis=1)  # h v̄ᵀCv̄ = Δuᵀ C v̄
-    dwp = np.sum(du * (0.5 * (P[1:] + P[:-1])), axis=1)
-    dplast = np.abs(np.diff(up, axis=0)) @ rb.F_y
-    dfric = np.abs(du @ fr.B) @ fr.F_f0
-
-    def cum(x):
-        return np.concatenate([[0.0], np.cumsum(x)])
-
-    visc, plast, fric, work = cum(dt_visc), cum(dplast), cum(dfric), cum(dwp)
+    fdof = np.array([int(np.flatnonzero(fr.B[:, j])[0]) for j in range(fr.F_f0.size)], dtype=np.int64)
+    out = np.zeros((7, u.shape[0]))
+    _histories(np.diag(asm.M).copy(), asm.C, asm.K, rb.k_e, rb.k_h, rb.F_y, fdof, fr.F_f0, P, u, v, Fe, Fh, up, out)
+    kin, es, er, visc, plast, fric, work = out
     inp = work + es[0] + er[0] + kin[0]
     bal = kin + es + er + visc + plast + fric - inp
     return EnergyTerms(kin, es, er, visc, plast, fric, inp, bal)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _histories(m, C, K, ke, kh, Fy, fdof, Ff0, P, u, v, Fe, Fh, up, out):
+    """Rows of ``out``: E_K, E_S^S, E_S^RB, then the cumulative E_VD, E_D^RB,
+    E_D^SB and the work of P, all per sample (one pass over the response)."""
+    nt, n = u.shape
+    for i in range(nt):
+        ek = 0.0
+        es = 0.0
+        for k in range(n):
+            ek += 0.5 * m[k] * v[i, k] * v[i, k]
+            acc = 0.0
+            for c in range(n):
+                acc += K[k, c] * u[i, c]
+            es += 0.5 * u[i, k] * acc
+        er = 0.0
+        for r in range(ke.size):
+            er += 0.5 * (Fe[i, r] ** 2 / ke[r] + Fh[i, r] ** 2 / kh[r])
+        out[0, i], out[1, i], out[2, i] = ek, es, er
+        if i == 0:
+            continue
+        visc = 0.0  # Δuᵀ C v̄ = h v̄ᵀ C v̄
+        work = 0.0
+        for k in range(n):
+            du = u[i, k] - u[i - 1, k]
+            acc = 0.0
+            for c in range(n):
+                acc += C[k, c] * 0.5 * (v[i, c] + v[i - 1, c])
+            visc += du * acc
+            work += du * 0.5 * (P[i, k] + P[i - 1, k])
+        plast = 0.0
+        for r in range(ke.size):
+            plast += Fy[r] * abs(up[i, r] - up[i - 1, r])
+        fric = 0.0
+        for j in range(Ff0.size):
+            fric += Ff0[j] * abs(u[i, fdof[j]] - u[i - 1, fdof[j]])
+        out[3, i] = out[3, i - 1] + visc
+        out[4, i] = out[4, i - 1] + plast
+        out[5, i] = out[5, i - 1] + fric
+        out[6, i] = out[6, i - 1] + work
