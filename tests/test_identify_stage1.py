@@ -1,0 +1,197 @@
+"""Stage 1: rigid-superstructure isolation model (Eq 3.3), scale, time origin, fit on the twins."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hbis.engine import Release, simulate_model
+from hbis.errors import ConfigError
+from hbis.identify.datasets import isolation_data, load_processed
+from hbis.identify.fitness import isolation_fitness
+from hbis.identify.stage1 import (
+    PHYSICAL_NAMES,
+    IsolationFitness,
+    fitness_profile,
+    identify_isolation,
+    loading_branch_force,
+    ratio_space,
+    release_delay,
+    rigid_building,
+    rigid_response,
+)
+from conftest import shared_path
+
+N = 13_900.0
+#: twin test 09 (truth.json): m 2400 t, k0 2116, k1 600 kN/m, Q 40.2 kN, mu 1.13 %
+TEST9 = dict(m=2400.0, k0=2116.0, k1=600.0, Q=40.2, mu=0.0113, u0=0.1011)
+
+
+def ratios(p, zeta=0.0):
+    m = p["m"]
+    return np.array([p["k0"] / m, p["k1"] / m, p["Q"] / m, p["mu"] * N / m, zeta])
+
+
+def truth():
+    return json.loads(shared_path("augusta-twin", "truth.json").read_text())["tests"]
+
+
+def test_push_force_balances_loading_branch_and_friction():
+    # independent reference: the twin generator's forces at release (truth.json
+    # isolation_at_release: F_e of the 16 bearings, F_f = mu N, P0 = F_e + F_f)
+    for tid, t in truth().items():
+        p, rel = t["params"], t["scenario"]["isolation_at_release"]
+        F_e = 16 * loading_branch_force(p["k0"], p["k1"], p["Q"], p["u0"])
+        assert F_e == pytest.approx(rel["F_e"], rel=1e-9), tid
+        assert p["mu_pct"] / 100 * N == pytest.approx(rel["F_f"], rel=1e-9)
+    # below the yield displacement the branch is elastic: k0 u0
+    assert loading_branch_force(2000.0, 500.0, 30.0, 0.01) == pytest.approx(20.0)  # u_y = 0.02 m
+
+
+def test_release_delay_is_the_engine_stick_at_release():
+    # Delta t = 2 mu N / P0 * t_r; independent reference: the first moving sample of the engine
+    # simulation of the same release at a 0.05 ms step
+    p = TEST9
+    delay = float(release_delay(p["k0"], p["k1"], p["Q"], p["mu"] * N, p["u0"], 0.02))
+    assert delay == pytest.approx(2 * 157.07 / 1770.83 * 0.02, rel=1e-4)  # 3.547 ms
+    h = 5e-5
+    res = simulate_model(rigid_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.0),
+                         Release(p["u0"], 0.02), h, 0.006)
+    first = res.time[np.flatnonzero(res.v[:, 0] != 0)[0]]
+    # the engine's step-mean friction sticks through the step in which breakaway falls when the
+    # mean required force is within capacity: its first moving sample is at most 2 steps late
+    assert delay <= first <= delay + 2 * h
+
+
+def test_response_depends_on_ratios_only():
+    # scaling m, k0, k1, Q, mu N and c by one factor leaves the response unchanged
+    p = TEST9
+    x = ratios(p, zeta=0.02)
+    u, v = rigid_response(x[None], p["u0"], 0.02, 0.001, 3000)
+    delay = float(release_delay(*x[:4], p["u0"], 0.02))
+    res = simulate_model(rigid_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.02),
+                         Release(p["u0"], 0.02), 0.001, 3.1)
+    t = np.arange(3000) * 0.001 + delay
+    np.testing.assert_allclose(u[0], np.interp(t, res.time, res.u[:, 0]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v[0], np.interp(t, res.time, res.v[:, 0]), rtol=0, atol=1e-11)
+    # c = 2 zeta sqrt(16 k0 m)
+    b = rigid_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.02)
+    assert b.dampers[0].c == pytest.approx(2 * 0.02 * np.sqrt(16 * p["k0"] * p["m"]))
+
+
+def synthetic(x, u0=0.1011, n=2500, dt=0.002, levels=2, noise=0.0, seed=0):
+    u, v = rigid_response(x[None], u0, 0.02, dt, n)
+    rng = np.random.default_rng(seed)
+    U = np.repeat(u, levels, axis=0)
+    V = np.repeat(v, levels, axis=0)
+    U = U + noise * np.std(u) * rng.standard_normal(U.shape)
+    V = V + noise * np.std(v) * rng.standard_normal(V.shape)
+    return U, V, dt, u0
+
+
+def test_fitness_is_eq_3_6_and_walls_non_physical_candidates():
+    x = ratios(TEST9)
+    U, V, dt, u0 = synthetic(x)
+    fit = IsolationFitness(U, V, dt, u0)
+    other = x * np.array([1.02, 0.97, 1.0, 1.05, 1.0])
+    bad = x.copy()
+    bad[1] = bad[0] * 1.1  # k1 > k0
+    f = fit(np.stack([x, other, bad]))
+    assert f[0] < 1e-24
+    u, v = rigid_response(other[None], u0, 0.02, dt, U.shape[1])
+    by_hand = sum(np.sum((U[i] - u[0]) ** 2) / np.sum(U[i] ** 2) + np.sum((V[i] - v[0]) ** 2) / np.sum(V[i] ** 2)
+                  for i in range(2))
+    assert f[1] == pytest.approx(by_hand, rel=1e-12)
+    assert f[2] >= 1e3 > 100 * f[1]
+
+
+def test_identifies_a_synthetic_rigid_record_and_its_mass_from_the_push_force():
+    # data from the model itself with 1 % noise: an exact-recovery check of the chain ratios -> m
+    p = TEST9
+    x = ratios(p)
+    U, V, dt, u0 = synthetic(x, noise=0.01)
+    P0 = 16 * loading_branch_force(p["k0"], p["k1"], p["Q"], u0) + p["mu"] * N
+    res = identify_isolation(U, V, dt, u0, push_force_kN=P0, runs=1, seed=3, scheduler=None)
+    got = res.parameters.physical()
+    for name in ("m", "k0", "k1", "Q", "mu"):
+        assert got[name] == pytest.approx(p[name], rel=0.005), name
+    # zeta (true 0) is the weak parameter: on its bound, or named as a weak direction
+    assert got["zeta"] < 1e-3
+    assert res.on_bound.get("zeta") == "lower" or any("zeta" in w for w in res.weak_directions)
+    assert set(res.bound_sensitivity) == set(res.on_bound)
+    assert res.mass_source == "push_force" and res.derived is not None
+    assert res.derived.k_eff == pytest.approx(got["Q"] / u0 + got["k1"])
+    # without a push force the ratios are identified and m is reported as not identifiable
+    res2 = identify_isolation(U, V, dt, u0, runs=1, seed=3, scheduler=None)
+    assert res2.parameters.m is None and res2.parameters.physical() is None and res2.derived is None
+    np.testing.assert_allclose(res2.parameters.ratios[:4], x[:4], rtol=0.005)
+    d = res2.as_dict()
+    assert d["parameters"]["m"] is None and d["mass_identifiable"] is False
+    # a given mass is used as is
+    res3 = identify_isolation(U, V, dt, u0, mass_t=2000.0, runs=1, seed=3, scheduler=None)
+    assert res3.parameters.m == 2000.0 and res3.mass_source == "given"
+
+
+def test_fitness_profile_has_its_minimum_at_the_truth():
+    x = ratios(TEST9)
+    U, V, dt, u0 = synthetic(x, n=1500)
+    fit = IsolationFitness(U, V, dt, u0)
+    space = ratio_space({}, {}, {})
+    grid, f = fitness_profile(fit, space, x, ("k1/m",), rel_span=0.02, n=5)
+    assert np.argmin(f) == 2 and grid[2] == pytest.approx(x[1])
+    g1, g2, F = fitness_profile(fit, space, x, ("muN/m", "zeta"), rel_span=0.02, n=3)
+    assert F.shape == (3, 3) and np.unravel_index(np.argmin(F), F.shape) == (1, 0)
+
+
+def test_bad_search_settings_are_config_errors():
+    with pytest.raises(ConfigError, match="'k0': lower bound 5000.0 is not below upper bound 2000.0"):
+        ratio_space({}, {"k0": 5000}, {"k0": 2000})
+    with pytest.raises(ConfigError, match="start point 100.0 is outside"):
+        ratio_space({"k1": 100}, {}, {})
+    with pytest.raises(ConfigError, match="unknown parameter"):
+        ratio_space({"kk": 1}, {}, {})
+    with pytest.raises(ConfigError, match="not a number"):
+        ratio_space({"m": "heavy"}, {}, {})
+    with pytest.raises(ConfigError, match="must both be"):
+        IsolationFitness(np.zeros((2, 10)), np.zeros((3, 10)), 0.01, 0.1)
+    with pytest.raises(ConfigError, match="push force"):
+        identify_isolation(np.ones((1, 10)), np.ones((1, 10)), 0.01, 0.1, push_force_kN=0.0, scheduler=None)
+    space = ratio_space({}, {}, {}, mass_t=2400.0)
+    assert space.lower[0] == pytest.approx(1500 / 2400) and space.upper[0] == pytest.approx(7000 / 2400)
+
+
+def check_against_truth(tid, runs):
+    """Stage 1 on a raw twin record processed by hbis.signal, against truth.json."""
+    t = truth()[tid]["params"]
+    data = isolation_data(load_processed(shared_path("augusta-twin"), [tid])[0])
+    res = identify_isolation(data.disp, data.vel, data.dt, data.u0, push_force_kN=data.push_force_kN,
+                             runs=runs, seed=1, scheduler=None)
+    got = res.parameters.physical()
+    ref = {"m": t["m_total"], "k0": t["k0"], "k1": t["k1"], "Q": t["Q"], "mu": t["mu_pct"] / 100}
+    err = {k: got[k] / ref[k] - 1 for k in ref}
+    # targets of issue 4: m, k1, Q, mu within 3 %, k0 within 5 %
+    for k, tol in (("m", 0.03), ("k1", 0.03), ("Q", 0.03), ("mu", 0.03), ("k0", 0.05)):
+        assert abs(err[k]) <= tol, (tid, k, err)
+    # repeatability on the parameters: >= 8/10 of the runs, every parameter within 0.5 %
+    assert res.repeat.k >= 0.8 * runs, (tid, str(res.repeat))
+    xs = np.array([[p.physical()[k] for k in PHYSICAL_NAMES[:5]] for p in res.run_parameters])
+    good = [i for i, r in enumerate(res.identification.runs) if r.f <= 1.01 * res.identification.best_f]
+    spread = (xs[good].max(axis=0) - xs[good].min(axis=0)) / np.abs(xs[good]).mean(axis=0)
+    assert np.all(spread <= 0.005), (tid, spread)
+    # zeta: the twins have no viscous damper; the fit ends on its lower bound and says so
+    assert res.on_bound.get("zeta") == "lower" and got["zeta"] < 1e-4
+    assert set(res.on_bound) <= {"zeta"}
+    return res, err
+
+
+def test_twin_test09_recovers_the_truth():
+    """Measured (2 runs): m +0.99 %, k0 -0.65 %, k1 -0.68 %, Q +0.46 %, mu +0.17 %; 2/2 runs agree."""
+    check_against_truth("09", runs=2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tid", ["01", "04", "10", "05", "06"])
+def test_twins_recover_the_truth(tid):
+    check_against_truth(tid, runs=2)
