@@ -20,7 +20,7 @@ import numpy as np
 
 from hbis.errors import ConfigError, RecordError
 from hbis.io.records import TestRecord, load_dataset
-from hbis.signal import ProcessedTest, process_test
+from hbis.signal import AUGUSTA_STORY_HEIGHTS_M, ProcessedTest, process_test
 
 __all__ = ["ProcessedRecord", "IsolationData", "SuperstructureData", "load_processed",
            "isolation_data", "superstructure_data"]
@@ -90,8 +90,21 @@ class SuperstructureData:
     rel_acc: np.ndarray
 
 
-def load_processed(dataset: str | Path, test_ids: Sequence[str] | None = None) -> list[ProcessedRecord]:
+def _story_heights(record: TestRecord, given: Sequence[float] | None) -> tuple[float, ...]:
+    if given is not None:
+        return tuple(given)
+    n_floors = len(record.channels_of("acceleration")) - 1
+    if n_floors == len(AUGUSTA_STORY_HEIGHTS_M):
+        return AUGUSTA_STORY_HEIGHTS_M
+    return (1.0,) * n_floors
+
+
+def load_processed(dataset: str | Path, test_ids: Sequence[str] | None = None,
+                   story_heights_m: Sequence[float] | None = None) -> list[ProcessedRecord]:
     """Load and process the selected tests of a dataset folder (all when ``test_ids`` is None).
+
+    ``story_heights_m`` only enter the drifts, which no stage uses; by default Augusta's when
+    the record has three floors, else 1 m per story.
 
     Raises
     ------
@@ -108,7 +121,7 @@ def load_processed(dataset: str | Path, test_ids: Sequence[str] | None = None) -
         if missing:
             raise ConfigError(f"{folder}: no test {', '.join(map(repr, missing))}; tests there: {sorted(by_id)}")
         records = [by_id[t] for t in dict.fromkeys(test_ids)]
-    return [ProcessedRecord(r, process_test(r)) for r in records]
+    return [ProcessedRecord(r, process_test(r, story_heights_m=_story_heights(r, story_heights_m))) for r in records]
 
 
 def isolation_data(pr: ProcessedRecord) -> IsolationData:

@@ -1,0 +1,241 @@
+"""``hbis identify DATASET --stage isolation|superstructure|synthesis``: Chapter 3 identification.
+
+Stage 1 (isolation) fits the rigid-superstructure model (Eq 3.3) to the absolute response of all
+levels; stage 2 (superstructure) the fixed-base modal model driven by the base acceleration
+(Eq 3.13); synthesis runs both and calibrates the superstructure mass scale λ of the full model
+(Sec 4.7.1). Start points and bounds: ``--start NAME=VALUE`` and ``--bounds NAME=LO:HI`` by the
+stage's parameter names — stage 1 ``m`` [t], ``k0``, ``k1`` [kN/m per bearing], ``Q`` [kN per
+bearing], ``mu``, ``zeta`` [%]; stage 2 ``m1..mN`` [t], ``T1..TN`` [s], ``zeta1..zetaN`` [%],
+``phi1..phi{N-1}`` (roof = 1).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hbis.errors import ConfigError
+from hbis.identify.datasets import (
+    ProcessedRecord,
+    isolation_data,
+    load_processed,
+    superstructure_data,
+)
+from hbis.identify.stage1 import PHYSICAL_NAMES, IsolationIdentification, identify_isolation
+from hbis.identify.stage2 import (
+    THESIS_TABLE_3_5,
+    SuperstructureIdentification,
+    identify_superstructure,
+    parameter_names,
+    superstructure_space,
+)
+from hbis.identify.synthesis import Synthesis, synthesize
+
+STAGES = ("isolation", "superstructure", "synthesis")
+#: Parameters given in percent on the command line (and reported in percent).
+_PERCENT = {"mu", "zeta"}
+
+
+def register(subparsers) -> None:
+    """Add the ``identify`` sub-command."""
+    p = subparsers.add_parser(
+        "identify",
+        help="identify the isolation system, the superstructure or the full model from release tests",
+        description="CMA-ES identification (thesis Ch 3) on the processed release tests of a dataset folder.",
+    )
+    p.add_argument("dataset", help="dataset folder (release tests <id>.csv.gz + <id>.json)")
+    p.add_argument("--test", action="append", dest="tests", metavar="ID", help="test id (repeatable; default all)")
+    p.add_argument("--stage", required=True, choices=STAGES, help="what to identify")
+    p.add_argument("--runs", type=int, default=10, help="IPOP-CMA-ES runs, population doubled at each (default 10)")
+    p.add_argument("--seed", type=int, default=1, help="base seed of the runs (default 1)")
+    p.add_argument("--scheduler", default="local", metavar="ADDR",
+                   help="'local' (default: a local Dask cluster), 'sync' (in this process) or a Dask scheduler address")
+    p.add_argument("--json", action="store_true", help="print JSON (an object for one test, an array for several)")
+    p.add_argument("--report", metavar="DIR", help="write tables and figures into DIR")
+    p.add_argument("--start", action="append", default=[], metavar="NAME=VALUE", help="start value of a parameter")
+    p.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI", help="search bounds of a parameter")
+    p.add_argument("--mass", type=float, metavar="T",
+                   help="known building mass [t] for stage 1 (default: from the sidecar's push_force_kN)")
+    p.add_argument("--ramp", type=float, default=0.02, metavar="S", help="release ramp of the push load (default 0.02 s)")
+    p.add_argument("--checkpoint", metavar="DIR", help="checkpoint every generation into DIR and resume from it")
+    p.set_defaults(func=run)
+
+
+def _number(text: str, option: str, item: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"{option} {item!r}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ConfigError(f"{option} {item!r}: {text!r} is not finite")
+    return value
+
+
+def _settings(args, known: tuple[str, ...]) -> tuple[dict, dict, dict]:
+    """``--start``/``--bounds`` restricted to ``known`` names, percent converted to ratios."""
+    x0, lower, upper = {}, {}, {}
+
+    def scale(name: str) -> float:
+        return 0.01 if name in _PERCENT or name.startswith("zeta") else 1.0
+
+    for option, items in (("--start", args.start), ("--bounds", args.bounds)):
+        for item in items:
+            name, sep, value = item.partition("=")
+            name = name.strip()
+            if not sep or not name:
+                raise ConfigError(f"{option} {item!r}: expected NAME={'VALUE' if option == '--start' else 'LO:HI'}")
+            if name not in known:
+                raise ConfigError(f"{option} {item!r}: unknown parameter {name!r} for this stage; known: {list(known)}")
+            if option == "--start":
+                x0[name] = _number(value, option, item) * scale(name)
+            else:
+                lo, sep2, hi = value.partition(":")
+                if not sep2:
+                    raise ConfigError(f"{option} {item!r}: expected NAME=LO:HI")
+                lower[name] = _number(lo, option, item) * scale(name)
+                upper[name] = _number(hi, option, item) * scale(name)
+    return x0, lower, upper
+
+
+def _known_names(args) -> set[str]:
+    names = set(PHYSICAL_NAMES) if args.stage in ("isolation", "synthesis") else set()
+    if args.stage in ("superstructure", "synthesis"):
+        names |= set(THESIS_TABLE_3_5["x0"]) - {"m_s"}
+    return names
+
+
+def _checkpoint(args, test_id: str, stage: str) -> Path | None:
+    return None if args.checkpoint is None else Path(args.checkpoint) / f"{test_id}-{stage}.ckpt"
+
+
+def _scheduler(args):
+    return None if args.scheduler == "sync" else args.scheduler
+
+
+def _stage1(args, pr: ProcessedRecord) -> IsolationIdentification:
+    x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
+    pick = (lambda d: {k: v for k, v in d.items() if k in PHYSICAL_NAMES})
+    d = isolation_data(pr)
+    return identify_isolation(
+        d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, mass_t=args.mass, x0=pick(x0),
+        lower=pick(lower), upper=pick(upper), ramp_s=args.ramp, runs=args.runs, seed=args.seed,
+        scheduler=_scheduler(args), checkpoint=_checkpoint(args, pr.test_id, "isolation"),
+    )
+
+
+def _stage2(args, pr: ProcessedRecord) -> SuperstructureIdentification:
+    d = superstructure_data(pr)
+    n = d.rel_vel.shape[0]
+    names = parameter_names(n)
+    table = {key: {k: v for k, v in THESIS_TABLE_3_5[key].items() if k != "m_s"} for key in ("x0", "lower", "upper")}
+    if set(names) != set(table["x0"]):
+        raise ConfigError(f"{pr.record.path}: the default superstructure search (Table 3.5) is for 3 floors; "
+                          f"this record has {n}")
+    x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
+    pick = (lambda d: {k: v for k, v in d.items() if k in names})
+    space = superstructure_space({**table["x0"], **pick(x0)}, {**table["lower"], **pick(lower)},
+                                 {**table["upper"], **pick(upper)})
+    total = sum(v for k, v in {**table["x0"], **pick(x0)}.items() if k.startswith("m"))
+    return identify_superstructure(
+        d.base_acc, d.rel_vel, d.rel_acc, d.dt, space, rel_disp=d.rel_disp, total_mass=total, runs=args.runs,
+        seed=args.seed, scheduler=_scheduler(args), checkpoint=_checkpoint(args, pr.test_id, "superstructure"),
+    )
+
+
+def _superstructure_dict(res: SuperstructureIdentification) -> dict:
+    out = res.as_dict()
+    ss = res.model.superstructure
+    out["derived"] = {"K_ss": ss.K.tolist(), "C_ss": ss.C.tolist(), "periods": res.model.periods.tolist(),
+                      "participation": res.model.participation.tolist(),
+                      "units": {"K_ss": "kN/m", "C_ss": "kN s/m", "periods": "s", "participation": "-"}}
+    return out
+
+
+def _synthesis_dict(s: Synthesis, s1: dict, s2: dict) -> dict:
+    b = s.building
+    return {
+        "parameters": {"isolation": s1["parameters"], "superstructure": s2["parameters"], "lambda": s.lam,
+                       "base_mass": s.base_mass, "superstructure_mass": s.superstructure_mass,
+                       "floor_masses": b.superstructure.masses.tolist()},
+        "error": s.fitness,
+        "lambda_on_bound": s.lambda_on_bound,
+        "nrmse": {k: list(v) for k, v in s.nrmse.items()},
+        "nrmse_window": {k: list(v) for k, v in s.nrmse_window.items()},
+        "stage_nrmse": {"isolation": {"disp": s1["nrmse_disp"], "vel": s1["nrmse_vel"]},
+                        "superstructure": {"rel_vel": s2["nrmse_vel"], "rel_acc": s2["nrmse_acc"]}},
+        "repeat": {"isolation": s1["repeat"], "superstructure": s2["repeat"]},
+        "runs": {"isolation": s1["runs"], "superstructure": s2["runs"]},
+        "derived": {"isolation": s1["derived"], "K_ss": b.superstructure.K.tolist(), "C_ss": b.superstructure.C.tolist()},
+        "isolation": s1,
+        "superstructure": s2,
+    }
+
+
+def _identify(args, pr: ProcessedRecord) -> tuple[dict, tuple]:
+    if args.stage == "isolation":
+        r1 = _stage1(args, pr)
+        return r1.as_dict(), (r1,)
+    if args.stage == "superstructure":
+        r2 = _stage2(args, pr)
+        return _superstructure_dict(r2), (r2,)
+    r1 = _stage1(args, pr)
+    r2 = _stage2(args, pr)
+    d = isolation_data(pr)
+    syn = synthesize(r1.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0, ramp_s=args.ramp)
+    return _synthesis_dict(syn, r1.as_dict(), _superstructure_dict(r2)), (r1, r2, syn)
+
+
+def _fmt(x, spec=".4g") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def _print_text(stage: str, test_id: str, out: dict) -> None:
+    print(f"test {test_id} — {stage}")
+    if stage in ("isolation", "synthesis"):
+        s1 = out if stage == "isolation" else out["isolation"]
+        p = s1["parameters"]
+        print(f"  m {_fmt(p['m'])} t ({s1['mass_source'] or 'not identifiable: no push force, no mass'}), "
+              f"k0 {_fmt(p['k0'])}, k1 {_fmt(p['k1'])} kN/m, Q {_fmt(p['Q'])} kN per bearing, "
+              f"mu {_fmt(p['mu'])} %, zeta {_fmt(p['zeta'])} %")
+        print(f"  error {s1['error']:.5g}, repeat {s1['repeat']}, on bound {s1['on_bound'] or 'none'}, "
+              f"weak directions {s1['weak_directions'] or 'none'}, {s1['evaluations_per_s']:.0f} evaluations/s")
+    if stage in ("superstructure", "synthesis"):
+        s2 = out if stage == "superstructure" else out["superstructure"]
+        p = s2["parameters"]
+        print(f"  masses {np.round(p['masses'], 1).tolist()} t, f {np.round(p['frequencies'], 3).tolist()} Hz, "
+              f"zeta {np.round(p['damping'], 2).tolist()} %, phi1 {np.round(np.array(p['modes'])[0], 3).tolist()}")
+        print(f"  error {s2['error']:.5g}, repeat {s2['repeat']}, on bound {s2['on_bound'] or 'none'}")
+    if stage == "synthesis":
+        print(f"  lambda {out['parameters']['lambda']:.4f}, base {out['parameters']['base_mass']:.1f} t, "
+              f"floors {out['parameters']['superstructure_mass']:.1f} t, error {out['error']:.5g}")
+        for key, values in out["nrmse"].items():
+            print(f"  NRMSE {key:>8}: " + " ".join(f"{v:6.2f}" for v in values) + " %")
+
+
+def run(args) -> int:
+    """Identify every selected test; print text or JSON; write the report on request."""
+    if args.runs < 1:
+        raise ConfigError(f"--runs must be >= 1, got {args.runs}")
+    if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
+        raise ConfigError(f"--mass must be a positive number of tonnes, got {args.mass}")
+    if not (math.isfinite(args.ramp) and args.ramp >= 0):
+        raise ConfigError(f"--ramp must be >= 0 s, got {args.ramp}")
+    known = _known_names(args)
+    _settings(args, tuple(sorted(known)))  # reject bad --start/--bounds before any work
+    tests = load_processed(args.dataset, args.tests)
+    outputs = []
+    for pr in tests:
+        out, results = _identify(args, pr)
+        outputs.append({"test_id": pr.test_id, "stage": args.stage, **out})
+        if args.report:
+            from hbis.reports.identify_plots import write_report
+
+            write_report(args.report, args.stage, pr, results, outputs[-1], ramp_s=args.ramp)
+        if not args.json:
+            _print_text(args.stage, pr.test_id, out)
+    if args.json:
+        print(json.dumps(outputs[0] if len(outputs) == 1 else outputs, indent=2))
+    return 0

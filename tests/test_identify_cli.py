@@ -1,0 +1,121 @@
+"""``hbis identify``: JSON of the issue, reports, and clear errors for bad input."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import shutil
+
+import pytest
+
+from hbis.cli import main
+from conftest import shared_path
+
+TABLE_3_4 = {"D_y", "k_eff", "T_0", "T_eff", "T_1", "f_0", "f_eff", "f_1", "W_D_rubber", "W_D_sliders",
+             "zeta_rubber", "zeta_sliders", "zeta_eq"}
+
+
+def run_cli(capsys, *argv):
+    code = main(["identify", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_isolation_json_and_report(capsys, tmp_path):
+    twin = shared_path("augusta-twin")
+    truth = json.loads((twin / "truth.json").read_text())["tests"]["09"]["params"]
+    code, out, err = run_cli(capsys, str(twin), "--test", "09", "--stage", "isolation", "--runs", "1",
+                             "--scheduler", "sync", "--json", "--report", str(tmp_path))
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["test_id"] == "09" and d["stage"] == "isolation"
+    p = d["parameters"]
+    assert set(p) == {"m", "k0", "k1", "Q", "mu", "zeta"}
+    # units as the issue names them: m [t], k0, k1 [kN/m per bearing], Q [kN per bearing], mu, zeta [%]
+    assert p["m"] == pytest.approx(truth["m_total"], rel=0.03)
+    assert p["k1"] == pytest.approx(truth["k1"], rel=0.03)
+    assert p["Q"] == pytest.approx(truth["Q"], rel=0.03)
+    assert p["mu"] == pytest.approx(truth["mu_pct"], rel=0.03)
+    assert d["repeat"] == "1/1" and len(d["runs"]) == 1 and d["error"] == d["runs"][0]["error"]
+    assert set(d["derived"]) == TABLE_3_4
+    assert d["mass_source"] == "push_force" and d["on_bound"] == {"zeta": "lower"}
+    for name in ("09_isolation.json", "09_isolation.md", "09_isolation_response.png",
+                 "09_isolation_hysteresis_energy.png", "09_isolation_profiles.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert json.loads((tmp_path / "09_isolation.json").read_text())["parameters"] == p
+
+
+def test_superstructure_json_array_for_several_tests(capsys):
+    twin = shared_path("augusta-twin")
+    code, out, err = run_cli(capsys, str(twin), "--test", "09", "--test", "10", "--stage", "superstructure",
+                             "--runs", "1", "--scheduler", "sync", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert [x["test_id"] for x in d] == ["09", "10"]
+    for x in d:
+        assert set(x["parameters"]) == {"masses", "frequencies", "damping", "modes"}
+        assert len(x["parameters"]["frequencies"]) == 3 and x["repeat"] == "1/1"
+        assert {"K_ss", "C_ss"} <= set(x["derived"])
+
+
+def test_text_output(capsys):
+    code, out, _ = run_cli(capsys, str(shared_path("augusta-twin")), "--test", "10", "--stage", "superstructure",
+                           "--runs", "1", "--scheduler", "sync")
+    assert code == 0 and "test 10 — superstructure" in out and "Hz" in out
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--bounds", "k0=5000:2000"], "lower bound 5000.0 is not below upper bound 2000.0"),
+        (["--start", "k1=100"], "start point 100.0 is outside"),
+        (["--start", "stiffness=1"], "unknown parameter 'stiffness'"),
+        (["--bounds", "k0=1:x"], "is not a number"),
+        (["--bounds", "k0=5"], "expected NAME=LO:HI"),
+        (["--test", "99"], "no test '99'"),
+        (["--runs", "0"], "--runs must be >= 1"),
+        (["--mass", "-5"], "--mass must be a positive"),
+    ],
+)
+def test_bad_input_exits_2_with_one_message(capsys, extra, message):
+    code, out, err = run_cli(capsys, str(shared_path("augusta-twin")), "--stage", "isolation", "--runs", "1",
+                             "--scheduler", "sync", *extra)
+    assert code == 2
+    assert message in err and "Traceback" not in err
+    assert err.startswith("hbis identify: error:")
+
+
+def test_records_without_floor_channels_and_missing_dataset(capsys, tmp_path):
+    # a copy of test 09 with the base channels only: stage 2 has nothing to fit
+    src = shared_path("augusta-twin")
+    meta = json.loads((src / "09.json").read_text())
+    keep = ["GFL-25X", "X1-25"]
+    meta["channels"] = {k: v for k, v in meta["channels"].items() if k in keep}
+    (tmp_path / "09.json").write_text(json.dumps(meta))
+    with gzip.open(src / "09.csv.gz", "rt") as fh, gzip.open(tmp_path / "09.csv.gz", "wt") as out:
+        header = fh.readline().rstrip("\n").split(",")
+        cols = [0] + [header.index(k) for k in keep]
+        out.write(",".join(header[c] for c in cols) + "\n")
+        for line in fh:
+            row = line.rstrip("\n").split(",")
+            out.write(",".join(row[c] for c in cols) + "\n")
+    code, _, err = run_cli(capsys, str(tmp_path), "--stage", "superstructure", "--runs", "1", "--scheduler", "sync")
+    assert code == 2 and "needs accelerometers above the base" in err and "Traceback" not in err
+    shutil.rmtree(tmp_path / "none", ignore_errors=True)
+    code, _, err = run_cli(capsys, str(tmp_path / "none"), "--stage", "isolation", "--scheduler", "sync")
+    assert code == 2 and "not a directory" in err
+
+
+@pytest.mark.slow
+def test_synthesis_json(capsys, tmp_path):
+    code, out, err = run_cli(capsys, str(shared_path("augusta-twin")), "--test", "09", "--stage", "synthesis",
+                             "--runs", "1", "--scheduler", "sync", "--json", "--report", str(tmp_path))
+    assert code == 0, err
+    d = json.loads(out)
+    assert {"isolation", "superstructure", "lambda", "base_mass"} <= set(d["parameters"])
+    assert d["parameters"]["base_mass"] + d["parameters"]["superstructure_mass"] == pytest.approx(
+        d["parameters"]["isolation"]["m"])
+    assert len(d["nrmse"]["acc"]) == 4 and len(d["nrmse"]["rel_vel"]) == 3
+    assert set(d["repeat"]) == {"isolation", "superstructure"}
+    assert (tmp_path / "09_synthesis_response.png").exists()
+    assert (tmp_path / "09_superstructure_modes_energy.png").exists()
