@@ -1,0 +1,156 @@
+"""Device-test mode: every model against a closed-form case (tolerances stated per test)."""
+
+import numpy as np
+import pytest
+
+from hbis.errors import ConfigError
+from hbis.loop.device_models import (
+    DeviceInput,
+    bouc_wen_force,
+    coulomb_force,
+    dahl_force,
+    device_force,
+    element_force,
+    iwan_elements,
+    lugre_force,
+)
+
+DT = 1 / 1024
+
+
+def triangle(peaks, step=1e-5):
+    """Piecewise-linear stroke through 0 and the given peaks [m] with a fixed step."""
+    pts = [0.0, *peaks]
+    return np.concatenate([[0.0]] + [np.linspace(a, b, max(int(abs(b - a) / step), 1) + 1)[1:]
+                                     for a, b in zip(pts[:-1], pts[1:])])
+
+
+def test_coulomb_is_the_sign_of_the_stroke_increment_and_holds_in_stick():
+    u = np.concatenate([np.linspace(0, 1e-2, 50), np.full(20, 1e-2), np.linspace(1e-2, -1e-2, 80)])
+    F = coulomb_force(u, 3.0, 5.0)[0]
+    du = np.diff(u, prepend=u[0])
+    expect = np.zeros_like(u)
+    last = 0.0
+    for k, d in enumerate(du):  # set-valued law: stick keeps the previous force
+        last = 3.0 if d > 0 else -5.0 if d < 0 else last
+        expect[k] = last
+    assert np.array_equal(F, expect)
+    assert np.all(F[50:70] == 3.0)  # stick at the top: still on the positive level, not sign(0) = 0
+
+
+def test_single_element_is_elastic_perfectly_plastic_exactly():
+    k, fp, fn = 2000.0, 3.0, 5.0
+    u = triangle([0.01, -0.01, 0.004])
+    F = element_force(u, [[k]], [[fp]], [[fn]])[0]
+    # closed form of the elastic-perfectly-plastic slider by legs
+    expect, p = np.empty_like(u), 0.0
+    for i, x in enumerate(u):
+        f = k * (x - p)
+        if f > fp:
+            p = x - fp / k
+        elif f < -fn:
+            p = x + fn / k
+        expect[i] = np.clip(f, -fn, fp)
+    np.testing.assert_allclose(F, expect, rtol=0, atol=1e-12)
+    i_top = int(np.argmax(u))
+    assert F[i_top] == pytest.approx(fp, abs=1e-12)
+    # after the reversal the force falls with slope k until it reaches -fn
+    s = u[i_top] - u[i_top:i_top + 100]
+    np.testing.assert_allclose(F[i_top:i_top + 100], np.maximum(fp - k * s, -fn), atol=1e-12)
+
+
+def test_backlash_transmits_nothing_inside_the_gap():
+    k, g = 1000.0, 0.002
+    u = triangle([0.006, -0.006])
+    F = element_force(u, [[k]], [[50.0]], [[50.0]], gap=g)[0]  # strong slider: elastic with dead zone
+    expect = k * np.where(u > g, u - g, np.where(u < -g, u + g, 0.0))
+    np.testing.assert_allclose(F, expect, atol=1e-12)
+
+
+def test_iwan_transition_after_reversal_is_the_masing_curve():
+    fp, fn, delta, q = 4.0, 6.0, 0.01, 0.7
+    k, f_pos, f_neg = iwan_elements(fp, fn, delta, q)
+    u = triangle([0.03, -0.01])  # full slip at the top, then a reversal of 0.04
+    F = element_force(u, k, f_pos, f_neg)[0]
+    i_top = int(np.argmax(u))
+    assert F[i_top] == pytest.approx(fp, rel=1e-12)
+    s = u[i_top] - u[i_top:]
+    n = k.shape[1]
+    d = delta * np.arange(1, n + 1) / n
+    w = (f_pos / fp)[0]
+    expect = fp - (fp + fn) * np.sum(w[None, :] * np.minimum(s[:, None] / d[None, :], 1.0), axis=1)
+    np.testing.assert_allclose(F[i_top:], expect, atol=1e-10)
+    assert F[-1] == pytest.approx(-fn, rel=1e-12)  # fully slipping after δ
+
+
+def test_breakaway_peaks_at_r_times_the_kinetic_force_then_drops():
+    k, fp, r = 1000.0, 2.0, 1.5
+    u = triangle([0.01])
+    F = element_force(u, [[k]], [[fp]], [[fp]], breakaway_ratio=r)[0]
+    assert F.max() == pytest.approx(r * fp, abs=k * 1e-5)  # within one 10-µm stroke step of the peak
+    assert F[-1] == pytest.approx(fp, abs=1e-12)
+    np.testing.assert_allclose(F[u < r * fp / k - 1e-9], k * u[u < r * fp / k - 1e-9], atol=1e-12)
+
+
+def test_bouc_wen_n1_loading_branch_closed_form():
+    uy = 0.004
+    u = np.linspace(0, 0.02, 200)  # 100 µm steps, 1/40 of u_y: RK4 sub-steps of 0.05 u_y
+    F = bouc_wen_force(u, 5.0, 5.0, uy, 1.0, 0.5)[0]
+    np.testing.assert_allclose(F, 5.0 * (1 - np.exp(-u / uy)), rtol=1e-7, atol=1e-9)
+
+
+def test_bouc_wen_converged_at_the_sampling_rate():
+    t = np.arange(0, 2, DT)
+    u = 0.01 * np.sin(2 * np.pi * t)
+    t2 = np.arange(0, 2, DT / 4)
+    F1 = bouc_wen_force(u, 5.0, 7.0, 0.002, 2.5, 0.7)[0]
+    F4 = bouc_wen_force(np.interp(t2, t, u), 5.0, 7.0, 0.002, 2.5, 0.7)[0][::4]
+    assert np.max(np.abs(F1 - F4)) < 1e-6 * 7.0
+
+
+def test_lugre_constant_velocity_closed_form():
+    s0, s1, fc, v = 5000.0, 2.0, 3.0, 0.05
+    t = np.arange(0, 0.05, DT)
+    F = lugre_force(v * t, DT, fc, fc, s0, s1, 1.0, 0.1)[0]
+    a = s0 * v / fc
+    z = (fc / s0) * (1 - np.exp(-a * t))
+    zdot = (z[1:] - z[:-1]) / DT  # the kernel's step-averaged bristle rate
+    np.testing.assert_allclose(F[1:], s0 * z[1:] + s1 * zdot, rtol=1e-10)
+
+
+@pytest.mark.parametrize("alpha", [1.0, 2.0, 0.5])
+def test_dahl_loading_branch_closed_form(alpha):
+    sigma, fa = 3000.0, 4.0
+    u = np.linspace(0, 0.01, 301)
+    y = dahl_force(u, fa, fa, sigma, alpha)[0] / fa
+    x = sigma * u / fa
+    if alpha == 1.0:
+        expect = 1 - np.exp(-x)
+    elif alpha == 2.0:
+        expect = 1 - 1 / (1 + x)
+    else:  # w^(1/2) = 1 - x/2 until w reaches 0
+        expect = 1 - np.maximum(1 - x / 2, 0) ** 2
+    np.testing.assert_allclose(y, expect, atol=1e-12)
+
+
+def test_device_force_terms_add_up():
+    t = np.arange(0, 1, DT)
+    u = 0.004 * t  # constant velocity: Coulomb level plus viscous, spring and offset exactly
+    inp = DeviceInput(u, DT, {"a": np.sin(t)})
+    F = device_force({"F_pos_kN": 2.0, "F_neg_kN": 3.0, "c_kNs_per_m": 100.0, "k_par_kN_per_m": 50.0,
+                      "offset_kN": 0.25, "gain_a": 0.5}, inp)[0]
+    np.testing.assert_allclose(F[1:], (2.0 + 100 * 0.004 + 50 * u + 0.25 + 0.5 * np.sin(t))[1:], rtol=1e-12)
+    lagged = device_force({"F_pos_kN": 2.0, "F_neg_kN": 3.0, "k_par_kN_per_m": 50.0, "lag_s": 3 * DT}, inp)[0]
+    np.testing.assert_allclose(lagged[4:], (2.0 + 50 * u)[1:-3], rtol=1e-12)
+
+
+def test_device_force_rejects_mixed_cores_and_unknown_parameters():
+    inp = DeviceInput(np.linspace(0, 1e-3, 10), DT)
+    with pytest.raises(ConfigError, match="several cores"):
+        device_force({"F_pos_kN": 1, "F_neg_kN": 1, "gap_m": 0.001, "bw_uy_m": 0.01, "bw_n": 1, "bw_beta": 0.5}, inp)
+    with pytest.raises(ConfigError, match="unknown parameter"):
+        device_force({"F_pos_kN": 1, "F_neg_kN": 1, "mu": 0.1}, inp)
+    with pytest.raises(ConfigError, match="required"):
+        device_force({"F_pos_kN": 1}, inp)
+    with pytest.raises(ConfigError, match="measured input"):
+        device_force({"F_pos_kN": 1, "F_neg_kN": 1, "gain_b": 1.0}, inp)
