@@ -1,0 +1,75 @@
+"""Residual tools against cases with a known answer."""
+
+import numpy as np
+import pytest
+
+from hbis.loop.diagnose import effective_samples, information_criteria, sparse_structure
+from hbis.loop.residuals import aux_correlation, binned_residual, generic_features, reversal_state
+
+DT = 1e-3
+
+
+def test_reversal_state_of_a_sine():
+    t = np.arange(0, 4, DT)
+    u = 0.01 * np.sin(2 * np.pi * t)  # extremes at t = 0.25 + k/2
+    s = reversal_state(u, DT)
+    i = np.arange(t.size)
+    last_ext = np.where(t < 0.25, 0.0, 0.25 + np.floor((t - 0.25) / 0.5) * 0.5)
+    ok = np.abs(((t - 0.25) % 0.5)) > 0.01  # away from the extremes (the tolerance delays the switch)
+    np.testing.assert_allclose(s.time_since[ok], (t - last_ext)[ok], atol=1.5 * DT)
+    u_ext = np.where(t < 0.25, 0.0, 0.01 * np.sin(2 * np.pi * last_ext))
+    np.testing.assert_allclose(s.distance_since[ok], np.abs(u - u_ext)[ok], atol=1e-6)
+    np.testing.assert_array_equal(s.direction[ok], np.sign(np.cos(2 * np.pi * t))[ok])
+    assert i.size == s.u.size
+
+
+def test_reversal_tolerance_ignores_quantisation_noise():
+    t = np.arange(0, 2, DT)
+    rng = np.random.default_rng(0)
+    u = np.round((0.01 * np.sin(np.pi * t) + 2e-6 * rng.normal(size=t.size)) / 1.5e-6) * 1.5e-6
+    s = reversal_state(u, DT)
+    switches = np.flatnonzero(np.diff(s.direction)) + 1
+    assert switches.size == 2  # the two true reversals, at t = 0.5 and 1.5 s
+    np.testing.assert_allclose(t[switches], [0.5, 1.5], atol=0.02)
+
+
+def test_binned_residual_explains_a_function_of_the_state_and_not_noise():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0, 1, 20000)
+    b = binned_residual("x", x, np.exp(-x / 0.2) + 0.01 * rng.normal(size=x.size), n_bins=40)
+    assert b.explained > 0.98
+    assert binned_residual("x", x, rng.normal(size=x.size)).explained < 0.01
+
+
+def test_aux_correlation_is_pearson():
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=5000)
+    r = 0.6 * a + 0.8 * rng.normal(size=a.size)
+    rho = aux_correlation(r, {"a": a, "b": rng.normal(size=a.size)})
+    assert rho["a"] == pytest.approx(np.corrcoef(a, r)[0, 1], abs=1e-12)
+    assert abs(rho["b"]) < 0.05
+
+
+def test_sparse_regression_recovers_a_known_combination():
+    t = np.arange(0, 8, DT)
+    u = 0.01 * np.sin(2 * np.pi * 0.5 * t) * (1 + 0.3 * np.sin(0.7 * t))
+    names, Theta = generic_features(reversal_state(u, DT))
+    coef = np.zeros(len(names))
+    coef[names.index("v")] = 1.5
+    coef[names.index("u^3")] = -0.7
+    r = Theta @ coef + 0.01 * np.random.default_rng(3).normal(size=t.size)
+    s = sparse_structure(names, Theta, r)
+    assert set(s.terms) == {"v", "u^3"}
+    assert s.terms["v"] == pytest.approx(1.5, rel=0.02)
+    assert s.explained > 0.99
+
+
+def test_effective_samples_and_bic():
+    rng = np.random.default_rng(4)
+    white = rng.normal(size=20000)
+    assert effective_samples(white) > 5000
+    smooth = np.convolve(white, np.ones(100) / 100, mode="same")  # correlated over ~100 samples
+    assert 100 < effective_samples(smooth) < 400
+    aic, bic = information_criteria(sse=10.0, n=1000, k=2, n_eff=100.0)
+    assert aic == pytest.approx(100 * np.log(0.01) + 4)
+    assert bic == pytest.approx(100 * np.log(0.01) + 2 * np.log(100))
