@@ -16,7 +16,7 @@ import sys
 from hbis.errors import HbisError
 
 #: Sub-command modules, in the order ``hbis --help`` lists them.
-COMMANDS = ("simulate", "solvers", "process", "earthquake", "identify")
+COMMANDS = ("simulate", "solvers", "process", "earthquake", "identify", "diagnose")
 
 
 def build_parser() -> argparse.ArgumentParser:
