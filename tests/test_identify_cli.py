@@ -75,6 +75,8 @@ def test_text_output(capsys):
         (["--test", "99"], "no test '99'"),
         (["--runs", "0"], "--runs must be >= 1"),
         (["--mass", "-5"], "--mass must be a positive"),
+        (["--model", "flexible"], "--model flexible needs --superstructure"),
+        (["--superstructure", "modes.json"], "--superstructure is used by --model flexible only"),
     ],
 )
 def test_bad_input_exits_2_with_one_message(capsys, extra, message):

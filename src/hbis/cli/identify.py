@@ -24,7 +24,7 @@ from hbis.identify.datasets import (
     load_processed,
     superstructure_data,
 )
-from hbis.identify.stage1 import PHYSICAL_NAMES, IsolationIdentification, identify_isolation
+from hbis.identify.stage1 import PHYSICAL_NAMES, IsolationIdentification, identify_isolation, per_unit_mass
 from hbis.identify.stage2 import (
     THESIS_TABLE_3_5,
     SuperstructureIdentification,
@@ -33,6 +33,7 @@ from hbis.identify.stage2 import (
     superstructure_space,
 )
 from hbis.identify.synthesis import Synthesis, synthesize
+from hbis.model import Superstructure
 
 STAGES = ("isolation", "superstructure", "synthesis")
 #: Parameters given in percent on the command line (and reported in percent).
@@ -61,6 +62,12 @@ def register(subparsers) -> None:
                    help="known building mass [t] for stage 1 (default: from the sidecar's push_force_kN)")
     p.add_argument("--ramp", type=float, default=0.02, metavar="S", help="release ramp of the push load (default 0.02 s)")
     p.add_argument("--checkpoint", metavar="DIR", help="checkpoint every generation into DIR and resume from it")
+    p.add_argument("--model", choices=("rigid", "flexible"), default="rigid",
+                   help="stage-1 model: rigid superstructure (Eq 3.3, default) or the flexible building with "
+                        "the superstructure of --superstructure")
+    p.add_argument("--superstructure", metavar="FILE",
+                   help="JSON of declared modal data for --model flexible: building_mass_t, masses_t (floors), "
+                        "frequencies_hz, damping (ratios), modes (columns)")
     p.set_defaults(func=run)
 
 
@@ -115,6 +122,30 @@ def _scheduler(args):
     return None if args.scheduler == "sync" else args.scheduler
 
 
+def _declared_superstructure(args) -> Superstructure | None:
+    """The floors per unit building mass for ``--model flexible``, from ``--superstructure``."""
+    if args.model == "rigid":
+        if args.superstructure:
+            raise ConfigError("--superstructure is used by --model flexible only")
+        return None
+    if not args.superstructure:
+        raise ConfigError("--model flexible needs --superstructure FILE (declared modal data)")
+    path = Path(args.superstructure)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc})") from None
+    keys = ("building_mass_t", "masses_t", "frequencies_hz", "damping", "modes")
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise ConfigError(f"{path}: missing {missing}; expected keys {list(keys)}")
+    try:
+        ss = Superstructure.from_modal(data["masses_t"], data["frequencies_hz"], data["damping"], data["modes"])
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: malformed modal data ({exc})") from None
+    return per_unit_mass(ss, float(data["building_mass_t"]))
+
+
 def _stage1(args, pr: ProcessedRecord) -> IsolationIdentification:
     x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
     pick = (lambda d: {k: v for k, v in d.items() if k in PHYSICAL_NAMES})
@@ -123,6 +154,7 @@ def _stage1(args, pr: ProcessedRecord) -> IsolationIdentification:
         d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, mass_t=args.mass, x0=pick(x0),
         lower=pick(lower), upper=pick(upper), ramp_s=args.ramp, runs=args.runs, seed=args.seed,
         scheduler=_scheduler(args), checkpoint=_checkpoint(args, pr.test_id, "isolation"),
+        superstructure=_declared_superstructure(args),
     )
 
 
@@ -224,7 +256,8 @@ def run(args) -> int:
     if not (math.isfinite(args.ramp) and args.ramp >= 0):
         raise ConfigError(f"--ramp must be >= 0 s, got {args.ramp}")
     known = _known_names(args)
-    _settings(args, tuple(sorted(known)))  # reject bad --start/--bounds before any work
+    _settings(args, tuple(sorted(known)))  # reject bad input before any work
+    _declared_superstructure(args)
     tests = load_processed(args.dataset, args.tests)
     outputs = []
     for pr in tests:

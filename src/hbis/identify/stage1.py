@@ -31,8 +31,14 @@ the same motion that starts at t1; Δt is a function of the candidate's own rati
 
 Simulator
 ---------
-:func:`rigid_response` is the only place that runs the model: the engine's native compiled
+:func:`isolation_response` is the only place that runs the model: the engine's native compiled
 kernel (:func:`hbis.engine.simulate_model`), one candidate after another.
+
+Flexible variant
+----------------
+Given the superstructure per unit building mass (floor-mass fractions, K_ss/m, C_ss/m, e.g. from
+declared modal data), the same ratios parameterise the (1 + N)-DOF model, whose floors are
+compared each with its own record in Eq 3.6; this removes the rigid model's own bias.
 """
 
 from __future__ import annotations
@@ -57,7 +63,7 @@ from hbis.identify.stats import (
     local_sensitivity,
     repeatability,
 )
-from hbis.model import BilinearBearing, Building, CoulombSliders, ViscousDamper
+from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 
 __all__ = [
     "PHYSICAL_NAMES",
@@ -66,8 +72,9 @@ __all__ = [
     "DEFAULT_SEARCH",
     "loading_branch_force",
     "release_delay",
-    "rigid_building",
-    "rigid_response",
+    "isolation_building",
+    "isolation_response",
+    "per_unit_mass",
     "ratio_space",
     "IsolationFitness",
     "IsolationParameters",
@@ -144,14 +151,14 @@ def release_delay(k0, k1, Q, muN, u0: float, ramp_s: float, n_bearings: int = 16
     return 2 * np.asarray(muN, dtype=float) / np.abs(P0) * ramp_s
 
 
-def rigid_building(m: float, k0: float, k1: float, Q: float, muN: float, zeta: float,
-                   n_bearings: int = 16) -> Building:
-    """The one-DOF model of Eq 3.3 as an engine :class:`~hbis.model.Building`.
+def isolation_building(m: float, k0: float, k1: float, Q: float, muN: float, zeta: float,
+                       n_bearings: int = 16, superstructure: Superstructure | None = None) -> Building:
+    """The stage-1 model as an engine :class:`~hbis.model.Building`.
 
     Parameters
     ----------
     m : float
-        Mass [t].
+        Mass of the whole building [t].
     k0, k1 : float
         Stiffnesses of one bearing [kN/m].
     Q : float
@@ -160,19 +167,43 @@ def rigid_building(m: float, k0: float, k1: float, Q: float, muN: float, zeta: f
         Total sliding force of the sliders [kN].
     zeta : float
         Viscous damping ratio on the elastic stiffness: ``c = 2ζ√(n_bearings·k0·m)`` [kN·s/m].
+    n_bearings : int
+    superstructure : Superstructure, optional
+        ``None``: the rigid one-DOF model of Eq 3.3. Otherwise the floors **per unit building
+        mass** (masses as fractions of m, K_ss and C_ss per tonne of building; see
+        :func:`per_unit_mass`): the flexible (1 + N)-DOF model with base mass m(1 − Σ fractions).
     """
     c = 2 * zeta * math.sqrt(n_bearings * k0 * m)
+    floors, base = None, m
+    if superstructure is not None:
+        floors = superstructure.scaled(m)
+        base = m - float(floors.masses.sum())
     return Building(
-        m, None,
+        base, floors,
         bearings=(BilinearBearing(k0, k1, Q, count=n_bearings),),
         sliders=(CoulombSliders(muN, 1.0),),
         dampers=(ViscousDamper(c),) if c > 0 else (),
     )
 
 
-def rigid_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_samples: int,
-                   n_bearings: int = 16) -> tuple[np.ndarray, np.ndarray]:
-    """Displacement and velocity of the rigid model for a batch of ratio vectors.
+def per_unit_mass(superstructure: Superstructure, building_mass_t: float) -> Superstructure:
+    """A superstructure of a building of mass ``building_mass_t`` expressed per tonne of building.
+
+    Raises
+    ------
+    ConfigError
+        The floors weigh as much as the building or more.
+    """
+    if not (math.isfinite(building_mass_t) and building_mass_t > float(superstructure.masses.sum())):
+        raise ConfigError(f"stage 1: building mass {building_mass_t} t must exceed the floor masses "
+                          f"({float(superstructure.masses.sum()):.1f} t)")
+    return superstructure.scaled(1.0 / building_mass_t)
+
+
+def isolation_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_samples: int,
+                       n_bearings: int = 16, superstructure: Superstructure | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Displacement and velocity of the stage-1 model for a batch of ratio vectors.
 
     Parameters
     ----------
@@ -186,22 +217,27 @@ def rigid_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_samples
         Sampling interval of the output (and time step of the simulation) [s].
     n_samples : int
         Output samples; sample k is at time k·dt after the slip onset (see the module notes).
+    superstructure : Superstructure, optional
+        Floors per unit building mass (flexible model); None for the rigid model.
 
     Returns
     -------
-    u, v : ndarray, shape (n_candidates, n_samples)
-        Base displacement [m] and velocity [m/s].
+    u, v : ndarray, shape (n_candidates, n_dof, n_samples)
+        Displacement [m] and velocity [m/s] relative to the ground of every DOF (the base only
+        for the rigid model).
     """
     X = np.atleast_2d(np.asarray(X, dtype=float))
     delay = release_delay(X[:, 0], X[:, 1], X[:, 2], X[:, 3], u0, ramp_s, n_bearings)
     t_out = np.arange(n_samples) * dt
-    u = np.empty((X.shape[0], n_samples))
+    n_dof = 1 + (superstructure.n_floors if superstructure is not None else 0)
+    u = np.empty((X.shape[0], n_dof, n_samples))
     v = np.empty_like(u)
     for i, (k0, k1, Q, muN, zeta) in enumerate(X):
-        res = simulate_model(rigid_building(1.0, k0, k1, Q, muN, zeta, n_bearings), Release(u0, ramp_s),
-                             dt, (n_samples + 1) * dt + delay[i])
-        u[i] = np.interp(t_out + delay[i], res.time, res.u[:, 0])
-        v[i] = np.interp(t_out + delay[i], res.time, res.v[:, 0])
+        building = isolation_building(1.0, k0, k1, Q, muN, zeta, n_bearings, superstructure)
+        res = simulate_model(building, Release(u0, ramp_s), dt, (n_samples + 1) * dt + delay[i])
+        for j in range(n_dof):
+            u[i, j] = np.interp(t_out + delay[i], res.time, res.u[:, j])
+            v[i, j] = np.interp(t_out + delay[i], res.time, res.v[:, j])
     return u, v
 
 
@@ -269,6 +305,9 @@ class IsolationFitness:
     ramp_s : float
         Duration of the release ramp [s].
     n_bearings : int
+    superstructure : Superstructure, optional
+        Floors per unit building mass for the flexible model (:func:`per_unit_mass`); each floor
+        record is then compared with its own model floor.
 
     Candidates with k1 ≥ k0 are not simulated; they get a wall value above any simulated
     fitness.
@@ -280,6 +319,7 @@ class IsolationFitness:
     u0: float
     ramp_s: float = 0.02
     n_bearings: int = 16
+    superstructure: Superstructure | None = None
 
     def __post_init__(self) -> None:
         u = np.asarray(self.disp, dtype=float)
@@ -296,12 +336,21 @@ class IsolationFitness:
             raise ConfigError(f"stage 1: push displacement u0 = {self.u0} m must be finite and non-zero")
         if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
             raise ConfigError(f"stage 1: release ramp {self.ramp_s} s must be >= 0")
+        ss = self.superstructure
+        if ss is not None:
+            if ss.n_floors + 1 != u.shape[0]:
+                raise ConfigError(f"stage 1: the superstructure has {ss.n_floors} floors, the records "
+                                  f"{u.shape[0] - 1} levels above the base")
+            if not float(ss.masses.sum()) < 1:
+                raise ConfigError("stage 1: the superstructure must be given per unit building mass "
+                                  f"(floor-mass fractions summing below 1, got {float(ss.masses.sum()):.4g})")
         object.__setattr__(self, "disp", u)
         object.__setattr__(self, "vel", v)
 
     def response(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(u, v) of the rigid model, shape (n_candidates, n_samples)."""
-        return rigid_response(X, self.u0, self.ramp_s, self.dt, self.disp.shape[1], self.n_bearings)
+        """(u, v) of the model, shape (n_candidates, n_dof, n_samples) (n_dof = 1 when rigid)."""
+        return isolation_response(X, self.u0, self.ramp_s, self.dt, self.disp.shape[1], self.n_bearings,
+                                  self.superstructure)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, dtype=float))
@@ -309,7 +358,7 @@ class IsolationFitness:
         f = _WALL * (1.0 + X[:, 1] / X[:, 0])
         if ok.any():
             u, v = self.response(X[ok])
-            f[ok] = isolation_fitness(self.disp, self.vel, u[:, None, :], v[:, None, :])
+            f[ok] = isolation_fitness(self.disp, self.vel, u, v)
         return f
 
 
@@ -397,6 +446,10 @@ class IsolationIdentification:
         range into the box: how firmly the data hold it there (ζ = 0 is typically weak).
     wall_s : float
         Wall time of the search [s].
+    model : str
+        ``"rigid"`` (Eq 3.3) or ``"flexible"`` (given superstructure).
+    superstructure : Superstructure or None
+        The floors per unit building mass of the flexible model.
     """
 
     identification: IdentificationResult
@@ -411,6 +464,8 @@ class IsolationIdentification:
     weak_directions: tuple[str, ...]
     bound_sensitivity: dict[str, float]
     wall_s: float
+    model: str = "rigid"
+    superstructure: Superstructure | None = None
 
     @property
     def evaluations_per_s(self) -> float:
@@ -438,6 +493,7 @@ class IsolationIdentification:
             "parameters": physical(self.parameters),
             "units": {"m": "t", "k0": "kN/m per bearing", "k1": "kN/m per bearing", "Q": "kN per bearing",
                       "mu": "%", "zeta": "% (c = 2 zeta sqrt(n k0 m))"},
+            "model": self.model,
             "mass_source": self.mass_source,
             "mass_identifiable": self.mass_source is not None,
             "ratios": dict(zip(RATIO_NAMES, self.parameters.ratios)),
@@ -488,6 +544,7 @@ def identify_isolation(
     progress: bool | None = None,
     tol_x: float = 0.005,
     tol_f: float = 0.01,
+    superstructure: Superstructure | None = None,
 ) -> IsolationIdentification:
     """Identify the isolation system from the absolute response of all levels (Sec 3.4).
 
@@ -517,6 +574,9 @@ def identify_isolation(
         Number of rubber bearings (16 for Augusta).
     runs, seed, popsize, options, scheduler, checkpoint, progress, tol_x, tol_f
         Passed to :func:`hbis.identify.cmaes.minimize`.
+    superstructure : Superstructure, optional
+        Floors per unit building mass (:func:`per_unit_mass`): fit the flexible (1 + N)-DOF model
+        instead of the rigid one (each floor against its own record).
 
     Returns
     -------
@@ -525,7 +585,7 @@ def identify_isolation(
     if push_force_kN is not None and not (math.isfinite(push_force_kN) and push_force_kN != 0):
         raise ConfigError(f"stage 1: push force {push_force_kN!r} kN must be finite and non-zero")
     space = ratio_space(x0 or {}, lower or {}, upper or {}, N=N, mass_t=mass_t, sigma0=sigma0)
-    fitness = IsolationFitness(disp, vel, float(dt), float(u0), float(ramp_s), int(n_bearings))
+    fitness = IsolationFitness(disp, vel, float(dt), float(u0), float(ramp_s), int(n_bearings), superstructure)
     start = _time.perf_counter()
     result = minimize(fitness, space, runs=runs, seed=seed, popsize=popsize, options=options,
                       scheduler=scheduler, checkpoint=checkpoint, progress=progress, tol_x=tol_x, tol_f=tol_f)
@@ -568,8 +628,10 @@ def identify_isolation(
         run_parameters=runs_p,
         repeat=rep,
         on_bound=hits,
-        nrmse_disp=tuple(nrmse(fitness.disp, u).tolist()),
-        nrmse_vel=tuple(nrmse(fitness.vel, v).tolist()),
+        nrmse_disp=tuple(nrmse(fitness.disp, u[0]).tolist()),
+        nrmse_vel=tuple(nrmse(fitness.vel, v[0]).tolist()),
+        model="rigid" if superstructure is None else "flexible",
+        superstructure=superstructure,
         derived=derived,
         weak_directions=weak,
         bound_sensitivity=_bound_sensitivity(fitness, space, np.asarray(result.best_x), result.best_f),

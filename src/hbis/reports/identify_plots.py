@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from hbis.identify.datasets import ProcessedRecord, isolation_data, superstructure_data
-from hbis.identify.stage1 import IsolationFitness, fitness_profile, rigid_building
+from hbis.identify.stage1 import IsolationFitness, fitness_profile, isolation_building
 from hbis.identify.stage2 import energies, relative_response
 from hbis.identify.synthesis import simulate_release
 from hbis.io.units import G
@@ -86,7 +86,8 @@ def _isolation(out_dir: Path, pr: ProcessedRecord, ident, ramp_s: float) -> None
     d = isolation_data(pr)
     p = ident.parameters
     m = p.m if p.m is not None else 1.0
-    building = rigid_building(m, p.k0_m * m, p.k1_m * m, p.Q_m * m, p.muN_m * m, p.zeta)
+    building = isolation_building(m, p.k0_m * m, p.k1_m * m, p.Q_m * m, p.muN_m * m, p.zeta,
+                                  superstructure=ident.superstructure)
     n = d.disp.shape[1]
     sim = simulate_release(building, p, d.u0, d.dt, n, ramp_s)
     t = np.arange(n) * d.dt
@@ -94,10 +95,10 @@ def _isolation(out_dir: Path, pr: ProcessedRecord, ident, ramp_s: float) -> None
     _compare(Path(f"{prefix}_response.png"), t,
              [("displacement", d.disp * 1e3, sim.disp * 1e3, "mm"), ("velocity", d.vel, sim.vel, "m/s"),
               ("acceleration", d.acc / G, sim.acc / G, "g")],
-             _levels(d.channels), f"test {d.test_id}: rigid-superstructure model (Eq 3.3) vs records")
+             _levels(d.channels), f"test {d.test_id}: {ident.model} stage-1 model vs records")
     _hysteresis_energy(prefix, sim.result, f"test {d.test_id}: identified isolation system"
                        + ("" if p.m is not None else " (per unit mass: m not identifiable)"))
-    fitness = IsolationFitness(d.disp, d.vel, d.dt, d.u0, ramp_s)
+    fitness = IsolationFitness(d.disp, d.vel, d.dt, d.u0, ramp_s, superstructure=ident.superstructure)
     space = ident.identification.space
     x = np.asarray(ident.identification.best_x)
     plt = _plt()
