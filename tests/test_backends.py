@@ -52,12 +52,12 @@ class _Broken:
     def __init__(self, P, lb, ub, options):
         self.n = P.shape[0]
 
-    def solve(self, q, x0):
+    def solve(self, q, x0, lb, ub):
         return np.zeros(self.n), False
 
 
 class _Sloppy(_Broken):
-    def solve(self, q, x0):
+    def solve(self, q, x0, lb, ub):
         return np.zeros(self.n), True  # claims success with a wrong answer
 
 

@@ -5,11 +5,12 @@ Every time step solves the normalised box QP
     minimise ½ xᵀ P x + qᵀ x   subject to  −1 ≤ x_k ≤ 1   (or x_k = 0 where U_k = 0),
 
 with P = diag(U) D diag(U) constant over a simulation and q changing each step
-(the unknowns are the dissipative forces as fractions of their capacity U).
+(the unknowns are the dissipative forces as fractions of their largest capacity U;
+the box changes with the step for speed-dependent friction).
 
 A backend is a :class:`Backend`: a name, hbis's default options for it, and a
-``setup(P, lb, ub, options)`` that returns a session whose ``solve(q, x0)``
-returns ``(x, found)``.  The table :data:`BACKENDS` holds ``native`` (exact
+``setup(P, lb, ub, options)`` that returns a session whose
+``solve(q, x0, lb, ub)`` returns ``(x, found)``.  The table :data:`BACKENDS` holds ``native`` (exact
 active-set solver, :func:`hbis.engine.kernel.solve_box_native`) and every
 installed :mod:`qpsolvers` backend; OSQP gets a session that keeps its
 factorisation between steps and warm-starts (qpsolvers would rebuild the
@@ -37,7 +38,7 @@ __all__ = ["Backend", "BACKENDS", "ALIASES", "available_backends", "get_backend"
 class Session(Protocol):
     """A backend set up for one constant P and box."""
 
-    def solve(self, q: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, bool]: ...
+    def solve(self, q: np.ndarray, x0: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, bool]: ...
 
 
 @dataclass(frozen=True)
@@ -70,12 +71,11 @@ class Backend:
 class _NativeSession:
     def __init__(self, P, lb, ub, options):
         self.P = np.ascontiguousarray(P)
-        self.lb, self.ub = np.array(lb, dtype=float), np.array(ub, dtype=float)
         self.act = np.zeros(P.shape[0], dtype=np.int64)
 
-    def solve(self, q, x0):
+    def solve(self, q, x0, lb, ub):
         x = np.zeros_like(q)
-        viol = kernel.solve_box_native(self.P, np.ascontiguousarray(q), self.act, x, self.lb, self.ub)
+        viol = kernel.solve_box_native(self.P, np.ascontiguousarray(q), self.act, x, lb, ub)
         return x, bool(viol <= 1e-9)
 
 
@@ -92,8 +92,9 @@ class _QpsolversSession:
         self.problem = qpsolvers.Problem(Pm, np.zeros(P.shape[0]), lb=lb, ub=ub)
         self._solve = qpsolvers.solve_problem
 
-    def solve(self, q, x0):
+    def solve(self, q, x0, lb, ub):
         self.problem.q = q
+        self.problem.lb, self.problem.ub = lb, ub
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sol = self._solve(self.problem, solver=self.name, initvals=x0, **self.options)
@@ -130,8 +131,8 @@ class _OsqpSession:
         self.solver.setup(P=sp.csc_matrix(np.triu(P)), q=np.zeros(n), A=sp.identity(n, format="csc"),
                           l=lb, u=ub, **dict(options))
 
-    def solve(self, q, x0):
-        self.solver.update(q=q)
+    def solve(self, q, x0, lb, ub):
+        self.solver.update(q=q, l=lb, u=ub)
         self.solver.warm_start(x=x0)
         with _quiet_stdout():
             res = self.solver.solve(raise_error=False)
@@ -151,15 +152,14 @@ class _DaqpSession:
         self._solve = daqp.solve
         self.P = np.ascontiguousarray(P, dtype=float)
         self.A = np.zeros((0, P.shape[0]))
-        self.lb, self.ub = np.array(lb, dtype=float), np.array(ub, dtype=float)
         self.sense = np.zeros(P.shape[0], dtype=c_int)
         self.options = dict(options)
 
-    def solve(self, q, x0):
+    def solve(self, q, x0, lb, ub):
         if self.options:
-            x, _, flag, _ = self._solve(self.P, q, self.A, self.ub, self.lb, self.sense, **self.options)
+            x, _, flag, _ = self._solve(self.P, q, self.A, ub, lb, self.sense, **self.options)
         else:
-            x, _, flag, _ = self._solve(self.P, q, self.A, self.ub, self.lb, self.sense)
+            x, _, flag, _ = self._solve(self.P, q, self.A, ub, lb, self.sense)
         return x, flag >= 1
 
 

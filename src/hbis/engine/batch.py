@@ -47,7 +47,10 @@ class BatchModel:
     Bf : ndarray (n, F)
         Friction device map (shared).
     Ff0 : ndarray (nc, F)
-        Sliding forces, kN.
+        Largest friction forces (Coulomb: sliding forces), kN.
+    laws : ndarray (nc, K, 6), optional
+        Member friction laws (see :class:`hbis.model.FrictionGroups`); default
+        Coulomb groups with the forces ``Ff0``.
     """
 
     m: np.ndarray
@@ -59,6 +62,24 @@ class BatchModel:
     Fy: np.ndarray
     Bf: np.ndarray
     Ff0: np.ndarray
+    laws: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.laws is None:
+            nc, F = np.shape(self.Ff0)
+            laws = np.ones((nc, F, 6))
+            laws[:, :, 0] = np.arange(F)
+            laws[:, :, 1] = self.Ff0
+            object.__setattr__(self, "laws", laws)
+
+    @property
+    def F_static(self) -> np.ndarray:
+        """Breakaway force of each group, kN (nc, F)."""
+        out = np.zeros(np.shape(self.Ff0))
+        for k in range(self.laws.shape[1]):
+            g = self.laws[:, k, 0].astype(int)
+            np.add.at(out, (np.arange(out.shape[0]), g), self.laws[:, k, 1] * self.laws[:, k, 5])
+        return out
 
     @property
     def size(self) -> int:
@@ -74,12 +95,14 @@ class BatchModel:
         first = asms[0]
         for k, a in enumerate(asms[1:], 1):
             if (a.M.shape != first.M.shape or not np.array_equal(a.rubber.B, first.rubber.B)
-                    or not np.array_equal(a.friction.B, first.friction.B)):
+                    or not np.array_equal(a.friction.B, first.friction.B)
+                    or a.friction.laws.shape != first.friction.laws.shape):
                 raise ModelError(f"building {k} of the batch has another topology (DOFs or device groups)")
         return cls(
             np.array([np.diag(a.M) for a in asms]), np.array([a.C for a in asms]), np.array([a.K for a in asms]),
             first.rubber.B, np.array([a.rubber.k_e for a in asms]), np.array([a.rubber.k_h for a in asms]),
             np.array([a.rubber.F_y for a in asms]), first.friction.B, np.array([a.friction.F_f0 for a in asms]),
+            np.array([a.friction.laws for a in asms]),
         )
 
 
@@ -108,12 +131,12 @@ class BatchResult:
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
-def _run_batch(m, C, K, Br, ke, kh, Fy, Bf, Ff0, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
+def _run_batch(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
     nc, nt, n = u.shape
     R = ke.shape[1]
     F = Ff0.shape[1]
     for c in nb.prange(nc):
-        sd = kernel.build_step_data(m[c], C[c], K[c], Br, ke[c], kh[c], Fy[c], Bf, Ff0[c], fdof, h)
+        sd = kernel.build_step_data(m[c], C[c], K[c], Br, ke[c], kh[c], Fy[c], Bf, Ff0[c], laws[c], fdof, h)
         if not kernel.is_positive_definite(sd.Dn):
             ok[c] = False
             continue
@@ -127,6 +150,7 @@ def _run_batch(m, C, K, Br, ke, kh, Fy, Bf, Ff0, fdof, h, P0, f, u0, up0, Ff_ini
         Fp = np.zeros((nt, R))
         Ff = np.zeros((nt, F))
         Ffm = np.zeros((nt, F))
+        Fcap = np.zeros((nt, F))
         act = np.zeros(R + F, dtype=np.int64)
         uc, vc, ac = u[c], v[c], a[c]
         for k in range(n):
@@ -147,14 +171,14 @@ def _run_batch(m, C, K, Br, ke, kh, Fy, Bf, Ff0, fdof, h, P0, f, u0, up0, Ff_ini
         for j in range(F):
             Ff[0, j] = Ff_init[c, j]
             Ffm[0, j] = Ff_init[c, j]
-            if Ff0[c, j] > 0 and Ff_init[c, j] != 0:
+            if Ff0[c, j] > 0 and abs(Ff_init[c, j]) >= Ff0[c, j] * (1 - 1e-12):
                 act[R + j] = 1 if Ff_init[c, j] > 0 else -1
             for k in range(n):
                 res[k] -= Bf[k, j] * Ff_init[c, j]
         for k in range(n):
             ac[0, k] = res[k] / m[c, k]
         kkt = np.zeros(nt)
-        kernel.run_native(sd, P, uc, vc, ac, up, Fe, Fh, Fp, Ff, Ffm, act, kkt)
+        kernel.run_native(sd, P, uc, vc, ac, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt)
         ok[c] = True
 
 
@@ -171,7 +195,7 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float) -> Batch
     t = _time_grid(dt, duration)
     nc, n = batch.m.shape
     if isinstance(load, Release):
-        u0, up0, Ff_init, P0 = load.pushed_state(n, batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, batch.Ff0)
+        u0, up0, Ff_init, P0 = load.pushed_state(n, batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, batch.F_static)
         f = load.time_function(t)
         ug = np.zeros_like(t)
     elif isinstance(load, GroundAcceleration):
@@ -190,6 +214,7 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float) -> Batch
     c = np.ascontiguousarray
     _run_batch(c(batch.m, dtype=float), c(batch.C, dtype=float), c(batch.K, dtype=float), c(batch.Br, dtype=float),
                c(batch.ke, dtype=float), c(batch.kh, dtype=float), c(batch.Fy, dtype=float),
-               c(batch.Bf, dtype=float), c(batch.Ff0, dtype=float), fdof, float(dt), c(P0, dtype=float),
+               c(batch.Bf, dtype=float), c(batch.Ff0, dtype=float), c(batch.laws, dtype=float), fdof, float(dt),
+               c(P0, dtype=float),
                c(f, dtype=float), c(u0, dtype=float), c(up0, dtype=float), c(Ff_init, dtype=float), u, v, a, ok)
     return BatchResult(t, u, v, a, a + ug[None, :, None], ok)

@@ -2,7 +2,7 @@
 
 The dissipated energies come from the constitutive laws, not from the balance:
 the rubber's plastic work is F_y·|Δu_p| per group and step, the sliders' work
-F_f0·|Δu_f| (slip of the group's DOF), the viscous work the trapezoidal
+(capacity of the step)·|Δu_f| (slip of the group's DOF; F_f0 for Coulomb sliders), the viscous work the trapezoidal
 ∫ vᵀ C v dt.  The stored energies are ½ uᵀKu (superstructure), ½ F_e²/k_e +
 ½ F_h²/k_h (rubber springs; Eq 4.36b lacks the ½ of the second term) and ½ vᵀMv.
 The input is E_I = E_P + E_S(0) + E_K(0) with E_P = ∫ vᵀP dt (Eq 4.37b).  A balance
@@ -53,7 +53,7 @@ class EnergyTerms:
         return float(np.max(np.abs(self.balance_error))) / scale if scale > 0 else 0.0
 
 
-def energy_terms(asm, P, u, v, Fe, Fh, up) -> EnergyTerms:
+def energy_terms(asm, P, u, v, Fe, Fh, up, Fcap) -> EnergyTerms:
     """Energy terms of a response (arrays with one row per time sample).
 
     Parameters
@@ -65,11 +65,13 @@ def energy_terms(asm, P, u, v, Fe, Fh, up) -> EnergyTerms:
         Displacements (m) and velocities (m/s) relative to the ground.
     Fe, Fh, up : ndarray (nt, R)
         Rubber forces (kN) and plastic slips (m) per group.
+    Fcap : ndarray (nt, F)
+        Friction capacity used by the step ending at each sample, kN.
     """
     rb, fr = asm.rubber, asm.friction
     fdof = np.array([int(np.flatnonzero(fr.B[:, j])[0]) for j in range(fr.F_f0.size)], dtype=np.int64)
     out = np.zeros((7, u.shape[0]))
-    _histories(np.diag(asm.M).copy(), asm.C, asm.K, rb.k_e, rb.k_h, rb.F_y, fdof, fr.F_f0, P, u, v, Fe, Fh, up, out)
+    _histories(np.diag(asm.M).copy(), asm.C, asm.K, rb.k_e, rb.k_h, rb.F_y, fdof, Fcap, P, u, v, Fe, Fh, up, out)
     kin, es, er, visc, plast, fric, work = out
     inp = work + es[0] + er[0] + kin[0]
     bal = kin + es + er + visc + plast + fric - inp
@@ -77,7 +79,7 @@ def energy_terms(asm, P, u, v, Fe, Fh, up) -> EnergyTerms:
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _histories(m, C, K, ke, kh, Fy, fdof, Ff0, P, u, v, Fe, Fh, up, out):
+def _histories(m, C, K, ke, kh, Fy, fdof, Fcap, P, u, v, Fe, Fh, up, out):
     """Rows of ``out``: E_K, E_S^S, E_S^RB, then the cumulative E_VD, E_D^RB,
     E_D^SB and the work of P, all per sample (one pass over the response)."""
     nt, n = u.shape
@@ -109,8 +111,8 @@ def _histories(m, C, K, ke, kh, Fy, fdof, Ff0, P, u, v, Fe, Fh, up, out):
         for r in range(ke.size):
             plast += Fy[r] * abs(up[i, r] - up[i - 1, r])
         fric = 0.0
-        for j in range(Ff0.size):
-            fric += Ff0[j] * abs(u[i, fdof[j]] - u[i - 1, fdof[j]])
+        for j in range(fdof.size):
+            fric += Fcap[i, j] * abs(u[i, fdof[j]] - u[i - 1, fdof[j]])
         out[3, i] = out[3, i - 1] + visc
         out[4, i] = out[4, i - 1] + plast
         out[5, i] = out[5, i - 1] + fric

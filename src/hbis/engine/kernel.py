@@ -34,12 +34,12 @@ import numpy as np
 _ACTIVE = threading.local()
 
 
-def _solve_callback(b: int, q: np.ndarray, x: np.ndarray) -> int:
-    """Solve the step's QP with backend ``b`` of the active chain, warm-started
-    from ``x``; write the answer into ``x``.  Returns 1 if the backend reports
+def _solve_callback(b: int, q: np.ndarray, x: np.ndarray, ub: np.ndarray) -> int:
+    """Solve the step's QP (box ±``ub``) with backend ``b`` of the active chain,
+    warm-started from ``x``; write the answer into ``x``.  Returns 1 if the backend reports
     success, 0 otherwise (called from :func:`run_backends` in object mode).
     Sessions must not modify ``q`` or ``x``."""
-    xb, ok = _ACTIVE.sessions[b].solve(q, x)
+    xb, ok = _ACTIVE.sessions[b].solve(q, x, -ub, ub)
     if ok:
         x[:] = xb  # a non-finite answer fails the KKT check that follows
     return int(ok)
@@ -77,15 +77,18 @@ class StepData(NamedTuple):
     Dn: np.ndarray  # (m, m) D in normalised unknowns: diag(scale) D diag(scale)
     Dinv: np.ndarray  # (2^m, m, m) inverses of the principal blocks of Dn
     fdof: np.ndarray  # (F,) DOF index of each friction group
+    laws: np.ndarray  # (K, 6) friction laws: group, N (kN), μ_min, μ_max, v_ref (m/s), μ_static
 
 
 @nb.njit(cache=True, error_model="numpy")
-def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, fdof, h):
+def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h):
     """The :class:`StepData` of a model at time step ``h`` (see the module docstring).
 
     Parameters: diagonal masses ``m`` (n,), ``C``, ``K`` (n, n), rubber map ``Br``
     (n, R) with ``ke``, ``kh``, ``Fy`` (R,), friction map ``Bf`` (n, F) with
-    ``Ff0`` (F,) and the DOF of each friction group ``fdof`` (F,).  If D is not
+    ``Ff0`` (F,) (largest capacities), member friction ``laws`` (K, 6) (see
+    :class:`hbis.model.FrictionGroups`) and the DOF of each friction group
+    ``fdof`` (F,).  If D is not
     positive definite, ``Dinv`` is left zero (callers check D).
     """
     n = m.size
@@ -117,7 +120,7 @@ def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, fdof, h):
                     np.ascontiguousarray(Sinv @ G), G, np.ascontiguousarray(Br), np.ascontiguousarray(Bf),
                     ke.copy(), kh.copy(), alpha, U, scale, Dn,
                     free_set_inverses(Dn) if is_positive_definite(Dn) else np.zeros((2 ** (R + F), R + F, R + F)),
-                    fdof.copy())
+                    fdof.copy(), laws.copy())
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -137,6 +140,35 @@ def is_positive_definite(D):
             else:
                 L[r, c] = acc / L[c, c]
     return True
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def capacity(sd, j, speed):
+    """Friction capacity of group j at slip speed ``speed`` (m/s), kN; at zero
+    speed the breakaway (static) capacity."""
+    cap = 0.0
+    for k in range(sd.laws.shape[0]):
+        if int(sd.laws[k, 0]) != j:
+            continue
+        N, mu_min, mu_max, v_ref, mu_s = sd.laws[k, 1], sd.laws[k, 2], sd.laws[k, 3], sd.laws[k, 4], sd.laws[k, 5]
+        if speed == 0.0:
+            cap += N * mu_s
+        elif mu_min == mu_max:
+            cap += N * mu_max
+        else:
+            cap += N * (mu_max - (mu_max - mu_min) * np.exp(-speed / v_ref))
+    return cap
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def friction_bounds(i, sd, v, lb, ub):
+    """Box of the friction unknowns for step i: ± the capacity at the slip
+    speed at the start of the step, as a fraction of the normalising force."""
+    R = sd.ke.size
+    for j in range(sd.fdof.size):
+        c = capacity(sd, j, abs(v[i, sd.fdof[j]])) / sd.scale[R + j] if sd.U[R + j] > 0 else 0.0
+        ub[R + j] = c
+        lb[R + j] = -c
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -171,11 +203,12 @@ def predict(i, sd, P, u, v, up, Fe, vstar, q):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm):
+def correct(i, sd, P, x, stuck, ub, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap):
     """Complete step i → i+1 from the normalised QP solution ``x`` (Table 4.2).
 
-    ``stuck[j]`` says that friction group j ended the step inside its box (stick).
-    Writes row i+1 of every state and output array.
+    ``stuck[j]`` says that friction group j ended the step inside its box (stick);
+    ``ub`` is the step's box.  Writes row i+1 of every state and output array
+    (``Fcap``: the friction capacity the step used, kN).
     """
     h = sd.h
     n = vstar.size
@@ -212,16 +245,18 @@ def correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm):
         a[i + 1, k] = acc
     for j in range(F):
         d = sd.fdof[j]
-        f0 = sd.U[R + j]
         r_d = a[i + 1, d]
         Ffm[i + 1, j] = sd.scale[R + j] * x[R + j]
-        if stuck[j] and abs(r_d) <= f0:
-            # Table 4.2: the DOF stays at rest while |required friction| <= F_f0
+        Fcap[i + 1, j] = sd.scale[R + j] * ub[R + j]
+        hold = capacity(sd, j, 0.0)
+        if stuck[j] and abs(r_d) <= hold:
+            # Table 4.2: the DOF stays at rest while |required friction| <= breakaway capacity
             Ff[i + 1, j] = r_d
         elif stuck[j]:
-            Ff[i + 1, j] = f0 if r_d > 0 else -f0
+            Ff[i + 1, j] = hold if r_d > 0 else -hold
         elif v[i + 1, d] != 0.0:
-            Ff[i + 1, j] = f0 if v[i + 1, d] > 0 else -f0
+            f1 = capacity(sd, j, abs(v[i + 1, d]))
+            Ff[i + 1, j] = f1 if v[i + 1, d] > 0 else -f1
         else:
             Ff[i + 1, j] = Ffm[i + 1, j]
         a[i + 1, d] -= Ff[i + 1, j]
@@ -396,7 +431,7 @@ def _loop_arrays(sd, n, act):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
+def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt):
     """The whole time loop with the native exact box solver (compiled).
 
     Row 0 of every array holds the initial state; ``act`` the initial active
@@ -407,6 +442,7 @@ def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
     x, q, ub, vstar, stuck, lb, b, idx, trial, best = _loop_arrays(sd, u.shape[1], act)
     for i in range(P.shape[0] - 1):
         predict(i, sd, P, u, v, up, Fe, vstar, q)
+        friction_bounds(i, sd, v, lb, ub)
         # _solve_box written out: the nested inline call costs ~100 ns per step
         viol = _solve_pattern(sd.Dn, sd.Dinv, q, act, x, lb, ub, b, idx)
         if viol > NATIVE_TOL:
@@ -414,11 +450,11 @@ def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt):
         kkt[i + 1] = viol
         for j in range(F):
             stuck[j] = act[R + j] == 0
-        correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)
+        correct(i, sd, P, x, stuck, ub, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used):
+def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, used):
     """The time loop with a chain of Python backends (compiled loop).
 
     Each step calls the backends of the active chain through
@@ -437,10 +473,11 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used):
     x, q, ub, vstar, stuck, lb, b, idx, trial, best = _loop_arrays(sd, u.shape[1], act)
     for i in range(P.shape[0] - 1):
         predict(i, sd, P, u, v, up, Fe, vstar, q)
+        friction_bounds(i, sd, v, lb, ub)
         solved = False
         for b in range(tols.size):
             with nb.objmode(status="int64"):
-                status = _solve_callback(b, q, x)
+                status = _solve_callback(b, q, x, ub)
             if status == 1:
                 res = kkt_residual(sd.Dn, q, x, ub)
                 if res <= tols[b]:
@@ -453,6 +490,6 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used):
         for k in range(m):
             x[k] = min(max(x[k], -ub[k]), ub[k])
         for j in range(F):
-            stuck[j] = abs(x[R + j]) < 1.0 - ACTIVE_TOL
-        correct(i, sd, P, x, stuck, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm)
+            stuck[j] = abs(x[R + j]) < ub[R + j] * (1.0 - ACTIVE_TOL)
+        correct(i, sd, P, x, stuck, ub, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
     return -1

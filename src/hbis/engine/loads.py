@@ -77,7 +77,7 @@ class Release:
     def initial_state(self, asm: Assembly) -> InitialState:
         """State at the end of a monotonic push from zero to ``u0``."""
         rb, fr = asm.rubber, asm.friction
-        u, up, Ff, _ = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_f0)
+        u, up, Ff, _ = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static)
         return InitialState(u, np.zeros(asm.n_dof), up, Ff)
 
     def pushed_state(self, n, Br, ke, kh, Fy, Bf, Ff0):
@@ -85,7 +85,8 @@ class Release:
         release, for device parameters of any leading (batch) shape.
 
         Parameters: ``n`` DOFs; ``Br`` (n, R), ``Bf`` (n, F) device maps;
-        ``ke, kh, Fy`` (..., R) and ``Ff0`` (..., F).  Returns u (..., n),
+        ``ke, kh, Fy`` (..., R) and ``Ff0`` (..., F), the friction held at
+        release (the breakaway capacity: the push is quasi-static).  Returns u (..., n),
         up (..., R), Ff (..., F), P0 (..., n).  The superstructure is undeformed,
         so K·u = 0 and P0 = B_e F_e + B_f F_f.
         """
@@ -108,7 +109,7 @@ class Release:
     def forces(self, asm: Assembly, time: np.ndarray) -> np.ndarray:
         """P(t): the push load holding the initial state, released linearly."""
         rb, fr = asm.rubber, asm.friction
-        P0 = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_f0)[3]
+        P0 = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static)[3]
         return self.time_function(time)[:, None] * P0[None, :]
 
     def ground_acceleration(self, time: np.ndarray) -> np.ndarray:

@@ -137,7 +137,7 @@ def step_data(asm: Assembly, h: float) -> kernel.StepData:
     fdof = np.array([int(np.flatnonzero(fr.B[:, j])[0]) for j in range(fr.F_f0.size)], dtype=np.int64)
     c = np.ascontiguousarray
     sd = kernel.build_step_data(c(np.diag(asm.M)), c(asm.C), c(asm.K), c(rb.B), c(rb.k_e), c(rb.k_h),
-                                c(rb.F_y), c(fr.B), c(fr.F_f0), fdof, float(h))
+                                c(rb.F_y), c(fr.B), c(fr.F_f0), c(fr.laws), fdof, float(h))
     if sd.Dn.size:
         check_positive_definite(sd.Dn)
     return sd
@@ -195,17 +195,18 @@ def simulate_model(
     R, F = asm.rubber.k_e.size, asm.friction.F_f0.size
     u, v, a = np.zeros((nt, n)), np.zeros((nt, n)), np.zeros((nt, n))
     up, Fe, Fh, Fp = (np.zeros((nt, R)) for _ in range(4))
-    Ff, Ffm = np.zeros((nt, F)), np.zeros((nt, F))
+    Ff, Ffm, Fcap = np.zeros((nt, F)), np.zeros((nt, F)), np.zeros((nt, F))
     u[0], v[0], up[0] = s0.u, s0.v, s0.up
     bu0 = asm.rubber.B.T @ s0.u
     Fe[0] = asm.rubber.k_e * (bu0 - s0.up)
     Fh[0] = asm.rubber.k_h * s0.up
     Fp[0] = Fe[0] - Fh[0]
     Ff[0] = Ffm[0] = s0.Ff
+    Fcap[0] = np.abs(s0.Ff)
     a[0] = sd.minv * (P[0] - asm.C @ v[0] - asm.K @ u[0] - asm.rubber.B @ Fe[0] - asm.friction.B @ Ff[0])
     act = np.zeros(R + F, dtype=np.int64)
     act[:R] = np.where(np.abs(Fp[0]) >= asm.rubber.F_y * (1 - 1e-12), np.sign(Fp[0]), 0).astype(np.int64)
-    act[R:] = np.where(asm.friction.F_f0 > 0, np.sign(s0.Ff), 0).astype(np.int64)
+    act[R:] = np.where(np.abs(s0.Ff) >= asm.friction.F_f0 * (1 - 1e-12), np.sign(s0.Ff), 0).astype(np.int64)
     kkt = np.zeros(nt)
     sessions, tols = [], np.zeros(len(chain))
     if chain[0].name != "native":
@@ -218,11 +219,11 @@ def simulate_model(
     kernel._ACTIVE.sessions = sessions
     start = _time.perf_counter()
     if chain[0].name == "native":
-        kernel.run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt)
+        kernel.run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt)
         failed = -1
     else:
         try:
-            failed = kernel.run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, act, kkt, tols, used)
+            failed = kernel.run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, used)
         finally:
             kernel._ACTIVE.sessions = []
     if failed >= 0:
@@ -235,8 +236,8 @@ def simulate_model(
     stick = np.zeros((nt, F), dtype=bool)
     for j in range(F):
         d = sd.fdof[j]
-        stick[:, j] = (v[:, d] == 0.0) & (np.abs(Ff[:, j]) < asm.friction.F_f0[j])
-    energy = energy_terms(asm, P, u, v, Fe, Fh, up)
+        stick[:, j] = (v[:, d] == 0.0) & (np.abs(Ff[:, j]) < asm.friction.F_static[j])
+    energy = energy_terms(asm, P, u, v, Fe, Fh, up, Fcap)
     used = [name for name, k in counts.items() if k]
     return SimulationResult(
         t, u, v, a, a + ug[:, None], Fe, Fh, Fp, up, Ff, Ffm, stick, energy,

@@ -1,7 +1,7 @@
 """Building description: superstructure, isolation devices and global assembly."""
 
 from hbis.model.assembly import Assembly, Building, FrictionGroups, RubberGroups
-from hbis.model.devices import BilinearBearing, CoulombSliders, ViscousDamper
+from hbis.model.devices import BilinearBearing, CoulombSliders, VelocityDependentSliders, ViscousDamper
 from hbis.model.superstructure import Superstructure
 
 __all__ = [
@@ -12,5 +12,6 @@ __all__ = [
     "FrictionGroups",
     "RubberGroups",
     "Superstructure",
+    "VelocityDependentSliders",
     "ViscousDamper",
 ]

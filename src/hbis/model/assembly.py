@@ -25,7 +25,7 @@ import numpy as np
 
 from hbis.errors import ModelError
 from hbis.model import _validate as check
-from hbis.model.devices import BilinearBearing, CoulombSliders, ViscousDamper
+from hbis.model.devices import BilinearBearing, CoulombSliders, VelocityDependentSliders, ViscousDamper
 from hbis.model.superstructure import Superstructure
 
 __all__ = ["Building", "Assembly", "RubberGroups", "FrictionGroups"]
@@ -56,18 +56,38 @@ class RubberGroups:
 
 @dataclass(frozen=True)
 class FrictionGroups:
-    """Lumped Coulomb friction groups, one per DOF that carries sliders.
+    """Lumped friction groups, one per DOF that carries sliders.
+
+    The capacity of group j at slip speed |v| is the sum over its member slider
+    groups k of N_k·(μmax_k − (μmax_k − μmin_k)·exp(−|v|/vref_k)); a stuck group
+    holds up to Σ N_k·μs_k.  For Coulomb sliders μmin = μmax = μs.
 
     Attributes
     ----------
     B : ndarray, shape (n_dof, F)
         Device map B_f.
     F_f0 : ndarray, shape (F,)
-        Sliding force of each group, kN.
+        Largest force of each group, kN (its sliding force for Coulomb sliders).
+    laws : ndarray, shape (K, 6)
+        Member laws: group index, N·count (kN), μ_min, μ_max, v_ref (m/s), μ_static.
     """
 
     B: np.ndarray
     F_f0: np.ndarray
+    laws: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+
+    def __post_init__(self):
+        if self.laws.shape[0] == 0 and self.F_f0.size:
+            # Coulomb groups given by their force alone
+            laws = np.array([[j, f, 1.0, 1.0, 1.0, 1.0] for j, f in enumerate(self.F_f0)], dtype=float)
+            object.__setattr__(self, "laws", laws.reshape(-1, 6))
+
+    @property
+    def F_static(self) -> np.ndarray:
+        """Breakaway force of each group, kN."""
+        out = np.zeros(self.F_f0.size)
+        np.add.at(out, self.laws[:, 0].astype(int), self.laws[:, 1] * self.laws[:, 5])
+        return out
 
 
 @dataclass(frozen=True)
@@ -111,7 +131,7 @@ class Building:
         The floors above the base; ``None`` for the rigid-superstructure model
         of Eq 3.3 (one DOF).
     bearings : tuple of BilinearBearing
-    sliders : tuple of CoulombSliders
+    sliders : tuple of CoulombSliders or VelocityDependentSliders
     dampers : tuple of ViscousDamper
     """
 
@@ -126,11 +146,12 @@ class Building:
         object.__setattr__(self, "base_mass", check.positive(name, "base_mass", self.base_mass))
         if self.superstructure is not None and not isinstance(self.superstructure, Superstructure):
             raise ModelError(f"{name}.superstructure must be a Superstructure, got {self.superstructure!r}")
-        for fld, kind in (("bearings", BilinearBearing), ("sliders", CoulombSliders), ("dampers", ViscousDamper)):
+        for fld, kind in (("bearings", BilinearBearing), ("sliders", (CoulombSliders, VelocityDependentSliders)),
+                          ("dampers", ViscousDamper)):
             items = tuple(getattr(self, fld))
             for i, d in enumerate(items):
                 if not isinstance(d, kind):
-                    raise ModelError(f"{name}.{fld}[{i}] must be a {kind.__name__}, got {d!r}")
+                    raise ModelError(f"{name}.{fld}[{i}] must be a device of kind {fld}, got {d!r}")
                 if d.dof >= self.n_dof:
                     raise ModelError(f"{name}.{fld}[{i}].dof must be < {self.n_dof}, got {d.dof}")
             object.__setattr__(self, fld, items)
@@ -184,4 +205,5 @@ def _lump_friction(sliders, n: int) -> FrictionGroups:
     B = np.zeros((n, len(dofs)))
     for j, d in enumerate(dofs):
         B[d, j] = 1.0
-    return FrictionGroups(B, np.array([force[d] for d in dofs], dtype=float))
+    laws = np.array([[dofs.index(s.dof), *s.law] for s in sliders], dtype=float).reshape(-1, 6)
+    return FrictionGroups(B, np.array([force[d] for d in dofs], dtype=float), laws)

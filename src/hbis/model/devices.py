@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from hbis.model import _validate as check
 
-__all__ = ["BilinearBearing", "CoulombSliders", "ViscousDamper"]
+__all__ = ["BilinearBearing", "CoulombSliders", "VelocityDependentSliders", "ViscousDamper"]
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,67 @@ class CoulombSliders:
     def F_f0(self) -> float:
         """Sliding (friction) force of the whole group, kN: ``mu * N * count``."""
         return self.mu * self.axial_load_kN * self.count
+
+    @property
+    def law(self) -> tuple[float, float, float, float, float]:
+        """Friction law of the group: (N·count kN, μ_min, μ_max, v_ref m/s, μ_static)."""
+        return (self.axial_load_kN * self.count, self.mu, self.mu, 1.0, self.mu)
+
+
+@dataclass(frozen=True)
+class VelocityDependentSliders:
+    """A group of flat sliders whose friction coefficient depends on the slip speed.
+
+    .. math:: \mu(v) = \mu_{max} - (\mu_{max} - \mu_{min})\,e^{-|v|/v_{ref}}
+
+    (the usual law of PTFE–steel sliders), with a breakaway (static) coefficient
+    ``mu_static`` that holds a stuck slider.  ``mu_min = mu_max`` is Coulomb.
+    The engine applies the capacity of the slip speed at the start of each step
+    (explicit in the speed; the force itself is still implicit in the QP).
+
+    Parameters
+    ----------
+    mu_min, mu_max : float
+        Friction coefficients at low and high slip speed (fractions).
+    v_ref_mps : float
+        Transition speed, m/s.
+    axial_load_kN : float
+        Axial load on one slider, kN.
+    count : int
+        Number of sliders.
+    dof : int
+        Degree of freedom (0 = base).
+    mu_static : float, optional
+        Breakaway coefficient; default ``mu_min``.
+    """
+
+    mu_min: float
+    mu_max: float
+    v_ref_mps: float
+    axial_load_kN: float
+    count: int = 1
+    dof: int = 0
+    mu_static: float | None = None
+
+    def __post_init__(self):
+        name = type(self).__name__
+        for fld in ("mu_min", "mu_max", "axial_load_kN"):
+            object.__setattr__(self, fld, check.non_negative(name, fld, getattr(self, fld)))
+        object.__setattr__(self, "v_ref_mps", check.positive(name, "v_ref_mps", self.v_ref_mps))
+        mus = self.mu_min if self.mu_static is None else self.mu_static
+        object.__setattr__(self, "mu_static", check.non_negative(name, "mu_static", mus))
+        object.__setattr__(self, "count", check.count(name, "count", self.count))
+        object.__setattr__(self, "dof", _dof(name, self.dof))
+
+    @property
+    def F_f0(self) -> float:
+        """Largest friction force of the group, kN (the normalising capacity)."""
+        return max(self.mu_min, self.mu_max, self.mu_static) * self.axial_load_kN * self.count
+
+    @property
+    def law(self) -> tuple[float, float, float, float, float]:
+        """Friction law of the group: (N·count kN, μ_min, μ_max, v_ref m/s, μ_static)."""
+        return (self.axial_load_kN * self.count, self.mu_min, self.mu_max, self.v_ref_mps, self.mu_static)
 
 
 @dataclass(frozen=True)
