@@ -3,8 +3,8 @@
 Identification evaluates thousands of candidate models of one topology (same
 DOFs, same device columns, different parameters).  :func:`simulate_batch` builds
 every candidate's step matrices and runs its time loop inside one numba
-function, in parallel over candidates (``prange``), with the native exact box
-solver.  It shares every line of physics with :func:`hbis.engine.simulate_model`
+function, chunks of candidates in parallel threads (the loop releases the
+GIL), with the native exact box solver.  It shares every line of physics with :func:`hbis.engine.simulate_model`
 (:func:`hbis.engine.kernel.build_step_data` and
 :func:`hbis.engine.kernel.run_native`), so a batch row equals the single
 simulation of that candidate to round-off (the compiler may order the same
@@ -17,6 +17,8 @@ a ground acceleration (:class:`~hbis.engine.loads.GroundAcceleration`, P0 = −M
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numba as nb
@@ -130,12 +132,14 @@ class BatchResult:
     ok: np.ndarray
 
 
-@nb.njit(parallel=True, cache=True, error_model="numpy")
-def _run_batch(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
+@nb.njit(nogil=True, cache=True, error_model="numpy")
+def _run_batch(c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
+    """Candidates c0 ≤ c < c1, one after the other (threads run chunks side by
+    side; numba's ``prange`` made each run several times slower here)."""
     nc, nt, n = u.shape
     R = ke.shape[1]
     F = Ff0.shape[1]
-    for c in nb.prange(nc):
+    for c in range(c0, c1):
         sd = kernel.build_step_data(m[c], C[c], K[c], Br, ke[c], kh[c], Fy[c], Bf, Ff0[c], laws[c], fdof, h)
         if not kernel.is_positive_definite(sd.Dn):
             ok[c] = False
@@ -182,7 +186,7 @@ def _run_batch(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, 
         ok[c] = True
 
 
-def simulate_batch(batch: BatchModel, load, dt: float, duration: float) -> BatchResult:
+def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads: int | None = None) -> BatchResult:
     """Simulate every candidate of ``batch`` under ``load`` (native solver).
 
     Parameters
@@ -191,6 +195,9 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float) -> Batch
     load : Release or GroundAcceleration
     dt, duration : float
         Time step and simulated time, s.
+    threads : int, optional
+        Threads running chunks of candidates side by side (default: the number
+        of cores; the compiled loop releases the GIL).
     """
     t = _time_grid(dt, duration)
     nc, n = batch.m.shape
@@ -212,9 +219,15 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float) -> Batch
     a = np.zeros_like(u)
     ok = np.zeros(nc, dtype=np.bool_)
     c = np.ascontiguousarray
-    _run_batch(c(batch.m, dtype=float), c(batch.C, dtype=float), c(batch.K, dtype=float), c(batch.Br, dtype=float),
-               c(batch.ke, dtype=float), c(batch.kh, dtype=float), c(batch.Fy, dtype=float),
-               c(batch.Bf, dtype=float), c(batch.Ff0, dtype=float), c(batch.laws, dtype=float), fdof, float(dt),
-               c(P0, dtype=float),
-               c(f, dtype=float), c(u0, dtype=float), c(up0, dtype=float), c(Ff_init, dtype=float), u, v, a, ok)
+    args = (c(batch.m, dtype=float), c(batch.C, dtype=float), c(batch.K, dtype=float), c(batch.Br, dtype=float),
+            c(batch.ke, dtype=float), c(batch.kh, dtype=float), c(batch.Fy, dtype=float), c(batch.Bf, dtype=float),
+            c(batch.Ff0, dtype=float), c(batch.laws, dtype=float), fdof, float(dt), c(P0, dtype=float),
+            c(f, dtype=float), c(u0, dtype=float), c(up0, dtype=float), c(Ff_init, dtype=float), u, v, a, ok)
+    workers = max(1, min(threads or os.cpu_count() or 1, nc))
+    edges = np.linspace(0, nc, workers + 1).astype(int)
+    if workers == 1:
+        _run_batch(0, nc, *args)
+    else:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(lambda k: _run_batch(edges[k], edges[k + 1], *args), range(workers)))
     return BatchResult(t, u, v, a, a + ug[None, :, None], ok)
