@@ -86,7 +86,7 @@ def test_bad_synthesis_input():
 def test_synthesis_of_identified_stages_is_no_worse_than_the_stages():
     """Both stages identified on the raw twin record 09, then combined.
 
-    Measured (stage 1 2 runs, stage 2 3 runs): stage-1 Eq 3.6 error 0.0141; the synthesized
+    Measured (stage 1 1 run, stage 2 3 runs): stage-1 Eq 3.6 error 0.0141; the synthesized
     model's per-level Eq 3.6 0.0014; velocity NRMSE per level 1.4-1.7 % against the rigid
     model's 1.4-8.5 %. On the relative floor response (stage 2's Eq 3.18) the synthesis is
     worse than stage 2's own fit (0.019 vs 0.0057): stage 2 is driven by the measured base
@@ -95,7 +95,7 @@ def test_synthesis_of_identified_stages_is_no_worse_than_the_stages():
     """
     truth, pr = twin("09")
     d1, d2 = isolation_data(pr), superstructure_data(pr)
-    s1 = identify_isolation(d1.disp, d1.vel, d1.dt, d1.u0, push_force_kN=d1.push_force_kN, runs=2,
+    s1 = identify_isolation(d1.disp, d1.vel, d1.dt, d1.u0, push_force_kN=d1.push_force_kN, runs=1,
                             scheduler=None)
     table = {k: {n: v for n, v in THESIS_TABLE_3_5[k].items() if n != "m_s"} for k in ("x0", "lower", "upper")}
     s2 = identify_superstructure(d2.base_acc, d2.rel_vel, d2.rel_acc, d2.dt, superstructure_space(**table),

@@ -31,8 +31,9 @@ the same motion that starts at t1; Δt is a function of the candidate's own rati
 
 Simulator
 ---------
-:func:`isolation_response` is the only place that runs the model: the engine's native compiled
-kernel (:func:`hbis.engine.simulate_model`), one candidate after another.
+:func:`isolation_response` is the only place that runs the model: the engine's batched native
+kernel (:func:`hbis.engine.batch.simulate_batch`), a whole population per compiled call, in
+parallel over candidates; each row equals :func:`hbis.engine.simulate_model` of that candidate.
 
 Flexible variant
 ----------------
@@ -52,8 +53,9 @@ from typing import Any
 
 import numpy as np
 
-from hbis.engine import Release, simulate_model
-from hbis.errors import ConfigError
+from hbis.engine import Release
+from hbis.engine.batch import BatchModel, simulate_batch
+from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
 from hbis.identify.fitness import isolation_fitness, nrmse
 from hbis.identify.stats import (
@@ -228,16 +230,21 @@ def isolation_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_sam
     """
     X = np.atleast_2d(np.asarray(X, dtype=float))
     delay = release_delay(X[:, 0], X[:, 1], X[:, 2], X[:, 3], u0, ramp_s, n_bearings)
+    buildings = [isolation_building(1.0, k0, k1, Q, muN, zeta, n_bearings, superstructure)
+                 for k0, k1, Q, muN, zeta in X]
+    res = simulate_batch(BatchModel.from_buildings(buildings), Release(u0, ramp_s), dt,
+                         (n_samples + 1) * dt + float(delay.max()))
+    if not np.all(res.ok):
+        bad = int(np.flatnonzero(~res.ok)[0])
+        raise ModelError(f"stage 1: candidate {X[bad].tolist()} has a singular MLF matrix D")
     t_out = np.arange(n_samples) * dt
-    n_dof = 1 + (superstructure.n_floors if superstructure is not None else 0)
+    n_dof = res.u.shape[2]
     u = np.empty((X.shape[0], n_dof, n_samples))
     v = np.empty_like(u)
-    for i, (k0, k1, Q, muN, zeta) in enumerate(X):
-        building = isolation_building(1.0, k0, k1, Q, muN, zeta, n_bearings, superstructure)
-        res = simulate_model(building, Release(u0, ramp_s), dt, (n_samples + 1) * dt + delay[i])
+    for i in range(X.shape[0]):
         for j in range(n_dof):
-            u[i, j] = np.interp(t_out + delay[i], res.time, res.u[:, j])
-            v[i, j] = np.interp(t_out + delay[i], res.time, res.v[:, j])
+            u[i, j] = np.interp(t_out + delay[i], res.time, res.u[i, :, j])
+            v[i, j] = np.interp(t_out + delay[i], res.time, res.v[i, :, j])
     return u, v
 
 
