@@ -135,7 +135,7 @@ class BatchResult:
 @nb.njit(nogil=True, cache=True, error_model="numpy")
 def _run_batch(c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
     """Candidates c0 ≤ c < c1, one after the other (threads run chunks side by
-    side; numba's ``prange`` made each run several times slower here)."""
+    side; numba's ``prange`` was slower per candidate here)."""
     nc, nt, n = u.shape
     R = ke.shape[1]
     F = Ff0.shape[1]
