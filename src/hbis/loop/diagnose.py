@@ -543,8 +543,10 @@ def diagnose_device(train: Sequence[DeviceCase], validate: Sequence[DeviceCase] 
     fit = fit_device_model(DeviceModel(), train, scales, seed=seed, runs=runs, max_evaluations=max_evaluations)
     base, history, records = fit, [fit], []
     for rnd in range(1, max_rounds + 1):
-        n_eff = effective_samples(np.concatenate([force_residual(fit.model, fit.params, c)[c.fit_mask]
-                                                  for c in train]))
+        # records are independent: their effective samples add (a concatenated residual would
+        # correlate across record boundaries); each counts its fitted fraction
+        n_eff = sum(effective_samples(force_residual(fit.model, fit.params, c)) * c.fit_mask.mean()
+                    for c in train)
         ranked = score_candidates(fit.model, fit.params, train, scales, library, seed=seed + rnd)
         tried = []
         for i, cs in enumerate(ranked):
