@@ -135,8 +135,8 @@ def summary(d: Diagnosis, train: list[str], validate: list[str], extra: dict) ->
         "error_after": d.error_after,
         "heldout_error_before": d.heldout_error_before,
         "heldout_error_after": d.heldout_error_after,
-        "heldout_error_after_unloaded_start": (float(np.mean(list(d.validate_errors_unloaded[f.model.label()].values())))
-                                               if validate else None),
+        "heldout_error_after_unloaded_start": _mean(d.validate_errors_unloaded.get(f.model.label(), {})),
+        "heldout_error_after_excluding_state_window": _mean(d.validate_errors_after_window.get(f.model.label(), {})),
         "initial_state": {
             "method": f"initial slider position p0_m fitted on the first {STATE_WINDOW_FRACTION:.0%} of each "
                       "validation record (device parameters fixed); 'unloaded_start' starts at p0 = 0",
@@ -177,7 +177,7 @@ def run(args) -> int:
         val = validate_fit(mfit, va, d.scales)
         measured = {"model": model.label(), "uses_measured_inputs": list(aux),
                     "error": float(np.mean(list(_train_errors(mfit, tr).values()))),
-                    "heldout_error": _mean(val.errors), "parameters": mfit.params}
+                    "heldout_error": _mean(val.errors), "initial_state": val.states, "parameters": mfit.params}
         extra["measured_input_model"] = measured
     out = summary(d, train, validate, extra)
     out["wall_time_s"] = time.perf_counter() - t0

@@ -223,6 +223,10 @@ def case_errors(model: DeviceModel, params: Mapping[str, float], cases: Sequence
 STATE_WINDOW_FRACTION = 0.1
 
 
+def _state_window(case: DeviceCase, window_fraction: float = STATE_WINDOW_FRACTION) -> int:
+    return max(int(window_fraction * case.inp.n), 3)
+
+
 def estimate_initial_state(model: DeviceModel, params: Mapping[str, float], case: DeviceCase,
                            half_range_m: float, window_fraction: float = STATE_WINDOW_FRACTION
                            ) -> dict[str, float]:
@@ -236,7 +240,7 @@ def estimate_initial_state(model: DeviceModel, params: Mapping[str, float], case
     """
     if not model.has_initial_state:
         return {}
-    n_w = max(int(window_fraction * case.inp.n), 3)
+    n_w = _state_window(case, window_fraction)
     inp = DeviceInput(case.inp.u[:n_w], case.inp.dt, {k: v[:n_w] for k, v in case.inp.aux.items()})
     grid = np.linspace(-half_range_m, half_range_m, 401)
     for _ in range(2):
@@ -259,18 +263,28 @@ class Validation:
         Per record, the initial state estimated from its first window (empty: none to estimate).
     errors, errors_unloaded : dict[str, float]
         Per record, NRMSE [%] over the whole record, from the estimated and the unloaded state.
+    errors_after_window : dict[str, float]
+        Per record, NRMSE [%] from the estimated state over the samples after the window that
+        fixed it (data the state estimate never saw).
     """
 
     states: dict[str, dict[str, float]]
     errors: dict[str, float]
     errors_unloaded: dict[str, float]
+    errors_after_window: dict[str, float]
 
 
 def validate_fit(fit: "Fit", cases: Sequence[DeviceCase], scales: DataScales) -> Validation:
     """Errors of ``fit`` on ``cases`` (other tests), initial state estimated and unloaded."""
     states = {c.name: estimate_initial_state(fit.model, fit.params, c, scales.stroke_m) for c in cases}
+    after = {}
+    for c in cases:
+        n_w = _state_window(c)
+        x = {n: np.array([v]) for n, v in {**fit.params, **states[c.name]}.items()}
+        F = fit.model.simulate(x, c.inp)[0]
+        after[c.name] = 100 * float(np.sqrt(np.mean((F[n_w:] - c.force[n_w:]) ** 2) / np.mean(c.force[n_w:] ** 2)))
     return Validation(states, case_errors(fit.model, fit.params, cases, states=states),
-                      case_errors(fit.model, fit.params, cases))
+                      case_errors(fit.model, fit.params, cases), after)
 
 
 def force_residual(model: DeviceModel, params: Mapping[str, float], case: DeviceCase) -> np.ndarray:
@@ -449,6 +463,8 @@ class Diagnosis:
         Per model label, per record (validation: initial state estimated as above).
     validate_errors_unloaded : dict[str, dict[str, float]]
         The same with every record started unloaded (p0 = 0).
+    validate_errors_after_window : dict[str, dict[str, float]]
+        The same from the estimated state, over the samples after the window that fixed it.
     validate_states : dict[str, dict[str, dict[str, float]]]
         Per model label, per validation record, the estimated initial state.
     sparse : SparseStructure
@@ -471,6 +487,7 @@ class Diagnosis:
     train_errors: dict[str, dict[str, float]]
     validate_errors: dict[str, dict[str, float]]
     validate_errors_unloaded: dict[str, dict[str, float]]
+    validate_errors_after_window: dict[str, dict[str, float]]
     validate_states: dict[str, dict[str, dict[str, float]]]
     sparse: SparseStructure
     aux_correlation: dict[str, dict[str, float]]
@@ -577,6 +594,7 @@ def diagnose_device(train: Sequence[DeviceCase], validate: Sequence[DeviceCase] 
     checks = {f.model.label(): validate_fit(f, validate, scales) for f in history}
     validate_errors = {k: v.errors for k, v in checks.items()} if validate else {}
     unloaded = {k: v.errors_unloaded for k, v in checks.items()} if validate else {}
+    after_window = {k: v.errors_after_window for k, v in checks.items()} if validate else {}
     states = {k: v.states for k, v in checks.items()} if validate else {}
     r_final = _residual_all(fit, train)
     state = [reversal_state(c.inp.u, c.inp.dt) for c in train]
@@ -595,6 +613,7 @@ def diagnose_device(train: Sequence[DeviceCase], validate: Sequence[DeviceCase] 
         heldout_error_before=_mean(validate_errors[base.model.label()]) if validate else None,
         heldout_error_after=_mean(validate_errors[fit.model.label()]) if validate else None,
         train_errors=train_errors, validate_errors=validate_errors, validate_errors_unloaded=unloaded,
+        validate_errors_after_window=after_window,
         validate_states=states,
         sparse=sparse_structure(names, Theta, r_final), aux_correlation=aux_corr, scales=scales,
         wall_time_s=time.perf_counter() - t0,

@@ -127,6 +127,8 @@ def _markdown(out: dict) -> str:
     lines.append(f"| before: {out['base']['name']} | {_pct(out['error_before'])} | {_pct(out['heldout_error_before'])} |")
     lines.append(f"| after: {out['model']} | {_pct(out['error_after'])} | {_pct(out['heldout_error_after'])} |")
     lines.append(f"| after, validation started unloaded | | {_pct(out['heldout_error_after_unloaded_start'])} |")
+    lines.append(f"| after, samples after the state window only | | "
+                 f"{_pct(out['heldout_error_after_excluding_state_window'])} |")
     for b in out.get("baselines", []):
         lines.append(f"| baseline {b['model']} | {_pct(b['error'])} | {_pct(b['heldout_error'])} |")
     if "measured_input_model" in out:
