@@ -57,5 +57,6 @@ def test_one_stage_fit_recovers_the_truth_from_a_perturbed_start(twin09):
     assert p["k0"] == pytest.approx(t["k0"], rel=0.05)
     assert p["k1"] == pytest.approx(t["k1"], rel=0.03)
     assert p["Q"] == pytest.approx(t["Q"], rel=0.03)
+    assert json.loads(json.dumps(res.as_dict()))["m"] == pytest.approx(p["m"])
     freqs = 1.0 / np.array([p["T1"], p["T2"], p["T3"]])
     assert freqs == pytest.approx(truth["declared_model"]["superstructure"]["fixed_base_freq_hz"], rel=0.03)

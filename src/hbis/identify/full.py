@@ -197,7 +197,7 @@ class FullIdentification:
         """JSON-ready summary."""
         ident = self.identification
         return {"parameters": self.parameters, "m": self.m, "error": ident.best_f, "repeat": str(ident.repeat),
-                "on_bound": ident.bound_hits(), "nrmse": self.nrmse, "evaluations": ident.evaluations,
+                "on_bound": ident.bound_hits, "nrmse": self.nrmse, "evaluations": ident.evaluations,
                 "wall_s": self.wall_s, "evaluations_per_s": self.evaluations_per_s}
 
 
