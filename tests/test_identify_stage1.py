@@ -10,7 +10,6 @@ import pytest
 from hbis.engine import Release, simulate_model
 from hbis.errors import ConfigError
 from hbis.identify.datasets import isolation_data, load_processed
-from hbis.identify.fitness import isolation_fitness
 from hbis.identify.stage1 import (
     PHYSICAL_NAMES,
     IsolationFitness,

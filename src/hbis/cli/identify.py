@@ -232,8 +232,10 @@ def _print_text(stage: str, test_id: str, out: dict) -> None:
         print(f"  m {_fmt(p['m'])} t ({s1['mass_source'] or 'not identifiable: no push force, no mass'}), "
               f"k0 {_fmt(p['k0'])}, k1 {_fmt(p['k1'])} kN/m, Q {_fmt(p['Q'])} kN per bearing, "
               f"mu {_fmt(p['mu'])} %, zeta {_fmt(p['zeta'])} %")
-        print(f"  error {s1['error']:.5g}, repeat {s1['repeat']}, on bound {s1['on_bound'] or 'none'}, "
-              f"weak directions {s1['weak_directions'] or 'none'}, {s1['evaluations_per_s']:.0f} evaluations/s")
+        held = ", ".join(f"{k} +{100 * v:.2g} % per 1 % step" for k, v in s1["bound_sensitivity"].items())
+        print(f"  error {s1['error']:.5g}, repeat {s1['repeat']}, on bound {s1['on_bound'] or 'none'}"
+              f"{' (fitness ' + held + ')' if held else ''}, weak directions {s1['weak_directions'] or 'none'}, "
+              f"{s1['evaluations_per_s']:.0f} evaluations/s")
     if stage in ("superstructure", "synthesis"):
         s2 = out if stage == "superstructure" else out["superstructure"]
         p = s2["parameters"]
