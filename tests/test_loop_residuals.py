@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from hbis.loop.diagnose import effective_samples, information_criteria, sparse_structure
-from hbis.loop.residuals import aux_correlation, binned_residual, generic_features, reversal_state
+from hbis.loop.residuals import (
+    aux_correlation,
+    binned_residual,
+    generic_features,
+    residual_spectrum,
+    reversal_state,
+)
 
 DT = 1e-3
 
@@ -13,14 +19,12 @@ def test_reversal_state_of_a_sine():
     t = np.arange(0, 4, DT)
     u = 0.01 * np.sin(2 * np.pi * t)  # extremes at t = 0.25 + k/2
     s = reversal_state(u, DT)
-    i = np.arange(t.size)
     last_ext = np.where(t < 0.25, 0.0, 0.25 + np.floor((t - 0.25) / 0.5) * 0.5)
     ok = np.abs(((t - 0.25) % 0.5)) > 0.01  # away from the extremes (the tolerance delays the switch)
     np.testing.assert_allclose(s.time_since[ok], (t - last_ext)[ok], atol=1.5 * DT)
     u_ext = np.where(t < 0.25, 0.0, 0.01 * np.sin(2 * np.pi * last_ext))
     np.testing.assert_allclose(s.distance_since[ok], np.abs(u - u_ext)[ok], atol=1e-6)
     np.testing.assert_array_equal(s.direction[ok], np.sign(np.cos(2 * np.pi * t))[ok])
-    assert i.size == s.u.size
 
 
 def test_reversal_tolerance_ignores_quantisation_noise():
@@ -73,3 +77,11 @@ def test_effective_samples_and_bic():
     aic, bic = information_criteria(sse=10.0, n=1000, k=2, n_eff=100.0)
     assert aic == pytest.approx(100 * np.log(0.01) + 4)
     assert bic == pytest.approx(100 * np.log(0.01) + 2 * np.log(100))
+
+
+def test_residual_spectrum_peaks_at_a_missing_mode_and_keeps_its_power():
+    t = np.arange(0, 40, DT)
+    r = 0.3 * np.sin(2 * np.pi * 7.0 * t) + 0.01 * np.random.default_rng(5).normal(size=t.size)
+    f, psd = residual_spectrum(r, DT)
+    assert f[np.argmax(psd)] == pytest.approx(7.0, abs=0.25)  # 4-s segments: 0.25 Hz bins
+    assert np.sum(psd) * (f[1] - f[0]) == pytest.approx(np.var(r), rel=0.05)  # Parseval

@@ -31,7 +31,7 @@ from hbis.loop.diagnose import (
     fit_device_model,
     validate_fit,
 )
-from hbis.loop.effects import DEVICE_EFFECTS, DeviceModel, Effect, measured_input_effect
+from hbis.loop.effects import DEVICE_EFFECTS, Effect, measured_input_effect
 
 #: Models a user tries first, reported beside the loop's result (effects added to Coulomb).
 BASELINES = ((), ("viscous",), ("bouc_wen",), ("lugre",))

@@ -34,7 +34,7 @@ from scipy.stats import qmc
 from hbis.errors import ConfigError
 from hbis.identify.cmaes import ParameterSpace, minimize
 from hbis.loop.device_models import DeviceInput, device_input
-from hbis.loop.effects import BASE_COULOMB, DataScales, DeviceModel, Effect, device_library
+from hbis.loop.effects import DataScales, DeviceModel, Effect, device_library
 from hbis.loop.residuals import aux_correlation, generic_features, reversal_state
 
 __all__ = [

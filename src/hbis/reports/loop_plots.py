@@ -3,7 +3,8 @@
 * ``diagnostic.png`` — the plots that point to the effect: force vs stroke and force vs velocity of
   the training tests, and the base (Coulomb) residual binned against the distance and the time since
   the last reversal, the velocity and the stroke, with η² (how much each variable explains);
-* ``residuals.png`` — residual of the base and of the final model over time, training and validation;
+* ``residuals.png`` — residual of the base and of the final model over time and its spectrum,
+  training and validation;
 * ``validation.png`` — measured and modelled force of every validation test, against time and stroke;
 * ``report.md`` — the effects with their identified parameters and physical meaning, the error table,
   the baselines and every candidate's decision.
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hbis.loop.diagnose import DeviceCase, Diagnosis, Fit, force_residual
-from hbis.loop.residuals import binned_residual, reversal_state
+from hbis.loop.residuals import binned_residual, residual_spectrum, reversal_state
 
 __all__ = ["write_device_report"]
 
@@ -73,17 +74,23 @@ def _diagnostic(d: Diagnosis, train: list[DeviceCase], path: Path) -> Path:
 def _residuals(d: Diagnosis, train: list[DeviceCase], validate: list[DeviceCase], path: Path) -> Path:
     plt = _pyplot()
     cases = train + validate
-    fig, ax = plt.subplots(len(cases), 1, figsize=(14, 2.2 * len(cases)), squeeze=False)
+    fig, ax = plt.subplots(len(cases), 2, figsize=(16, 2.2 * len(cases)), squeeze=False,
+                           gridspec_kw={"width_ratios": (3, 1)})
     label = d.final.model.label()
-    for a, c in zip(ax[:, 0], cases):
+    for a, c in zip(ax, cases):
         t = np.arange(c.inp.n) * c.inp.dt
         state = d.validate_states.get(label, {}).get(c.name)
-        a.plot(t, c.force - _force(d.base, c), lw=0.4, label=f"{d.base.model.label()}")
-        a.plot(t, c.force - _force(d.final, c, state), lw=0.4, label=label)
-        a.set_ylabel("residual [kN]")
-        a.set_title(f"{c.name} ({'validation' if c in validate else 'training'})", fontsize=9)
-        a.legend(fontsize=7, loc="upper right")
+        for fit, st in ((d.base, None), (d.final, state)):
+            r = c.force - _force(fit, c, st)
+            a[0].plot(t, r, lw=0.4, label=fit.model.label())
+            a[1].semilogy(*residual_spectrum(r, c.inp.dt), lw=0.6)
+        a[0].set_ylabel("residual [kN]")
+        a[0].set_title(f"{c.name} ({'validation' if c in validate else 'training'})", fontsize=9)
+        a[0].legend(fontsize=7, loc="upper right")
+        a[1].set_xlim(0, 20)
+        a[1].set_ylabel("PSD [kN²/Hz]")
     ax[-1, 0].set_xlabel("time [s]")
+    ax[-1, 1].set_xlabel("frequency [Hz]")
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
