@@ -99,6 +99,20 @@ def test_bouc_wen_n1_loading_branch_closed_form():
     np.testing.assert_allclose(F, 5.0 * (1 - np.exp(-u / uy)), rtol=1e-7, atol=1e-9)
 
 
+def test_smooth_cores_start_from_their_initial_state():
+    uy, z0 = 0.004, -0.6
+    u = np.linspace(0, 0.02, 200)
+    F = bouc_wen_force(u, 5.0, 5.0, uy, 1.0, 0.5, z0=z0)[0]
+    # n = 1, β = 0.5, loading from z0 < 0: dz/du = 1/u_y until z = 0, then (1 − z)/u_y
+    z = np.where(u < -z0 * uy, z0 + u / uy, 1 - np.exp(-(u + z0 * uy) / uy))
+    # the RK4 step across z = 0 (where the rate law switches branch) is first order: 1e-5 of F_a
+    np.testing.assert_allclose(F, 5.0 * z, rtol=0, atol=5e-5)
+    y = dahl_force(u, 4.0, 4.0, 3000.0, 1.0, z0=0.5)[0] / 4.0
+    np.testing.assert_allclose(y, 1 - 0.5 * np.exp(-3000.0 * u / 4.0), atol=1e-12)
+    still = lugre_force(np.zeros(5), DT, 3.0, 3.0, 5000.0, 2.0, 1.0, 0.1, z0=0.4)[0]
+    np.testing.assert_allclose(still, 0.4 * 3.0, rtol=1e-12)  # no motion: the bristles hold their force
+
+
 def test_bouc_wen_converged_at_the_sampling_rate():
     t = np.arange(0, 2, DT)
     u = 0.01 * np.sin(2 * np.pi * t)

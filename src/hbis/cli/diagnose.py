@@ -138,8 +138,9 @@ def summary(d: Diagnosis, train: list[str], validate: list[str], extra: dict) ->
         "heldout_error_after_unloaded_start": _mean(d.validate_errors_unloaded.get(f.model.label(), {})),
         "heldout_error_after_excluding_state_window": _mean(d.validate_errors_after_window.get(f.model.label(), {})),
         "initial_state": {
-            "method": f"initial slider position p0_m fitted on the first {STATE_WINDOW_FRACTION:.0%} of each "
-                      "validation record (device parameters fixed); 'unloaded_start' starts at p0 = 0",
+            "method": f"initial state (element core: slider position p0_m; Bouc-Wen/LuGre/Dahl: z0) fitted on "
+                      f"the first {STATE_WINDOW_FRACTION:.0%} of each validation record, device parameters fixed; "
+                      "'unloaded_start' starts at p0 = 0, z0 = 0",
             "estimated": d.validate_states.get(f.model.label(), {}),
         },
         "candidates": [{"name": c.name, "round": c.round, "score": c.score, "decision": c.decision,
@@ -168,7 +169,9 @@ def run(args) -> int:
     base_rows = []
     for fit, val in baselines(tr, va, d.scales, [[by_name[n] for n in b] for b in BASELINES], **kw):
         base_rows.append({"model": fit.model.label(), "error": float(np.mean(list(
-            _train_errors(fit, tr).values()))), "heldout_error": _mean(val.errors), "parameters": fit.params})
+            _train_errors(fit, tr).values()))), "heldout_error": _mean(val.errors),
+            "heldout_error_unloaded_start": _mean(val.errors_unloaded), "initial_state": val.states,
+            "parameters": fit.params})
     extra = {"baselines": base_rows}
     measured = None
     if args.measured_inputs and aux:

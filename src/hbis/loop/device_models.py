@@ -50,6 +50,7 @@ __all__ = [
     "dahl_force",
     "device_force",
     "CORE_PARAMETERS",
+    "SMOOTH_STATE",
 ]
 
 #: Elements of the distributed (Iwan) core.
@@ -275,11 +276,11 @@ def _asymmetric(z: np.ndarray, fp: np.ndarray, fn: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _bouc_wen(u, uy, nn, beta, out):  # pragma: no cover - compiled
+def _bouc_wen(u, uy, nn, beta, z0, out):  # pragma: no cover - compiled
     n_c, n_t = out.shape
     for c in range(n_c):
-        z = 0.0
-        out[c, 0] = 0.0
+        z = z0[c]
+        out[c, 0] = z
         for t in range(1, n_t):
             du = u[t] - u[t - 1]
             m = 1 + int(abs(du) / (BW_MAX_SUBSTEP * uy[c]))
@@ -299,7 +300,7 @@ def _bw_rate(z, h, uy, nn, beta):  # pragma: no cover - compiled
     return h / uy * (1.0 - abs(z) ** nn * (beta * s + 1.0 - beta))
 
 
-def bouc_wen_force(u, F_pos, F_neg, uy_m, n_exp, beta) -> np.ndarray:
+def bouc_wen_force(u, F_pos, F_neg, uy_m, n_exp, beta, z0=0.0) -> np.ndarray:
     """Bouc–Wen hysteresis, ``F = F_pos z`` for z > 0 and ``F_neg z`` for z < 0, shape (n_c, n).
 
     ``dz/du = [1 − |z|^n (β sgn(du·z) + 1 − β)] / u_y`` (A = 1, β + γ = 1, so |z| → 1 in slip);
@@ -308,22 +309,23 @@ def bouc_wen_force(u, F_pos, F_neg, uy_m, n_exp, beta) -> np.ndarray:
 
     Parameters
     ----------
-    uy_m : yield displacement u_y [m], > 0;  n_exp : sharpness n [-], > 0;  beta : β in [0, 1].
+    uy_m : yield displacement u_y [m], > 0;  n_exp : sharpness n [-], > 0;  beta : β in [0, 1];
+    z0 : initial z in [−1, 1] (0: unloaded).
     """
     u = np.ascontiguousarray(u, dtype=float)
-    fp, fn, uy, nn, be = _rows(F_pos, F_neg, uy_m, n_exp, beta)
+    fp, fn, uy, nn, be, z0 = _rows(F_pos, F_neg, uy_m, n_exp, beta, z0)
     _check_positive(F_pos=fp, F_neg=fn, uy_m=uy, n_exp=nn)
     z = np.empty((fp.size, u.size))
-    _bouc_wen(u, uy, nn, be, z)
+    _bouc_wen(u, uy, nn, be, z0, z)
     return _asymmetric(z, fp, fn)
 
 
 @numba.njit(cache=True)
-def _lugre(u, dt, sigma0, sigma1, fa, ratio, vs, out):  # pragma: no cover - compiled
+def _lugre(u, dt, sigma0, sigma1, fa, ratio, vs, z0, out):  # pragma: no cover - compiled
     n_c, n_t = out.shape
     for c in range(n_c):
-        z = 0.0
-        out[c, 0] = 0.0
+        z = z0[c] * fa[c] / sigma0[c]
+        out[c, 0] = sigma0[c] * z
         for t in range(1, n_t):
             v = (u[t] - u[t - 1]) / dt
             if v == 0.0:
@@ -338,7 +340,7 @@ def _lugre(u, dt, sigma0, sigma1, fa, ratio, vs, out):  # pragma: no cover - com
             out[c, t] = sigma0[c] * z + sigma1[c] * zdot
 
 
-def lugre_force(u, dt, F_pos, F_neg, sigma0, sigma1, fs_ratio, vs) -> np.ndarray:
+def lugre_force(u, dt, F_pos, F_neg, sigma0, sigma1, fs_ratio, vs, z0=0.0) -> np.ndarray:
     """LuGre friction, shape (n_c, n).
 
     ``dz/dt = v − σ0 |v| z / g(v)``, ``g(v) = F_a [1 + (r − 1) exp(−(v/v_s)²)]``,
@@ -350,23 +352,24 @@ def lugre_force(u, dt, F_pos, F_neg, sigma0, sigma1, fs_ratio, vs) -> np.ndarray
     Parameters
     ----------
     sigma0 : bristle stiffness [kN/m];  sigma1 : bristle damping [kN s/m];
-    fs_ratio : static/Coulomb ratio r >= 1;  vs : Stribeck velocity [m/s].
+    fs_ratio : static/Coulomb ratio r >= 1;  vs : Stribeck velocity [m/s];
+    z0 : initial bristle deflection in units of F_a/σ0, in [−1, 1] (0: unloaded).
     """
     u = np.ascontiguousarray(u, dtype=float)
-    fp, fn, s0, s1, r, v_s = _rows(F_pos, F_neg, sigma0, sigma1, fs_ratio, vs)
+    fp, fn, s0, s1, r, v_s, z0 = _rows(F_pos, F_neg, sigma0, sigma1, fs_ratio, vs, z0)
     _check_positive(F_pos=fp, F_neg=fn, sigma0=s0, vs=v_s)
     out = np.empty((fp.size, u.size))
     fa = 0.5 * (fp + fn)
-    _lugre(u, float(dt), s0, s1, fa, r, v_s, out)
+    _lugre(u, float(dt), s0, s1, fa, r, v_s, z0, out)
     return _asymmetric(out / fa[:, None], fp, fn)
 
 
 @numba.njit(cache=True)
-def _dahl(u, rate, alpha, out):  # pragma: no cover - compiled
+def _dahl(u, rate, alpha, y0, out):  # pragma: no cover - compiled
     n_c, n_t = out.shape
     for c in range(n_c):
-        y = 0.0
-        out[c, 0] = 0.0
+        y = y0[c]
+        out[c, 0] = y
         for t in range(1, n_t):
             du = u[t] - u[t - 1]
             if du != 0.0:
@@ -383,7 +386,7 @@ def _dahl(u, rate, alpha, out):  # pragma: no cover - compiled
             out[c, t] = y
 
 
-def dahl_force(u, F_pos, F_neg, sigma, alpha) -> np.ndarray:
+def dahl_force(u, F_pos, F_neg, sigma, alpha, z0=0.0) -> np.ndarray:
     """Dahl friction, ``dy/du = (σ/F_a)(1 − y sgn du)^α``, ``F = F_pos y`` (y > 0) or ``F_neg y``.
 
     ``F_a = (F_pos + F_neg)/2``; shape (n_c, n).
@@ -392,14 +395,15 @@ def dahl_force(u, F_pos, F_neg, sigma, alpha) -> np.ndarray:
 
     Parameters
     ----------
-    sigma : initial stiffness σ [kN/m], > 0;  alpha : exponent α [-], > 0.
+    sigma : initial stiffness σ [kN/m], > 0;  alpha : exponent α [-], > 0;
+    z0 : initial y in [−1, 1] (0: unloaded).
     """
     u = np.ascontiguousarray(u, dtype=float)
-    fp, fn, sg, al = _rows(F_pos, F_neg, sigma, alpha)
+    fp, fn, sg, al, y0 = _rows(F_pos, F_neg, sigma, alpha, z0)
     _check_positive(F_pos=fp, F_neg=fn, sigma=sg, alpha=al)
     fa = 0.5 * (fp + fn)
     y = np.empty((fp.size, u.size))
-    _dahl(u, np.ascontiguousarray(sg / fa), al, y)
+    _dahl(u, np.ascontiguousarray(sg / fa), al, y0, y)
     return _asymmetric(y, fp, fn)
 
 
@@ -410,6 +414,9 @@ CORE_PARAMETERS = {
     "dahl": ("dahl_sigma_kN_per_m", "dahl_alpha"),
     "elements": ("transition_m", "shape_q", "gap_m", "breakaway_ratio", "p0_m"),
 }
+#: Initial state of the smooth cores (Bouc–Wen z, LuGre normalised bristle deflection, Dahl y),
+#: in [−1, 1]; 0 (unloaded) if absent. The element core's is ``p0_m``.
+SMOOTH_STATE = "z0"
 
 
 def _core(x: Mapping[str, np.ndarray], inp: DeviceInput) -> np.ndarray:
@@ -419,15 +426,16 @@ def _core(x: Mapping[str, np.ndarray], inp: DeviceInput) -> np.ndarray:
     if len(present) > 1:
         raise ConfigError(f"device_force: parameters of several cores {present} given together")
     core = present[0] if present else "coulomb"
+    z0 = x.get(SMOOTH_STATE, 0.0)
     if core == "coulomb":
         return coulomb_force(u, fp, fn)
     if core == "bouc_wen":
-        return bouc_wen_force(u, fp, fn, x["bw_uy_m"], x["bw_n"], x["bw_beta"])
+        return bouc_wen_force(u, fp, fn, x["bw_uy_m"], x["bw_n"], x["bw_beta"], z0)
     if core == "lugre":
         return lugre_force(u, inp.dt, fp, fn, x["lugre_sigma0_kN_per_m"], x["lugre_sigma1_kNs_per_m"],
-                           x["lugre_fs_ratio"], x["lugre_vs_m_per_s"])
+                           x["lugre_fs_ratio"], x["lugre_vs_m_per_s"], z0)
     if core == "dahl":
-        return dahl_force(u, fp, fn, x["dahl_sigma_kN_per_m"], x["dahl_alpha"])
+        return dahl_force(u, fp, fn, x["dahl_sigma_kN_per_m"], x["dahl_alpha"], z0)
     delta = x.get("transition_m", RIGID_TRANSITION_M)
     k, f_pos, f_neg = iwan_elements(fp, fn, delta, x.get("shape_q"))
     return element_force(u, k, f_pos, f_neg, x.get("gap_m", 0.0), x.get("breakaway_ratio", 1.0),
@@ -468,7 +476,7 @@ def device_force(params: Mapping[str, np.ndarray | float], inp: DeviceInput) -> 
         if name not in x:
             raise ConfigError(f"device_force: parameter {name!r} is required, got {sorted(x)}")
     known = {"F_pos_kN", "F_neg_kN", "c_kNs_per_m", "stribeck_dF_kN", "stribeck_vs_m_per_s",
-             "k_par_kN_per_m", "offset_kN", "lag_s"}.union(*CORE_PARAMETERS.values())
+             "k_par_kN_per_m", "offset_kN", "lag_s", SMOOTH_STATE}.union(*CORE_PARAMETERS.values())
     unknown = [k for k in x if k not in known and not k.startswith("gain_")]
     if unknown:
         raise ConfigError(f"device_force: unknown parameter(s) {unknown}")

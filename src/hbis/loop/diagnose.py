@@ -234,23 +234,26 @@ def estimate_initial_state(model: DeviceModel, params: Mapping[str, float], case
 
     For the element core (backlash, elasto-plastic elements) the state is the initial slider
     position ``p0_m``: where in its backlash and how loaded the device sits when the record
-    starts. It is found by a grid search (401 points over ±``half_range_m``, then 201 around the
-    best) minimising the force error over the window only, the device parameters fixed. Models
-    without such a state return ``{}`` (they start unloaded).
+    starts, searched over ±``half_range_m``; for Bouc–Wen, LuGre and Dahl it is the normalised
+    hysteretic variable ``z0`` in [−1, 1]. It is found by a grid search (401 points, then 201
+    around the best) minimising the force error over the window only, the device parameters
+    fixed. The Coulomb slider has no such state and returns ``{}``.
     """
-    if not model.has_initial_state:
+    name = model.state_parameter
+    if name is None:
         return {}
     n_w = _state_window(case, window_fraction)
     inp = DeviceInput(case.inp.u[:n_w], case.inp.dt, {k: v[:n_w] for k, v in case.inp.aux.items()})
-    grid = np.linspace(-half_range_m, half_range_m, 401)
+    span = half_range_m if name == "p0_m" else 1.0
+    grid = np.linspace(-span, span, 401)
     for _ in range(2):
         x = {n: np.full(grid.size, v) for n, v in params.items()}
-        x["p0_m"] = grid
+        x[name] = grid
         err = np.sum((model.simulate(x, inp) - case.force[:n_w]) ** 2, axis=1)
         best = float(grid[int(np.argmin(err))])
         step = grid[1] - grid[0]
-        grid = np.linspace(best - step, best + step, 201)
-    return {"p0_m": best}
+        grid = np.clip(np.linspace(best - step, best + step, 201), -span, span)
+    return {name: best}
 
 
 @dataclass(frozen=True)
@@ -462,7 +465,7 @@ class Diagnosis:
     train_errors, validate_errors : dict[str, dict[str, float]]
         Per model label, per record (validation: initial state estimated as above).
     validate_errors_unloaded : dict[str, dict[str, float]]
-        The same with every record started unloaded (p0 = 0).
+        The same with every record started unloaded (p0 = 0, z0 = 0).
     validate_errors_after_window : dict[str, dict[str, float]]
         The same from the estimated state, over the samples after the window that fixed it.
     validate_states : dict[str, dict[str, dict[str, float]]]

@@ -37,8 +37,9 @@ __all__ = [
 ]
 
 #: Initial-state parameters of one record (not of the device): the element core's initial
-#: slider position [m] (0: unloaded, backlash centred on u = 0).
-STATE_PARAMETERS = ("p0_m",)
+#: slider position ``p0_m`` [m] (0: unloaded, backlash centred on u = 0) and the smooth cores'
+#: normalised hysteretic variable ``z0`` in [−1, 1] (0: unloaded).
+STATE_PARAMETERS = ("p0_m", "z0")
 
 _SCALES = ("force", "stroke", "velocity", "stiffness", "damping", "dt", "1")
 
@@ -353,9 +354,10 @@ class DeviceModel:
         return DeviceModel(keep + (effect,), self.base, self.simulate_fn)
 
     @property
-    def has_initial_state(self) -> bool:
-        """True if the core has an internal state that :data:`STATE_PARAMETERS` set at the start."""
-        return self.family == "elements"
+    def state_parameter(self) -> str | None:
+        """Name of the core's initial-state parameter (of :data:`STATE_PARAMETERS`), None for Coulomb."""
+        family = self.family
+        return None if family is None else "p0_m" if family == "elements" else "z0"
 
     def simulate(self, x: Mapping[str, np.ndarray], inp: DeviceInput) -> np.ndarray:
         """Force [kN], shape (n_c, n), for parameter rows ``x[name]`` of shape (n_c,).

@@ -137,7 +137,8 @@ def _markdown(out: dict) -> str:
     lines.append(f"| after, samples after the state window only | | "
                  f"{_pct(out['heldout_error_after_excluding_state_window'])} |")
     for b in out.get("baselines", []):
-        lines.append(f"| baseline {b['model']} | {_pct(b['error'])} | {_pct(b['heldout_error'])} |")
+        lines.append(f"| baseline {b['model']} | {_pct(b['error'])} | {_pct(b['heldout_error'])} "
+                     f"(unloaded start {_pct(b['heldout_error_unloaded_start'])}) |")
     if "measured_input_model" in out:
         m = out["measured_input_model"]
         lines.append(f"| uses measured inputs {', '.join(m['uses_measured_inputs'])}: {m['model']} "
