@@ -28,11 +28,6 @@ def _triangular_push(case, t_end):
     return ForceHistory(1e-4, case.load(t)[:, None])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured 1.64e-5 m at h = 1 ms (target 1e-5): the rigid test 9 reverses directly twice "
-    "(no stick), where the step-mean friction impulse is first order, and the breakaway during "
-    "the fast release ramp (88,500 kN/s) leaves a 3.8e-6 m/s velocity error that depends on "
-    "where the event falls in the step; see docs/engine.md"))
 def test_augusta_rigid_release_within_1e_5_m_at_1ms():
     case = augusta_rigid_case()
     assert case.initial.u == pytest.approx(0.1011)
@@ -49,12 +44,14 @@ def test_order_two_when_every_reversal_sticks():
     assert 1.6 <= np.median(p) <= 2.6
 
 
-def test_order_one_with_direct_reversals():
+def test_order_two_with_direct_reversals_thanks_to_event_substeps():
+    # with one friction force per step a direct reversal is first order; the
+    # engine splits the step at the located zero of the slip rate (docs/engine.md)
     case = low_friction_case()
     exact = simulate(case.system, case.initial, case.load, t_end=6.0, dt=min(STEPS))
     assert sum(e.kind == "reversal" for e in exact.events) >= 5
     errs = _errors(case, 6.0, Release(case.initial.u, 0.02))
     p = order(errs, STEPS)
     print("low-friction case: errors", errs, "orders", p)
-    assert 0.7 <= np.median(p) <= 1.4
+    assert 1.6 <= np.median(p) <= 2.6
     assert errs[STEPS.index(0.001)] <= 1e-5

@@ -431,6 +431,191 @@ def _loop_arrays(sd, n, act):
 
 
 @nb.njit(cache=True, error_model="numpy")
+def resized(sd, h):
+    """The :class:`StepData` of the same model at another time step ``h``."""
+    R = sd.ke.size
+    return build_step_data(1.0 / sd.minv, sd.C, sd.K, sd.Br, sd.ke, sd.kh, sd.U[:R].copy(), sd.Bf,
+                           sd.U[R:].copy(), sd.laws, sd.fdof, h)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def maybe_event(i, sd, stuck, v, a):
+    """Cheap test of step i (after :func:`correct`) for a friction event: a sign
+    change or start of the slip rate, or a stuck end whose holding force
+    exceeds the breakaway capacity.  Only then is :func:`event_fraction` called
+    (a call with the step data costs about a microsecond)."""
+    R = sd.ke.size
+    for j in range(sd.fdof.size):
+        d = sd.fdof[j]
+        if sd.U[R + j] == 0.0:
+            continue
+        if stuck[j]:
+            if a[i + 1, d] != 0.0:
+                return True
+        elif v[i, d] * v[i + 1, d] < 0.0 or (v[i, d] == 0.0 and v[i + 1, d] != 0.0):
+            return True
+    return False
+
+
+@nb.njit(cache=True, error_model="numpy")
+def event_fraction(i, sd, x, stuck, vstar, q, act, lb, ub, v, a, Ff):
+    """Fraction θ of step i at which a friction group changes state, or −1.
+
+    Read after :func:`correct` has written row i+1 with the step's single
+    friction force.  Events: a direct reversal (θ = v₀/(v₀ − v₁)); a breakaway
+    from stick, whether the step caught it (it ends sliding) or not (it ends
+    stuck although the force required to hold the slider exceeds the breakaway
+    capacity) — θ where the required force, linear between its values at the
+    start and the end of the step, reaches the capacity; and a stop followed by
+    motion inside the step (θ where the slip rate under the sliding force would
+    vanish).  With several events the earliest counts.
+
+    Returns
+    -------
+    theta : float
+        −1 without an event.
+    dof : int
+        The DOF whose slip rate vanishes at θ (reversal or stop; −1 for a
+        breakaway): :func:`split_step` refines θ on it.
+    """
+    R = sd.ke.size
+    F = sd.fdof.size
+    m = R + F
+    theta = 2.0
+    zero_dof = -1
+    for j in range(F):
+        d = sd.fdof[j]
+        if sd.U[R + j] == 0.0:
+            continue
+        v0 = v[i, d]
+        v1 = v[i + 1, d]
+        hold = capacity(sd, j, 0.0)
+        th = -1.0
+        zero = False
+        if not stuck[j]:
+            if v0 * v1 < 0.0:
+                th = v0 / (v0 - v1)
+                zero = True
+            elif v0 == 0.0 and v1 != 0.0:
+                # force that would have held the slider over the whole step
+                lo = lb.copy()
+                hi = ub.copy()
+                lo[R + j] = -1e300
+                hi[R + j] = 1e300
+                trial = act.copy()
+                trial[R + j] = 0
+                xs = x.copy()
+                _solve_pattern(sd.Dn, sd.Dinv, q, trial, xs, lo, hi, np.empty(m), np.empty(m, dtype=np.int64))
+                F0 = Ff[i, j]
+                F1 = 2.0 * xs[R + j] * sd.scale[R + j] - F0
+                s1 = 1.0 if v1 > 0 else -1.0
+                if (F1 - F0) * s1 > 0.0:
+                    th = (s1 * hold - F0) / (F1 - F0)
+        elif a[i + 1, d] != 0.0:
+            F1 = a[i + 1, d] / sd.minv[d] + Ff[i + 1, j]  # force required to hold it at the end
+            s1 = 1.0 if F1 > 0 else -1.0
+            if v0 == 0.0:
+                F0 = Ff[i, j]
+                if (F1 - F0) * s1 > 0.0:
+                    th = (s1 * hold - F0) / (F1 - F0)
+            else:
+                s0 = 1.0 if v0 > 0 else -1.0
+                v1s = vstar[d]
+                for c in range(m):
+                    xc = s0 * ub[c] if c == R + j else x[c]
+                    v1s -= sd.SG[d, c] * sd.scale[c] * xc
+                if v0 * v1s < 0.0:
+                    th = v0 / (v0 - v1s)
+                    zero = True
+        if 0.0 < th < theta:
+            theta = th
+            zero_dof = d if zero else -1
+    return (theta, zero_dof) if theta < 1.0 else (-1.0, -1)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def split_step(i, sd, theta, zero_dof, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act):
+    """Redo step i as two native sub-steps of θh and (1 − θ)h, so that the
+    friction event falls on a step boundary; write row i+1.
+
+    Each sub-step is the ordinary step with the matrices of its own length
+    (:func:`resized`).  When the event is a zero of the slip rate of
+    ``zero_dof`` (a reversal or a stop), θ is refined by bisection until the
+    first sub-step ends just before that zero (slip rate within 1e-7 of its
+    start, or θ bracketed to 1e-6; false position where the overshoot shows a
+    sign change, bisection where it ends stuck).  Row i+1 then holds the state at the end of the
+    second sub-step; ``Fcap`` of the step is the slip-weighted mean of the two
+    (the friction dissipation of the step is Fcap·|Δu| as for any step).
+    """
+    n = u.shape[1]
+    F = sd.fdof.size
+    theta = min(max(theta, 1e-3), 1.0 - 1e-3)
+    Pt = np.empty((2, n))
+    ut, vt, at = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
+    R = sd.ke.size
+    upt, Fet, Fht, Fpt = np.empty((2, R)), np.empty((2, R)), np.empty((2, R)), np.empty((2, R))
+    Fft, Ffmt, Fcapt = np.empty((2, F)), np.empty((2, F)), np.empty((2, F))
+    x, q, ub, vstar, stuck, lb, b, idx, trial, best = _loop_arrays(sd, n, act)
+    act0 = act.copy()
+    work = np.zeros((2, F))  # Fcap·|Δu| and |Δu| accumulated over the sub-steps
+    lo, hi, r_lo, r_hi = 0.0, 1.0, 1.0, 0.0
+    last = False
+    for k in range(40):
+        first = not last
+        if first:
+            ut[0], vt[0], at[0] = u[i], v[i], a[i]
+            upt[0], Fet[0], Fht[0], Fpt[0] = up[i], Fe[i], Fh[i], Fp[i]
+            Fft[0], Ffmt[0], Fcapt[0] = Ff[i], Ffm[i], Fcap[i]
+            act[:] = act0
+            work[:] = 0.0
+        hk = theta * sd.h if first else (1.0 - theta) * sd.h
+        sdk = resized(sd, hk)
+        Pmid = P[i] + theta * (P[i + 1] - P[i])
+        Pt[0] = P[i] if first else Pmid
+        Pt[1] = Pmid if first else P[i + 1]
+        predict(0, sdk, Pt, ut, vt, upt, Fet, vstar, q)
+        friction_bounds(0, sdk, vt, lb, ub)
+        _solve_box(sdk.Dn, sdk.Dinv, q, act, x, lb, ub, b, idx, trial, best)
+        for j in range(F):
+            stuck[j] = act[R + j] == 0
+        correct(0, sdk, Pt, x, stuck, ub, vstar, ut, vt, at, upt, Fet, Fht, Fpt, Fft, Ffmt, Fcapt)
+        for j in range(F):
+            du = abs(ut[1, sd.fdof[j]] - ut[0, sd.fdof[j]])
+            work[0, j] += Fcapt[1, j] * du
+            work[1, j] += du
+        if not first:
+            break
+        if zero_dof >= 0:
+            # overshoot: the slip rate changed sign, or the slider ended the
+            # sub-step stuck although the force exceeds what holds it
+            r = vt[1, zero_dof] / v[i, zero_dof]
+            over = r < 0.0 or (vt[1, zero_dof] == 0.0 and at[1, zero_dof] != 0.0)
+            if not (over or r > 1e-7) or hi - lo < 1e-6 or k == 30:
+                zero_dof = -1
+            else:
+                if over:
+                    hi, r_hi = theta, r
+                else:
+                    lo, r_lo = theta, r
+                # false position while the overshoot has a measured sign change, else bisection
+                theta = lo + (hi - lo) * r_lo / (r_lo - r_hi) if r_hi < 0.0 else 0.5 * (lo + hi)
+                theta = min(max(theta, lo + 0.01 * (hi - lo)), hi - 0.01 * (hi - lo))
+                continue
+        # keep this first sub-step and take the second
+        ut[0], vt[0], at[0] = ut[1], vt[1], at[1]
+        upt[0], Fet[0], Fht[0], Fpt[0] = upt[1], Fet[1], Fht[1], Fpt[1]
+        Fft[0], Ffmt[0], Fcapt[0] = Fft[1], Ffmt[1], Fcapt[1]
+        last = True
+    u[i + 1], v[i + 1], a[i + 1] = ut[1], vt[1], at[1]
+    up[i + 1], Fe[i + 1], Fh[i + 1], Fp[i + 1] = upt[1], Fet[1], Fht[1], Fpt[1]
+    Ff[i + 1] = Fft[1]
+    for j in range(F):
+        du = abs(u[i + 1, sd.fdof[j]] - u[i, sd.fdof[j]])
+        Fcap[i + 1, j] = work[0, j] / du if du > 0 else Fcapt[1, j]
+        Ffm[i + 1, j] = Ffmt[1, j]
+
+
+@nb.njit(cache=True, error_model="numpy")
 def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt):
     """The whole time loop with the native exact box solver (compiled).
 
@@ -451,6 +636,10 @@ def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt):
         for j in range(F):
             stuck[j] = act[R + j] == 0
         correct(i, sd, P, x, stuck, ub, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
+        if maybe_event(i, sd, stuck, v, a):
+            theta, zero_dof = event_fraction(i, sd, x, stuck, vstar, q, act, lb, ub, v, a, Ff)
+            if theta > 0.0:
+                split_step(i, sd, theta, zero_dof, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -475,14 +664,14 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, 
         predict(i, sd, P, u, v, up, Fe, vstar, q)
         friction_bounds(i, sd, v, lb, ub)
         solved = False
-        for b in range(tols.size):
+        for kb in range(tols.size):
             with nb.objmode(status="int64"):
-                status = _solve_callback(b, q, x, ub)
+                status = _solve_callback(kb, q, x, ub)
             if status == 1:
                 res = kkt_residual(sd.Dn, q, x, ub)
-                if res <= tols[b]:
+                if res <= tols[kb]:
                     kkt[i + 1] = res
-                    used[b] += 1
+                    used[kb] += 1
                     solved = True
                     break
         if not solved:
@@ -492,4 +681,11 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, 
         for j in range(F):
             stuck[j] = abs(x[R + j]) < ub[R + j] * (1.0 - ACTIVE_TOL)
         correct(i, sd, P, x, stuck, ub, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
+        for j in range(F):
+            act[R + j] = 0 if stuck[j] else (1 if x[R + j] > 0 else -1)
+        if maybe_event(i, sd, stuck, v, a):
+            theta, zero_dof = event_fraction(i, sd, x, stuck, vstar, q, act, lb, ub, v, a, Ff)
+            if theta > 0.0:
+                # event sub-steps are solved natively (their matrices differ from the backend's)
+                split_step(i, sd, theta, zero_dof, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act)
     return -1
