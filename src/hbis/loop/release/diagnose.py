@@ -429,8 +429,10 @@ class Diagnosis:
                             "delta_bic": c.delta_bic, "parameters": c.parameters} for c in self.candidates],
             "train_errors": {"before": self.base.errors, "after": self.final.errors},
             "heldout_errors": {"before": self.heldout_before, "after": self.heldout_after},
-            "isolation": {t: dict(zip(RATIOS, p.ratios)) | {"m": p.m}
+            "isolation": {t: dict(zip(RATIOS, p.ratios)) | {"m": p.m, "mu": p.muN_m * p.m / p.N}
                           for t, p in {**self.final.isolation, **self.heldout_isolation}.items()},
+            "isolation_units": {"k0_m": "1/s2", "k1_m": "1/s2", "Q_m": "m/s2", "muN_m": "m/s2", "zeta": "-",
+                                "m": "t (from the push force)", "mu": "- (mu_max with velocity friction)"},
             "unexplained_structure": {"terms": self.sparse.terms, "explained": self.sparse.explained},
             "amplitude_dependence": self.amplitude,
             "error_unit": "NRMSE % = RMS(model - measured)/RMS(measured), mean over channels "
@@ -511,7 +513,8 @@ def diagnose_release_data(
     max_rounds: int = 3,
     probe_evaluations: int = 500,
     fit_evaluations: int = 1200,
-    heldout_evaluations: int = 500,
+    heldout_evaluations: int = 600,
+    warm_sigma0: float = 0.1,
     seed: int = 1,
 ) -> Diagnosis:
     """Run the loop (module notes) on processed release tests.
@@ -529,6 +532,10 @@ def diagnose_release_data(
         Decision settings (module notes).
     probe_evaluations, fit_evaluations, heldout_evaluations : int
         CMA-ES budgets of a probe, a full refit and a held-out isolation refit.
+    warm_sigma0 : float
+        Initial step of the ratios in probes and refits (fraction of their box). Measured: 0.005
+        and 0.03 trap the probes next to their start (velocity friction found with v_ref 0.006 m/s
+        on the vfriction twin); 0.1 lets the ratios follow the effect.
 
     Returns
     -------
@@ -567,7 +574,7 @@ def diagnose_release_data(
                 probe = None
             else:
                 probe = fit_model(base, train, current.effects + (AppliedEffect(e, e.start()),), current.isolation,
-                                  max_evaluations=probe_evaluations, seed=seed)
+                                  max_evaluations=probe_evaluations, sigma0=warm_sigma0, seed=seed)
                 sse, values = sum(probe.sse.values()), dict(probe.effects[-1].values)
             probes.append((1 - sse / total, e, values, probe, _feature_r2(e, force)))
         probes.sort(key=lambda p: -p[0])
@@ -579,7 +586,7 @@ def diagnose_release_data(
                 continue
             warm = probe.isolation if probe is not None else current.isolation
             cand = fit_model(base, train, current.effects + (AppliedEffect(e, values),), warm,
-                             max_evaluations=fit_evaluations, seed=seed)
+                             max_evaluations=fit_evaluations, sigma0=warm_sigma0, seed=seed)
             dbic = _delta_bic(current, cand, n_eff)
             params = dict(cand.effects[-1].values)
             if validate:

@@ -83,7 +83,8 @@ class EffectParameter:
     lower, upper : float
         Search bounds (physical units).
     start : float
-        Start of the search, inside the bounds.
+        Start of the search, inside the bounds: a moderate effect, away from the values at which
+        the effect is the base model (there its other parameters are flat directions).
     log : bool
         Search in log coordinates (ranges spanning decades).
     """
@@ -261,24 +262,24 @@ def model_effects() -> tuple[ReleaseEffect, ...]:
         ReleaseEffect(
             "breakaway_friction", "friction",
             "static (breakaway) friction above the sliding one: a stuck slider holds mu_s N",
-            (P("mu_static_ratio", "-", 1.0, 3.0, 1.3, "mu_s/mu: breakaway over sliding coefficient"),),
+            (P("mu_static_ratio", "-", 1.0, 3.0, 1.2, "mu_s/mu: breakaway over sliding coefficient"),),
             augment=_breakaway_friction),
         ReleaseEffect(
             "bearing_viscosity", "damping",
             "extra linear viscous damping in the bearings, c = 2 zeta_b sqrt(n k0 m)",
-            (P("zeta_b", "-", 0.0, 0.05, 0.005, "added damping ratio on the elastic stiffness"),),
+            (P("zeta_b", "-", 0.0, 0.05, 0.002, "added damping ratio on the elastic stiffness"),),
             augment=_bearing_viscosity, feature=lambda u, v, p: v),
         ReleaseEffect(
             "second_rubber", "rubber",
             "smooth hysteresis: a fraction f of the rubber yields at r u_y in a second parallel "
             "elasto-plastic group",
             (P("fraction", "-", 0.02, 0.6, 0.2, "share of the rubber in the second group"),
-             P("uy_ratio", "-", 0.1, 10.0, 3.0, "its yield displacement over u_y", log=True)),
+             P("uy_ratio", "-", 0.1, 10.0, 0.4, "its yield displacement over u_y", log=True)),
             augment=_second_rubber),
         ReleaseEffect(
             "appendage", "structure",
             "an additional structural DOF: mass beta m on a spring-damper at the roof (frequency f_a, damping zeta_a)",
-            (P("mass_ratio", "-", 0.002, 0.1, 0.02, "appendage mass over building mass", log=True),
+            (P("mass_ratio", "-", 0.002, 0.1, 0.01, "appendage mass over building mass", log=True),
              P("freq_hz", "Hz", 0.5, 30.0, 3.0, "its natural frequency on a fixed roof", log=True),
              P("zeta_a", "-", 0.002, 0.2, 0.02, "its damping ratio", log=True)),
             augment=_appendage),
