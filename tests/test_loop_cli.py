@@ -64,6 +64,7 @@ def test_diagnose_json_finds_the_backlash_and_reports_every_key(dataset, tmp_pat
     assert out["measured_input_model"]["uses_measured_inputs"] == ["tension"]
     # the base residual is the force the model lacks, and the tension channel carries it
     assert out["aux_correlation"]["base"]["tension"] > 0.5
+    assert len(out["correlated_inputs"]) == 1 and "'tension'" in out["correlated_inputs"][0]
     assert (tmp_path / "rep" / "report.md").read_text().count("backlash") >= 1
     assert (tmp_path / "rep" / "diagnostic.png").stat().st_size > 0
 

@@ -122,6 +122,22 @@ def _effect_json(effect: Effect, params: dict) -> dict:
     }
 
 
+#: |ρ| from which the residual is said to correlate with a measured input.
+CORRELATION_NOTE = 0.3
+
+
+def correlated_inputs(corr: dict) -> list[str]:
+    """Sentences naming the measured inputs the base residual correlates with (|ρ| >= 0.3)."""
+    out = []
+    for name, rho in corr.get("base", {}).items():
+        if abs(rho) >= CORRELATION_NOTE:
+            after = corr.get("final", {}).get(name)
+            out.append(f"the base residual correlates with measured input {name!r} (rho = {rho:+.2f}"
+                       + (f"; final residual {after:+.2f})" if after is not None else ")")
+                       + ": a model that uses it reads the force it should predict; reported apart")
+    return out
+
+
 def summary(d: Diagnosis, train: list[str], validate: list[str], extra: dict) -> dict:
     """The JSON object of a diagnosis (keys of issue 5 plus the baselines and diagnostics)."""
     f = d.final
@@ -149,6 +165,7 @@ def summary(d: Diagnosis, train: list[str], validate: list[str], extra: dict) ->
         "validate_errors": d.validate_errors,
         "unexplained_structure": {"terms": d.sparse.terms, "explained": d.sparse.explained},
         "aux_correlation": d.aux_correlation,
+        "correlated_inputs": correlated_inputs(d.aux_correlation),
         "wall_time_s": d.wall_time_s,
         **extra,
     }
@@ -221,6 +238,8 @@ def _print(out: dict) -> None:
     print(f"error (held-out): {_fmt(out['heldout_error_before'])} -> {_fmt(out['heldout_error_after'])}")
     for b in out["baselines"]:
         print(f"baseline {b['model']}: train {_fmt(b['error'])}, held-out {_fmt(b['heldout_error'])}")
+    for note in out["correlated_inputs"]:
+        print(note)
     if "measured_input_model" in out:
         m = out["measured_input_model"]
         print(f"uses measured inputs {m['uses_measured_inputs']}: {m['model']}: held-out {_fmt(m['heldout_error'])}")

@@ -152,6 +152,7 @@ def _markdown(out: dict) -> str:
               f"Sparse regression on generic state features explains {100 * u['explained']:.1f} % of the final "
               f"residual variance: " + (", ".join(f"{k} ({v:+.2f} kN)" for k, v in u["terms"].items()) or "nothing") + ".",
               "", f"Correlation of the residual with measured inputs: {out['aux_correlation']}.", "",
+              *[f"- {note}" for note in out.get("correlated_inputs", [])], "",
               f"Wall time: {out['wall_time_s']:.1f} s.", ""]
     return "\n".join(lines)
 
