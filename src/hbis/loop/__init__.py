@@ -11,5 +11,7 @@ residuals
     correlation with measured inputs, generic features.
 diagnose
     Candidate ranking, warm-started refits, held-out and BIC decisions, sparse regression of what
-    is left.
+    is left (device tests).
+release
+    The same loop on release tests with the building model.
 """
