@@ -125,7 +125,7 @@ class CoulombSliders:
 
 @dataclass(frozen=True)
 class VelocityDependentSliders:
-    """A group of flat sliders whose friction coefficient depends on the slip speed.
+    r"""A group of flat sliders whose friction coefficient depends on the slip speed.
 
     .. math:: \mu(v) = \mu_{max} - (\mu_{max} - \mu_{min})\,e^{-|v|/v_{ref}}
 
