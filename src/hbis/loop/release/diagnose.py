@@ -20,7 +20,8 @@ Rounds (:func:`diagnose_release_data`):
    on the held-out tests. A candidate is *accepted* when the held-out error falls by at least
    ``max(min_drop_pp, min_drop_rel · before)`` and the BIC of the training fit falls (Gaussian
    channel residuals counted with their effective sample numbers). Of the accepted, the one with
-   the lowest held-out error is added.
+   the lowest held-out error is added, refitted once more with small steps (``polish``), and its
+   held-out error recomputed.
 3. Repeat until no candidate is accepted or ``max_rounds`` is reached.
 
 Finally the isolation-force residual of the final model is regressed sparsely (STLSQ) on generic
@@ -514,6 +515,7 @@ def diagnose_release_data(
     probe_evaluations: int = 500,
     fit_evaluations: int = 1200,
     heldout_evaluations: int = 600,
+    polish_evaluations: int = 3000,
     warm_sigma0: float = 0.1,
     seed: int = 1,
 ) -> Diagnosis:
@@ -530,8 +532,11 @@ def diagnose_release_data(
         Candidates; default :func:`release_library` of the compared channels.
     top_k, min_score, min_drop_pp, min_drop_rel, max_rounds
         Decision settings (module notes).
-    probe_evaluations, fit_evaluations, heldout_evaluations : int
-        CMA-ES budgets of a probe, a full refit and a held-out isolation refit.
+    probe_evaluations, fit_evaluations, heldout_evaluations, polish_evaluations : int
+        CMA-ES budgets of a probe, a full refit, a held-out isolation refit, and the final refit
+        of an accepted model (small steps; its held-out error is then recomputed). Measured on the
+        vfriction twin: after 1200 evaluations v_ref = 0.019 m/s, μ_max = 0.0132; a 3000-evaluation
+        polish gives 0.0243 m/s and 0.0147 from two different step sizes alike (truth 0.03, 0.016).
     warm_sigma0 : float
         Initial step of the ratios in probes and refits (fraction of their box). Measured: 0.005
         and 0.03 trap the probes next to their start (velocity friction found with v_ref 0.006 m/s
@@ -605,8 +610,14 @@ def diagnose_release_data(
                 accepted.append((after if after is not None else dbic, cand, h, hi, e.name, len(records) - 1))
         if not accepted:
             break
-        _, current, held_current, held_iso, name, _ = min(accepted, key=lambda a: a[0])
+        _, chosen, _, _, name, _ = min(accepted, key=lambda a: a[0])
         used.add(name)
+        current = fit_model(base, train, chosen.effects, chosen.isolation, max_evaluations=polish_evaluations,
+                            sigma0=0.2 * warm_sigma0, sigma0_effects=0.1, seed=seed)
+        if validate:
+            hs = {t: _transfer(current, base_fit, s) for t, s in held_start.items()}
+            held_current, held_iso = heldout_errors(base, current, validate, hs,
+                                                    max_evaluations=heldout_evaluations, seed=seed)
         for _, _, _, _, other, idx in accepted:
             if other != name:
                 rec = records[idx]

@@ -369,7 +369,9 @@ def simulate_channels(buildings: Sequence[Building], u0: float, dt: float, n_sam
     Parameters
     ----------
     buildings : sequence of Building
-        Candidates of one topology (simulated in one batched call).
+        Candidates; those of one topology (DOFs, lumped device groups) are simulated in one
+        batched call (e.g. a second rubber group with the first one's yield displacement is
+        lumped into it: another topology).
     u0 : float
         Push displacement, m.
     dt : float
@@ -387,19 +389,25 @@ def simulate_channels(buildings: Sequence[Building], u0: float, dt: float, n_sam
         Channel name → array (n_candidates, n_samples); a candidate whose MLF matrix is not
         positive definite gets NaN.
     """
-    delays = np.array([slip_delay(b, u0, ramp_s) for b in buildings])
-    res = simulate_batch(BatchModel.from_buildings(buildings), Release(u0, ramp_s), dt,
-                         (n_samples + 2) * dt + float(delays.max()))
-    shift = delays / dt
-    i0 = np.floor(shift).astype(int)
-    w = (shift - i0)[:, None]
-    idx = i0[:, None] + np.arange(n_samples)[None, :]
-    rows = np.arange(len(buildings))[:, None]
-    fields = {"disp": res.u, "vel": res.v, "acc": res.a_abs}
-    out = {}
-    for name, (quantity, level) in channel_levels.items():
-        x = fields[quantity][:, :, level]
-        y = (1 - w) * x[rows, idx] + w * x[rows, idx + 1]
-        y[~res.ok] = np.nan
-        out[name] = y
+    out = {name: np.full((len(buildings), n_samples), np.nan) for name in channel_levels}
+    groups: dict[tuple, list[int]] = {}
+    for k, b in enumerate(buildings):
+        asm = b.assemble()
+        groups.setdefault((asm.n_dof, asm.rubber.B.tobytes(), asm.friction.B.tobytes()), []).append(k)
+    for members in groups.values():
+        group = [buildings[k] for k in members]
+        delays = np.array([slip_delay(b, u0, ramp_s) for b in group])
+        res = simulate_batch(BatchModel.from_buildings(group), Release(u0, ramp_s), dt,
+                             (n_samples + 2) * dt + float(delays.max()))
+        shift = delays / dt
+        i0 = np.floor(shift).astype(int)
+        w = (shift - i0)[:, None]
+        idx = i0[:, None] + np.arange(n_samples)[None, :]
+        rows = np.arange(len(group))[:, None]
+        fields = {"disp": res.u, "vel": res.v, "acc": res.a_abs}
+        for name, (quantity, level) in channel_levels.items():
+            x = fields[quantity][:, :, level]
+            y = (1 - w) * x[rows, idx] + w * x[rows, idx + 1]
+            y[~res.ok] = np.nan
+            out[name][members] = y
     return out
