@@ -103,6 +103,11 @@ def test_injected_second_rubber_ranks_first_and_nothing_is_added_instead():
 def test_clean_synthetic_data_gets_nothing():
     d = _diagnose(None, {})
     assert [a.effect.name for a in d.effects] == [], [(c.name, c.decision) for c in d.candidates]
+    # each test's own rubber stiffness (amplitude dependence): k0/m within 1 % of the declared one
+    k0 = {t[0]: t[2] / M for t in TESTS}
+    for tid, value in zip(d.amplitude["tests"], d.amplitude["k0_m"]):
+        assert value == pytest.approx(k0[tid], rel=0.01)
+    assert d.amplitude["slope_log_k0_log_u0"] < 0
 
 
 def test_default_split_trains_on_the_largest_push():
