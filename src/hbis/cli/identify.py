@@ -1,9 +1,11 @@
-"""``hbis identify DATASET --stage isolation|superstructure|synthesis``: Chapter 3 identification.
+"""``hbis identify DATASET --stage isolation|superstructure|synthesis|full``: Chapter 3 identification.
 
 Stage 1 (isolation) fits the rigid-superstructure model (Eq 3.3) to the absolute response of all
 levels; stage 2 (superstructure) the fixed-base modal model driven by the base acceleration
 (Eq 3.13); synthesis runs both and calibrates the superstructure mass scale λ of the full model
-(Sec 4.7.1). Start points and bounds: ``--start NAME=VALUE`` and ``--bounds NAME=LO:HI`` by the
+(Sec 4.7.1); full runs the synthesis and then identifies every parameter at once with the full
+MLF model (:mod:`hbis.identify.full`), starting from the two-stage result, and reports both
+errors. Start points and bounds: ``--start NAME=VALUE`` and ``--bounds NAME=LO:HI`` by the
 stage's parameter names — stage 1 ``m`` [t], ``k0``, ``k1`` [kN/m per bearing], ``Q`` [kN per
 bearing], ``mu``, ``zeta`` [%]; stage 2 ``m1..mN`` [t], ``T1..TN`` [s], ``zeta1..zetaN`` [%],
 ``phi1..phi{N-1}`` (roof = 1).
@@ -32,10 +34,11 @@ from hbis.identify.stage2 import (
     parameter_names,
     superstructure_space,
 )
+from hbis.identify.full import full_space, identify_full, start_from_stages
 from hbis.identify.synthesis import Synthesis, synthesize
 from hbis.model import Superstructure
 
-STAGES = ("isolation", "superstructure", "synthesis")
+STAGES = ("isolation", "superstructure", "synthesis", "full")
 #: Parameters given in percent on the command line (and reported in percent).
 _PERCENT = {"mu", "zeta"}
 
@@ -217,7 +220,17 @@ def _identify(args, pr: ProcessedRecord) -> tuple[dict, tuple]:
     r2 = _stage2(args, pr)
     d = isolation_data(pr)
     syn = synthesize(r1.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0, ramp_s=args.ramp)
-    return _synthesis_dict(syn, r1.as_dict(), _superstructure_dict(r2)), (r1, r2, syn)
+    two = _synthesis_dict(syn, r1.as_dict(), _superstructure_dict(r2))
+    if args.stage == "synthesis":
+        return two, (r1, r2, syn)
+    m = r1.parameters.m or float(syn.base_mass + syn.superstructure_mass)
+    start = start_from_stages(r1.parameters.ratios, syn.building.superstructure.masses, r2.model.periods,
+                              r2.model.damping, r2.model.modes[:, 0], m)
+    one = identify_full(d, superstructure_data(pr), space=full_space(r2.model.n_floors, sigma0=0.05, start=start),
+                        runs=args.runs, seed=args.seed, ramp_s=args.ramp, progress=not args.json)
+    out = one.as_dict()
+    out["two_stage"] = two
+    return out, (r1, r2, syn)
 
 
 def _fmt(x, spec=".4g") -> str:
@@ -226,6 +239,16 @@ def _fmt(x, spec=".4g") -> str:
 
 def _print_text(stage: str, test_id: str, out: dict) -> None:
     print(f"test {test_id} — {stage}")
+    if stage == "full":
+        p = out["parameters"]
+        print(f"  one-stage: m {_fmt(p.get('m'))} t, k0 {_fmt(p.get('k0'))}, k1 {_fmt(p.get('k1'))} kN/m, "
+              f"Q {_fmt(p.get('Q'))} kN, mu {_fmt(100 * p['mu']) if 'mu' in p else '-'} %, error {out['error']:.5g}, "
+              f"{out['evaluations']} evaluations at {out['evaluations_per_s']:.0f}/s")
+        two = out["two_stage"]["nrmse"]
+        for key in ("disp", "vel", "rel_vel", "rel_acc"):
+            print(f"  NRMSE {key:>8}: one-stage " + " ".join(f"{v:6.2f}" for v in out["nrmse"][key])
+                  + " %  | two-stage " + " ".join(f"{v:6.2f}" for v in two[key]) + " %")
+        return
     if stage in ("isolation", "synthesis"):
         s1 = out if stage == "isolation" else out["isolation"]
         p = s1["parameters"]
@@ -268,7 +291,12 @@ def run(args) -> int:
         if args.report:
             from hbis.reports.identify_plots import write_report
 
-            write_report(args.report, args.stage, pr, results, outputs[-1], ramp_s=args.ramp)
+            # the full stage's figures are those of the two-stage model it starts from
+            if args.stage == "full":
+                write_report(args.report, "synthesis", pr, results,
+                             {"test_id": pr.test_id, "stage": "synthesis", **out["two_stage"]}, ramp_s=args.ramp)
+            else:
+                write_report(args.report, args.stage, pr, results, outputs[-1], ramp_s=args.ramp)
         if not args.json:
             _print_text(args.stage, pr.test_id, out)
     if args.json:
