@@ -5,8 +5,8 @@ simulated by the engine from a declared model (the twins' superstructure, one te
 with one library effect injected, noise like the twins' is added (accelerometers 2 mg white,
 displacement 0.05 mm, velocity 1e-4 m/s, push force 0.5 %), and the loop runs from perturbed
 stage-1 starts. It must add the injected effect and nothing else. A second rubber group is
-ranked first by the probes but not reliably accepted, and an appendage is not found
-(docs/loop_release.md): the first is tested for its rank only, the second not at all.
+ranked first by the probes but not reliably accepted (docs/loop_release.md): it is tested for its
+rank only.
 """
 
 import json
@@ -77,6 +77,7 @@ def _diagnose(effect_name, values, seed=3):
 INJECTED = {
     "velocity_friction": {"mu_min_ratio": 0.4, "v_ref_mps": 0.03},
     "breakaway_friction": {"mu_static_ratio": 1.8},
+    "appendage": {"mass_ratio": 0.03, "freq_hz": 2.5, "zeta_a": 0.02},
     "gain:u_b": {"gain": 1.08},
     "lag:GFL-25X": {"lag_s": 0.008},
 }

@@ -12,8 +12,9 @@ parameters kept from training; the error is the mean channel NRMSE [%], averaged
 
 Rounds (:func:`diagnose_release_data`):
 
-1. *Probe* every candidate on the training tests: a short refit for model effects, a 1-D scan of
-   the current model's channels for sensor effects. Score = fraction of the training SSE it
+1. *Probe* every candidate on the training tests: two short refits (a large and a small step of
+   the isolation ratios) for model effects, a 1-D scan of the current model's channels for
+   sensor effects. Score = fraction of the training SSE it
    removes. The isolation-force residual is regressed on the effects' force features too
    (``feature_r2``, partial R² over the base regressors u, v, sign v): a diagnostic, not the rank.
 2. The ``top_k`` best-scoring candidates above ``min_score`` are refitted in full and evaluated
@@ -538,9 +539,11 @@ def diagnose_release_data(
         vfriction twin: after 1200 evaluations v_ref = 0.019 m/s, μ_max = 0.0132; a 3000-evaluation
         polish gives 0.0243 m/s and 0.0147 from two different step sizes alike (truth 0.03, 0.016).
     warm_sigma0 : float
-        Initial step of the ratios in probes and refits (fraction of their box). Measured: 0.005
-        and 0.03 trap the probes next to their start (velocity friction found with v_ref 0.006 m/s
-        on the vfriction twin); 0.1 lets the ratios follow the effect.
+        Initial step of the ratios in probes and refits (fraction of their box). A model effect is
+        probed twice, with ``warm_sigma0`` and ``0.3 · warm_sigma0``, and refitted with the step of
+        the better probe. Measured: with 0.03 alone velocity friction is lost (v_ref → 0.006 or
+        0.29 m/s); with 0.1 alone an appendage is (the ratios jump out of its narrow valley);
+        0.03 finds the appendage's 2.5 Hz in 500 evaluations.
 
     Returns
     -------
@@ -576,22 +579,24 @@ def diagnose_release_data(
                 continue
             if e.sense is not None:
                 sse, values = _probe_sensor(base, current, train, e)
-                probe = None
+                probe, sigma = None, warm_sigma0
             else:
-                probe = fit_model(base, train, current.effects + (AppliedEffect(e, e.start()),), current.isolation,
-                                  max_evaluations=probe_evaluations, sigma0=warm_sigma0, seed=seed)
+                sigma, probe = min(((sg, fit_model(base, train, current.effects + (AppliedEffect(e, e.start()),),
+                                                   current.isolation, max_evaluations=probe_evaluations, sigma0=sg,
+                                                   seed=seed))
+                                    for sg in (warm_sigma0, 0.3 * warm_sigma0)), key=lambda p: sum(p[1].sse.values()))
                 sse, values = sum(probe.sse.values()), dict(probe.effects[-1].values)
-            probes.append((1 - sse / total, e, values, probe, _feature_r2(e, force)))
+            probes.append((1 - sse / total, e, values, probe, _feature_r2(e, force), sigma))
         probes.sort(key=lambda p: -p[0])
         accepted = []
-        for rank, (score, e, values, probe, fr2) in enumerate(probes):
+        for rank, (score, e, values, probe, fr2, sigma) in enumerate(probes):
             if rank >= top_k or score < min_score:
                 records.append(CandidateRecord(e.name, rnd, score, fr2, f"not refitted (score {score:.3f})",
                                                parameters=values))
                 continue
             warm = probe.isolation if probe is not None else current.isolation
             cand = fit_model(base, train, current.effects + (AppliedEffect(e, values),), warm,
-                             max_evaluations=fit_evaluations, sigma0=warm_sigma0, seed=seed)
+                             max_evaluations=fit_evaluations, sigma0=sigma, seed=seed)
             dbic = _delta_bic(current, cand, n_eff)
             params = dict(cand.effects[-1].values)
             if validate:
