@@ -148,7 +148,7 @@ def test_vfriction_twin_parameters_within_25_percent_of_the_truth(vfriction):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: held-out mean 8.21 → 5.41 % (−34 %): the six-channel base fit "
+@pytest.mark.xfail(strict=True, reason="measured: held-out mean 8.21 → 5.44 % (−34 %): the six-channel base fit "
                    "is already at 8.2 % and the accelerometer noise alone gives 5.25 % on test 09, so −40 % is "
                    "out of reach on this measure (docs/loop_release.md)")
 def test_vfriction_twin_heldout_mean_falls_by_40_percent(vfriction):
