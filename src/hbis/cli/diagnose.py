@@ -60,7 +60,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _sidecars(folder: Path) -> dict[str, Path]:
+def _sidecars(folder: Path) -> dict[str, tuple[Path, str | None]]:
     if not folder.is_dir():
         raise RecordError(f"{folder}: not a directory")
     out = {}
@@ -71,10 +71,7 @@ def _sidecars(folder: Path) -> dict[str, Path]:
             meta = json.loads(side.read_text(encoding="utf-8-sig"))
         except json.JSONDecodeError as exc:
             raise RecordError(f"{side}: not valid JSON ({exc})") from None
-        if meta.get("kind") == "release":
-            raise ConfigError(f"{folder}: release-test datasets are not diagnosed yet (the building-level "
-                              "loop is a later step); hbis diagnose takes device-test datasets")
-        out[str(meta.get("test_id", side.stem))] = side
+        out[str(meta.get("test_id", side.stem))] = (side, meta.get("kind"))
     if not out:
         raise RecordError(f"{folder}: no test sidecar (*.json) found")
     return out
@@ -174,7 +171,10 @@ def summary(d: Diagnosis, train: list[str], validate: list[str], extra: dict) ->
 def run(args) -> int:
     t0 = time.perf_counter()
     folder = Path(args.dataset)
-    sidecars = _sidecars(folder)
+    found = _sidecars(folder)
+    if any(kind == "release" for _, kind in found.values()):
+        return _run_release(args, folder, t0)
+    sidecars = {i: p for i, (p, _) in found.items()}
     records = {i: load_device_test(p) for i, p in sidecars.items()}
     train, validate = _split(records, args.train, args.validate)
     aux = _aux_channels([records[i] for i in train + validate])
@@ -209,6 +209,28 @@ def run(args) -> int:
         print(json.dumps(out, indent=2, default=float))
     else:
         _print(out)
+    return 0
+
+
+def _run_release(args, folder: Path, t0: float) -> int:
+    """Release-test datasets: the building-level loop (:func:`hbis.loop.release.diagnose_release`)."""
+    from hbis.loop.release import diagnose_release
+
+    out = diagnose_release(folder, train=args.train, validate=args.validate, seed=args.seed).as_dict()
+    out["wall_time_s"] = time.perf_counter() - t0
+    if args.report:
+        report = Path(args.report)
+        report.mkdir(parents=True, exist_ok=True)
+        (report / "diagnosis.json").write_text(json.dumps(out, indent=2, default=float))
+        out["report"] = [str(report / "diagnosis.json")]
+    if args.json:
+        print(json.dumps(out, indent=2, default=float))
+    else:
+        print(f"effects added: {', '.join(e['name'] for e in out['effects']) or 'none'}")
+        print(f"error (NRMSE, mean over channels): {_fmt(out['error_before'])} -> {_fmt(out['error_after'])}; "
+              f"held out: {_fmt(out['heldout_error_before'])} -> {_fmt(out['heldout_error_after'])}")
+        for c in out["candidates"]:
+            print(f"  {c['name']:28s} {c['decision']}")
     return 0
 
 
