@@ -184,3 +184,13 @@ def test_fuzzed_records_load_or_raise_record_error(tmp_path, csv_text, sidecar, 
         assert str(exc)
     else:
         assert len(rec.time) >= 2 and all(np.isfinite(v).all() for v in rec.data.values())
+
+
+def test_value_that_overflows_in_si_is_rejected(tmp_path):
+    # found by the fuzzer: 1.8e307 g is finite as written but infinite in m/s²
+    side = write_pair(tmp_path, "time,A0,X\n0.00,1.833136835578221e+307,0.0\n0.01,0.0,0.0",
+                      '{"test_id": "T1", "kind": "release", "sampling_rate_hz": 100.0, "u0_m": 0.1, "u_res_m": 0.01, '
+                      '"channels": {"A0": {"quantity": "acceleration", "unit": "g", "level": 0}, '
+                      '"X": {"quantity": "displacement", "unit": "mm", "level": 0}}}')
+    with pytest.raises(RecordError, match="'A0': sample 0 overflows"):
+        load_test(side)

@@ -296,6 +296,11 @@ def _load_pair(path, *, kind: str):
     if npts is not None and npts != len(time):
         raise RecordError(f"{sidecar}: npts {npts!r} disagrees with the {len(time)} CSV rows")
     data = {n: to_si(values[:, header.index(n)], infos[n].unit) for n in infos}
+    for n, x in data.items():
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            raise RecordError(f"{csv}: channel {n!r}: sample {bad[0]} overflows when converted from "
+                              f"{infos[n].unit} to SI")
     return csv, sidecar, meta, test_id, infos, time, dt, data
 
 
