@@ -55,10 +55,10 @@ def _per_step_solve(name, cfg, n_qp=2000):
         kernel.predict(i, sd, P, res.u, res.v, res.u_p, res.F_e, vstar, q)
         qs.append(q.copy())
     x = np.zeros(sd.U.size)
-    session.solve(qs[0], x)  # warm-up (compilation, first-call set-up)
+    session.solve(qs[0], x, -ub, ub)  # warm-up (compilation, first-call set-up)
     t0 = time.perf_counter()
     for q in qs:
-        x, _ = session.solve(q, x)
+        x, _ = session.solve(q, x, -ub, ub)
     return (time.perf_counter() - t0) / n_qp
 
 

@@ -34,12 +34,12 @@ import numpy as np
 _ACTIVE = threading.local()
 
 
-def _solve_callback(b: int, q: np.ndarray, x: np.ndarray, ub: np.ndarray) -> int:
-    """Solve the step's QP (box ±``ub``) with backend ``b`` of the active chain,
+def _solve_callback(b: int, q: np.ndarray, x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> int:
+    """Solve the step's QP (box ``lb``, ``ub``) with backend ``b`` of the active chain,
     warm-started from ``x``; write the answer into ``x``.  Returns 1 if the backend reports
     success, 0 otherwise (called from :func:`run_backends` in object mode).
     Sessions must not modify ``q`` or ``x``."""
-    xb, ok = _ACTIVE.sessions[b].solve(q, x, -ub, ub)
+    xb, ok = _ACTIVE.sessions[b].solve(q, x, lb, ub)
     if ok:
         x[:] = xb  # a non-finite answer fails the KKT check that follows
     return int(ok)
@@ -666,7 +666,7 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, 
         solved = False
         for kb in range(tols.size):
             with nb.objmode(status="int64"):
-                status = _solve_callback(kb, q, x, ub)
+                status = _solve_callback(kb, q, x, lb, ub)
             if status == 1:
                 res = kkt_residual(sd.Dn, q, x, ub)
                 if res <= tols[kb]:
