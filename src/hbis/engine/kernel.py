@@ -438,25 +438,6 @@ def resized(sd, h):
                            sd.U[R:].copy(), sd.laws, sd.fdof, h)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def maybe_event(i, sd, stuck, v, a):
-    """Cheap test of step i (after :func:`correct`) for a friction event: a sign
-    change or start of the slip rate, or a stuck end whose holding force
-    exceeds the breakaway capacity.  Only then is :func:`event_fraction` called
-    (a call with the step data costs about a microsecond)."""
-    R = sd.ke.size
-    for j in range(sd.fdof.size):
-        d = sd.fdof[j]
-        if sd.U[R + j] == 0.0:
-            continue
-        if stuck[j]:
-            if a[i + 1, d] != 0.0:
-                return True
-        elif v[i, d] * v[i + 1, d] < 0.0 or (v[i, d] == 0.0 and v[i + 1, d] != 0.0):
-            return True
-    return False
-
-
 @nb.njit(cache=True, error_model="numpy")
 def event_fraction(i, sd, x, stuck, vstar, q, act, lb, ub, v, a, Ff):
     """Fraction θ of step i at which a friction group changes state, or −1.
@@ -616,6 +597,15 @@ def split_step(i, sd, theta, zero_dof, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap
 
 
 @nb.njit(cache=True, error_model="numpy")
+def handle_event(i, sd, x, stuck, vstar, q, act, lb, ub, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap):
+    """Locate a friction event in step i and split the step there (one call
+    site in the hot loops: the event machinery stays out of their code)."""
+    theta, zero_dof = event_fraction(i, sd, x, stuck, vstar, q, act, lb, ub, v, a, Ff)
+    if theta > 0.0:
+        split_step(i, sd, theta, zero_dof, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act)
+
+
+@nb.njit(cache=True, error_model="numpy")
 def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt):
     """The whole time loop with the native exact box solver (compiled).
 
@@ -636,10 +626,18 @@ def run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt):
         for j in range(F):
             stuck[j] = act[R + j] == 0
         correct(i, sd, P, x, stuck, ub, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
-        if maybe_event(i, sd, stuck, v, a):
-            theta, zero_dof = event_fraction(i, sd, x, stuck, vstar, q, act, lb, ub, v, a, Ff)
-            if theta > 0.0:
-                split_step(i, sd, theta, zero_dof, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act)
+        # cheap test for a friction event (a sign change or start of the slip rate, or a stuck end
+        # whose holding force exceeds the breakaway capacity); written out here because as an
+        # inlined function it cost ~200 ns per step
+        ev = False
+        for j in range(F):
+            d = sd.fdof[j]
+            if stuck[j]:
+                ev = ev or a[i + 1, d] != 0.0
+            else:
+                ev = ev or v[i, d] * v[i + 1, d] < 0.0 or (v[i, d] == 0.0 and v[i + 1, d] != 0.0)
+        if ev:
+            handle_event(i, sd, x, stuck, vstar, q, act, lb, ub, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -683,9 +681,17 @@ def run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, 
         correct(i, sd, P, x, stuck, ub, vstar, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
         for j in range(F):
             act[R + j] = 0 if stuck[j] else (1 if x[R + j] > 0 else -1)
-        if maybe_event(i, sd, stuck, v, a):
-            theta, zero_dof = event_fraction(i, sd, x, stuck, vstar, q, act, lb, ub, v, a, Ff)
-            if theta > 0.0:
-                # event sub-steps are solved natively (their matrices differ from the backend's)
-                split_step(i, sd, theta, zero_dof, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act)
+        # cheap test for a friction event (a sign change or start of the slip rate, or a stuck end
+        # whose holding force exceeds the breakaway capacity); written out here because as an
+        # inlined function it cost ~200 ns per step
+        ev = False
+        for j in range(F):
+            d = sd.fdof[j]
+            if stuck[j]:
+                ev = ev or a[i + 1, d] != 0.0
+            else:
+                ev = ev or v[i, d] * v[i + 1, d] < 0.0 or (v[i, d] == 0.0 and v[i + 1, d] != 0.0)
+        if ev:
+            # event sub-steps are solved natively (their matrices differ from the backend's)
+            handle_event(i, sd, x, stuck, vstar, q, act, lb, ub, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap)
     return -1
