@@ -35,7 +35,7 @@ from hbis.errors import ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
 from hbis.identify.datasets import IsolationData, SuperstructureData
 from hbis.identify.fitness import isolation_fitness, nrmse, normalised_sse
-from hbis.identify.stage1 import RATIO_NAMES, isolation_building, ratio_space, release_delay
+from hbis.identify.stage1 import RATIO_NAMES, _mass, isolation_building, ratio_space, release_delay
 from hbis.identify.stage2 import complete_modes
 from hbis.model import Superstructure
 
@@ -228,12 +228,9 @@ def identify_full(iso: IsolationData, sup: SuperstructureData, *, space: Paramet
     wall = _time.perf_counter() - t0
     x = np.asarray(res.best_x)
     params = dict(zip(space.names, map(float, x)))
-    m = None
-    if iso.push_force_kN is not None:
-        from hbis.identify.stage1 import loading_branch_force
-
-        per_mass = n_bearings * float(loading_branch_force(x[0], x[1], x[2], iso.u0)) * np.sign(iso.u0) + x[3]
-        m = float(abs(iso.push_force_kN) / per_mass)
+    # the scale from the push force, as stage 1 does (the first five parameters are its ratios)
+    m = _mass(x[:5], iso.u0, n_bearings, iso.push_force_kN, None)
+    if m is not None:
         params.update({"m": m, "k0": float(x[0] * m), "k1": float(x[1] * m), "Q": float(x[2] * m),
                        "mu": float(x[3] * m / N)})
     u, v, a, _ = fit.response(x[None, :])
