@@ -35,7 +35,8 @@ from hbis.errors import ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
 from hbis.identify.datasets import IsolationData, SuperstructureData
 from hbis.identify.fitness import isolation_fitness, nrmse, normalised_sse
-from hbis.identify.stage1 import RATIO_NAMES, _mass, isolation_building, ratio_space, release_delay
+from hbis.identify.stage1 import (RATIO_NAMES, _mass, isolation_building, ratio_space, release_delay,
+                                  sample_from_slip_onset)
 from hbis.identify.stage2 import complete_modes
 from hbis.model import Superstructure
 
@@ -148,13 +149,8 @@ class FullFitness:
         dt = self.iso.dt
         res = simulate_batch(BatchModel.from_buildings([buildings[i] for i in idx]), Release(self.iso.u0, self.ramp_s),
                              dt, (n_s + 1) * dt + float(delay.max()))
-        t_out = np.arange(n_s) * dt
-        for k, i in enumerate(idx):
-            ok[i] = res.ok[k]
-            for j in range(levels):
-                u[i, j] = np.interp(t_out + delay[k], res.time, res.u[k, :, j])
-                v[i, j] = np.interp(t_out + delay[k], res.time, res.v[k, :, j])
-                a[i, j] = np.interp(t_out + delay[k], res.time, res.a_abs[k, :, j])
+        ok[idx] = res.ok
+        u[idx], v[idx], a[idx] = sample_from_slip_onset(res.time, (res.u, res.v, res.a_abs), delay, dt, n_s)
         return u, v, a, ok
 
     def __call__(self, X: np.ndarray) -> np.ndarray:

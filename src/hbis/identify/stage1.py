@@ -76,6 +76,7 @@ __all__ = [
     "release_delay",
     "isolation_building",
     "isolation_response",
+    "sample_from_slip_onset",
     "per_unit_mass",
     "ratio_space",
     "IsolationFitness",
@@ -237,15 +238,34 @@ def isolation_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_sam
     if not np.all(res.ok):
         bad = int(np.flatnonzero(~res.ok)[0])
         raise ModelError(f"stage 1: candidate {X[bad].tolist()} has a singular MLF matrix D")
+    return sample_from_slip_onset(res.time, (res.u, res.v), delay, dt, n_samples)
+
+
+def sample_from_slip_onset(time: np.ndarray, histories, delay: np.ndarray, dt: float, n_samples: int):
+    """Resample batched histories at ``delay + k·dt`` (k < ``n_samples``): the records' time axis,
+    which starts at the slip onset, ``delay`` after the start of the release ramp (per candidate).
+
+    Parameters
+    ----------
+    time : ndarray (nt,)
+        Simulation time [s].
+    histories : sequence of ndarray (n_candidates, nt, n_dof)
+    delay : ndarray (n_candidates,)
+        Slip-onset delay of each candidate [s] (:func:`release_delay`).
+
+    Returns
+    -------
+    tuple of ndarray (n_candidates, n_dof, n_samples), one per history.
+    """
     t_out = np.arange(n_samples) * dt
-    n_dof = res.u.shape[2]
-    u = np.empty((X.shape[0], n_dof, n_samples))
-    v = np.empty_like(u)
-    for i in range(X.shape[0]):
-        for j in range(n_dof):
-            u[i, j] = np.interp(t_out + delay[i], res.time, res.u[i, :, j])
-            v[i, j] = np.interp(t_out + delay[i], res.time, res.v[i, :, j])
-    return u, v
+    out = []
+    for h in histories:
+        r = np.empty((h.shape[0], h.shape[2], n_samples))
+        for i in range(h.shape[0]):
+            for j in range(h.shape[2]):
+                r[i, j] = np.interp(t_out + delay[i], time, h[i, :, j])
+        out.append(r)
+    return tuple(out)
 
 
 def ratio_space(x0: Mapping[str, float], lower: Mapping[str, float], upper: Mapping[str, float],
