@@ -67,19 +67,28 @@ def test_release_delay_is_the_engine_stick_at_release():
 
 
 def test_response_depends_on_ratios_only():
-    # scaling m, k0, k1, Q, mu N and c by one factor leaves the response unchanged
+    # scaling m, k0, k1, Q, mu N and c by one factor leaves the response unchanged: the ratio
+    # model against the oracle of the physical system (independent solver, exact to round-off),
+    # and against the engine at 0.25 ms (its error there 7e-9 m, plus linear interpolation
+    # between steps, h²/8·max|a| ≈ 1.2e-8 m)
+    from oracles.sdof_piecewise import SdofSystem, evaluate, push_release_case, simulate
+
     p = TEST9
     x = ratios(p, zeta=0.02)
     u, v = isolation_response(x[None], p["u0"], 0.02, 0.001, 3000)
     delay = float(release_delay(*x[:4], p["u0"], 0.02))
+    c = 2 * 0.02 * np.sqrt(16 * p["k0"] * p["m"])
+    system = SdofSystem(m=p["m"], k0=16 * p["k0"], k1=16 * p["k1"], Q=16 * p["Q"], F_f0=p["mu"] * N, c=c)
+    case = push_release_case(system, p["u0"], 0.02)
+    ref = evaluate(simulate(system, case.initial, case.load, t_end=3.1, dt=0.001), delay + 0.001 * np.arange(3000))
+    np.testing.assert_allclose(u[0, 0], ref.u, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(v[0, 0], ref.v, rtol=0, atol=1e-10)
     res = simulate_model(isolation_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.02),
-                         Release(p["u0"], 0.02), 0.001, 3.1)
+                         Release(p["u0"], 0.02), 2.5e-4, 3.1)
     t = np.arange(3000) * 0.001 + delay
-    np.testing.assert_allclose(u[0, 0], np.interp(t, res.time, res.u[:, 0]), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(v[0, 0], np.interp(t, res.time, res.v[:, 0]), rtol=0, atol=1e-11)
-    # c = 2 zeta sqrt(16 k0 m)
+    np.testing.assert_allclose(u[0, 0], np.interp(t, res.time, res.u[:, 0]), rtol=0, atol=5e-8)
     b = isolation_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.02)
-    assert b.dampers[0].c == pytest.approx(2 * 0.02 * np.sqrt(16 * p["k0"] * p["m"]))
+    assert b.dampers[0].c == pytest.approx(c)
 
 
 def synthetic(x, u0=0.1011, n=2500, dt=0.002, levels=2, noise=0.0, seed=0):

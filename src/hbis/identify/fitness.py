@@ -8,11 +8,15 @@ step cancels in the ratios).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from hbis.errors import ConfigError
 
 __all__ = [
+    "ChannelCentre",
+    "channel_centre",
     "normalised_sse",
     "pooled_normalised_sse",
     "isolation_fitness",
@@ -39,6 +43,33 @@ def _pair(measured: np.ndarray, model: np.ndarray, what: str) -> tuple[np.ndarra
     return measured, model
 
 
+@dataclass(frozen=True)
+class ChannelCentre:
+    """Decomposition of :func:`normalised_sse` for one history x compared with every channel.
+
+    With the channel energies E_i, ``weight`` W = Σ 1/E_i and the weighted mean
+    ``mean`` m̃ = Σ (m_i/E_i) / W,
+
+    .. math:: \\sum_i |x - m_i|^2 / E_i = W |x - m̃|^2 + \\sum_i |m_i - m̃|^2 / E_i
+
+    (the cross term vanishes by the choice of m̃); ``spread`` is the last sum, a property of
+    the data alone.
+    """
+
+    mean: np.ndarray
+    weight: float
+    spread: float
+
+
+def channel_centre(measured: np.ndarray) -> ChannelCentre:
+    """:class:`ChannelCentre` of measured channels (n_channels, n_samples)."""
+    measured = np.asarray(measured, dtype=float)
+    energy = np.einsum("ct,ct->c", measured, measured)
+    W = float(np.sum(1.0 / energy))
+    mean = (measured / energy[:, None]).sum(axis=0) / W
+    return ChannelCentre(mean, W, float(np.sum(np.einsum("ct,ct->c", measured - mean, measured - mean) / energy)))
+
+
 def normalised_sse(measured: np.ndarray, model: np.ndarray) -> np.ndarray:
     r"""Sum over channels of the channel-normalised squared error (one sum of Eq 3.6).
 
@@ -56,8 +87,15 @@ def normalised_sse(measured: np.ndarray, model: np.ndarray) -> np.ndarray:
     ndarray, shape (...)
     """
     measured, model = _pair(measured, model, "normalised_sse")
+    energy = np.einsum("ct,ct->c", measured, measured)
+    if model.shape[-2] == 1 and measured.shape[0] > 1:
+        # one history against every channel: one difference per candidate instead of n
+        # (einsum: BLAS was 30× slower here, its threads competing with the workers)
+        centre = channel_centre(measured)
+        d = model[..., 0, :] - centre.mean
+        return centre.weight * np.einsum("...t,...t->...", d, d) + centre.spread
     err = np.sum((model - measured) ** 2, axis=-1)
-    return np.sum(err / np.sum(measured**2, axis=-1), axis=-1)
+    return np.sum(err / energy, axis=-1)
 
 
 def pooled_normalised_sse(measured: np.ndarray, model: np.ndarray) -> np.ndarray:

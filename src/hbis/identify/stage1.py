@@ -31,9 +31,12 @@ the same motion that starts at t1; Δt is a function of the candidate's own rati
 
 Simulator
 ---------
-:func:`isolation_response` is the only place that runs the model: the engine's batched native
-kernel (:func:`hbis.engine.batch.simulate_batch`), a whole population per compiled call, in
-parallel over candidates; each row equals :func:`hbis.engine.simulate_model` of that candidate.
+:func:`isolation_response` is the only place that runs the model. The rigid model is solved
+exactly (:func:`hbis.engine.exact_sdof.release_response`: closed form between located events,
+sampled on the records' axis, ≈ 25 µs for a 4.3-s record), so the fit carries no time-step
+error; the flexible model runs on the engine's batched native kernel
+(:func:`hbis.engine.batch.simulate_batch`), a whole population per compiled call, in parallel
+over candidates; each row equals :func:`hbis.engine.simulate_model` of that candidate.
 
 Flexible variant
 ----------------
@@ -55,9 +58,10 @@ import numpy as np
 
 from hbis.engine import Release
 from hbis.engine.batch import BatchModel, simulate_batch
+from hbis.engine.exact_sdof import release_distance, release_response
 from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
-from hbis.identify.fitness import isolation_fitness, nrmse
+from hbis.identify.fitness import channel_centre, isolation_fitness, nrmse
 from hbis.identify.stats import (
     IsolationProperties,
     Repeatability,
@@ -112,6 +116,9 @@ DEFAULT_SEARCH: dict[str, dict[str, float]] = {
     "upper": {"m": 3000, "k0": 7000, "k1": 1000, "Q": 60, "mu": 0.05, "zeta": 0.05},
 }
 
+#: Candidates simulated at a time (bounds the memory of the histories of a large population).
+_CHUNK = 128
+
 #: Fitness of a non-physical candidate (k1 >= k0); Eq 3.6 of a motionless model is 2 per floor.
 _WALL = 1e3
 
@@ -146,11 +153,11 @@ def loading_branch_force(k0, k1, Q, u0):
 def release_delay(k0, k1, Q, muN, u0: float, ramp_s: float, n_bearings: int = 16):
     """Time from the start of the release ramp to the slip onset, Δt = 2μN/P0 · t_r [s].
 
-    While the push load P falls from ``P0 = n F_e(u0) + μN`` the sliders unload and reverse;
-    the base slips once P = n F_e(u0) − μN. Arguments as in :func:`loading_branch_force`
+    While the push load P falls from ``P0 = n F_e(u0) + sign(u0) μN`` the sliders unload and
+    reverse; the base slips once P = n F_e(u0) − sign(u0) μN. Arguments as in :func:`loading_branch_force`
     (ratios allowed: only μN/P0 enters).
     """
-    P0 = n_bearings * loading_branch_force(k0, k1, Q, u0) + np.asarray(muN, dtype=float)
+    P0 = n_bearings * loading_branch_force(k0, k1, Q, u0) + np.sign(u0) * np.asarray(muN, dtype=float)
     return 2 * np.asarray(muN, dtype=float) / np.abs(P0) * ramp_s
 
 
@@ -230,6 +237,9 @@ def isolation_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_sam
         for the rigid model).
     """
     X = np.atleast_2d(np.asarray(X, dtype=float))
+    if superstructure is None:
+        u, v, _ = release_response(X, u0, ramp_s, dt, n_samples, n_bearings)
+        return u[:, None], v[:, None]
     delay = release_delay(X[:, 0], X[:, 1], X[:, 2], X[:, 3], u0, ramp_s, n_bearings)
     buildings = [isolation_building(1.0, k0, k1, Q, muN, zeta, n_bearings, superstructure)
                  for k0, k1, Q, muN, zeta in X]
@@ -381,11 +391,18 @@ class IsolationFitness:
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, dtype=float))
-        ok = X[:, 0] > X[:, 1]
+        ok = np.flatnonzero(X[:, 0] > X[:, 1])
         f = _WALL * (1.0 + X[:, 1] / X[:, 0])
-        if ok.any():
-            u, v = self.response(X[ok])
-            f[ok] = isolation_fitness(self.disp, self.vel, u, v)
+        if self.superstructure is None and ok.size:
+            # Eq 3.6 of one history against every floor (fitness.ChannelCentre), the squared
+            # distances reduced inside the exact solver: no histories of the population in memory
+            cu, cv = channel_centre(self.disp), channel_centre(self.vel)
+            d = release_distance(X[ok], self.u0, self.ramp_s, self.dt, cu.mean, cv.mean, self.n_bearings)
+            f[ok] = cu.weight * d[:, 0] + cu.spread + cv.weight * d[:, 1] + cv.spread
+            return f
+        for rows in np.array_split(ok, -(-ok.size // _CHUNK)) if ok.size else ():
+            u, v = self.response(X[rows])
+            f[rows] = isolation_fitness(self.disp, self.vel, u, v)
         return f
 
 
