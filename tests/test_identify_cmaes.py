@@ -269,8 +269,10 @@ def test_local_sensitivity_finds_the_trade_off():
     assert seen[0].min() >= 0 and seen[0][:, 2].max() <= 1
 
 
-def test_default_local_cluster_gives_the_same_result():
-    # the default scheduler: a LocalCluster of worker processes, started and closed by the call
+def test_default_threads_and_local_processes_give_the_same_result():
+    # the default scheduler (Dask threads in this process) and a LocalCluster of worker
+    # processes, started and closed by the call
     pytest.importorskip("dask.distributed")
     ref = minimize(sphere, sphere_space(), runs=2, seed=4, scheduler=None)
     assert minimize(sphere, sphere_space(), runs=2, seed=4).runs == ref.runs
+    assert minimize(sphere, sphere_space(), runs=2, seed=4, scheduler="processes").runs == ref.runs

@@ -56,7 +56,8 @@ def register(subparsers) -> None:
     p.add_argument("--runs", type=int, default=10, help="IPOP-CMA-ES runs, population doubled at each (default 10)")
     p.add_argument("--seed", type=int, default=1, help="base seed of the runs (default 1)")
     p.add_argument("--scheduler", default="local", metavar="ADDR",
-                   help="'local' (default: a local Dask cluster), 'sync' (in this process) or a Dask scheduler address")
+                   help="'local' (default: Dask threads in this process), 'processes' (a local Dask cluster of "
+                        "worker processes), 'sync' (serial, in this process) or a Dask scheduler address")
     p.add_argument("--json", action="store_true", help="print JSON (an object for one test, an array for several)")
     p.add_argument("--report", metavar="DIR", help="write tables and figures into DIR")
     p.add_argument("--start", action="append", default=[], metavar="NAME=VALUE", help="start value of a parameter")

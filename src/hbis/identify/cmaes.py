@@ -12,7 +12,11 @@ Design choices
 * **Normalised coordinates.** CMA-ES searches ``z ∈ [0, 1]^n`` with
   ``x = lower + z (upper − lower)``, so one step size fits parameters that differ by orders of
   magnitude (m ≈ 2400 t next to μ ≈ 0.01).
-* **Bounds by pycma's** :class:`cma.BoundTransform`. Every candidate handed to ``evaluate``
+* **Bounds by pycma's** :class:`cma.BoundTransform`. The strategy samples genotypes; the
+  driver maps the whole batch through the transform at once (flattened: the map acts per
+  coordinate and is the same for every coordinate of the unit box) and tells pycma the
+  genotypes, which is what pycma's own boundary handler does one candidate at a time — 20 µs per
+  candidate there, more than a stage-1 simulation. Every candidate handed to ``evaluate``
   lies inside the box (a simulator never sees a negative mass or a friction coefficient above
   its bound), and the fitness is not distorted by a penalty whose weight must adapt; the
   transform is the identity in the interior and quadratic near a bound, so optima *on* a bound
@@ -41,6 +45,7 @@ Design choices
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import math
@@ -79,7 +84,7 @@ _RESERVED_OPTIONS = frozenset(
 )
 #: A fitted value closer to a bound than this fraction of the range is "on the bound".
 ON_BOUND_FRACTION = 1e-3
-_CHECKPOINT_VERSION = 1
+_CHECKPOINT_VERSION = 2
 
 
 def _as_tuple(name: str, values: Any, n: int | None) -> tuple[float, ...]:
@@ -339,8 +344,6 @@ def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping) -
     sig = np.broadcast_to(np.asarray(space.sigma0, dtype=float), (space.n,))
     opts = {
         **options,
-        "bounds": [0.0, 1.0],
-        "BoundaryHandler": cma.BoundTransform,
         "popsize": popsize,
         "seed": np.nan,  # pycma: do not touch the global generator
         "randn": np.random.RandomState(seed).randn,
@@ -349,14 +352,15 @@ def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping) -
         "verb_disp": 0,
         "CMA_stds": (sig / sig.max()).tolist(),
     }
-    es = cma.CMAEvolutionStrategy(space.to_unit(space.x0).tolist(), float(sig.max()), opts)
+    x0 = cma.BoundTransform([0.0, 1.0]).inverse(space.to_unit(space.x0))
+    es = cma.CMAEvolutionStrategy(np.asarray(x0, dtype=float).tolist(), float(sig.max()), opts)
     return _Run(popsize=popsize, seed=seed, es=es)
 
 
 def _finish(run: _Run, space: ParameterSpace) -> RunResult:
     res = run.es.result
     return RunResult(
-        x=tuple(space.from_unit(res.xbest).tolist()),
+        x=tuple(space.from_unit(_unit_box(np.asarray(res.xbest, dtype=float))).tolist()),
         f=float(res.fbest),
         evaluations=int(res.evaluations),
         iterations=int(res.iterations),
@@ -400,7 +404,8 @@ def _apply(fn: Evaluate, X: np.ndarray) -> np.ndarray:
 
 
 class _Evaluator:
-    """Evaluate a batch in-process or on a Dask cluster, chunked over the workers."""
+    """Evaluate a batch in-process, on Dask's threaded scheduler, or on a Dask cluster, chunked
+    over the workers."""
 
     def __init__(self, evaluate: Evaluate, scheduler: Any):
         self._evaluate = evaluate
@@ -414,11 +419,14 @@ class _Evaluator:
         sched = self._scheduler
         if sched is None or sched == "sync":
             return self
+        if sched == "local":
+            self._n_workers = os.cpu_count() or 1
+            return self
         from dask.distributed import Client, LocalCluster
 
         if isinstance(sched, Client):
             self._client = sched
-        elif sched == "local":
+        elif sched == "processes":
             cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
             self._client = Client(cluster)
             self._own = [self._client, cluster]
@@ -430,7 +438,7 @@ class _Evaluator:
             self._own = [self._client]
         else:
             raise ConfigError(
-                f"scheduler must be 'local', 'sync', None, an address or a dask Client; got {sched!r}"
+                f"scheduler must be 'local', 'processes', 'sync', None, an address or a dask Client; got {sched!r}"
             )
         self._n_workers = max(1, len(self._client.scheduler_info().get("workers", {})))
         self._remote = self._client.scatter(self._evaluate, broadcast=True)
@@ -441,9 +449,15 @@ class _Evaluator:
             obj.close()
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        if self._client is None:
+        if self._n_workers == 1 and self._client is None:
             return _apply(self._evaluate, X)
         chunks = [c for c in np.array_split(X, min(self._n_workers, len(X))) if len(c)]
+        if self._client is None:
+            import dask
+
+            parts = dask.compute(*[dask.delayed(_apply)(self._evaluate, c) for c in chunks],
+                                 scheduler="threads", num_workers=self._n_workers)
+            return np.concatenate(parts)
         futures = self._client.map(_apply, [self._remote] * len(chunks), chunks, pure=False)
         return np.concatenate(self._client.gather(futures))
 
@@ -469,14 +483,28 @@ def _progress_bar(enabled: bool | None):
     return tqdm(total=None, unit="eval", desc="CMA-ES", disable=not enabled, leave=False)
 
 
+@functools.lru_cache(maxsize=64)
+def _box_transform(size: int) -> cma.BoundTransform:
+    """pycma's transform of the unit box, set up for vectors of ``size`` (its set-up is a Python
+    loop over the coordinates, so it is kept per batch size)."""
+    tf = cma.BoundTransform([0.0, 1.0])
+    tf.repair(np.full(size, 0.5))
+    return tf
+
+
+def _unit_box(Z: np.ndarray) -> np.ndarray:
+    """Genotypes → points of the unit box by pycma's BoundTransform map, all rows at once."""
+    return np.asarray(_box_transform(Z.size).repair(Z.ravel().copy())).reshape(Z.shape)
+
+
 def _generation(state: _State, evaluator: _Evaluator, space: ParameterSpace) -> int:
     """Advance every active run by one generation on one batch; returns the evaluations used."""
     batches = [np.asarray(run.es.ask()) for run in state.active]
     Z = np.concatenate(batches)
-    F = _checked(evaluator(space.from_unit(Z)), len(Z))
+    F = _checked(evaluator(space.from_unit(_unit_box(Z))), len(Z))
     still, start = [], 0
     for run, Zr in zip(state.active, batches):
-        run.es.tell(list(Zr), F[start:start + len(Zr)].tolist())
+        run.es.tell(Zr, F[start:start + len(Zr)])
         start += len(Zr)
         if run.es.stop():
             state.finished.append(_finish(run, space))
@@ -519,10 +547,14 @@ def minimize(
     options : mapping, optional
         Further pycma options (``maxiter``, ``maxfevals``, ``tolfun``, ``tolx``, ...), passed through
         unchanged. The driver's own (bounds, seed, popsize, verbosity, CMA_stds) are refused.
-    scheduler : {"local", "sync", None} or str or dask.distributed.Client
-        ``"local"`` (default) starts a :class:`dask.distributed.LocalCluster` with one process per
-        core for the duration of the call; an address string connects to an existing scheduler;
-        a Client is used as is; ``None`` or ``"sync"`` evaluates in this process.
+    scheduler : {"local", "processes", "sync", None} or str or dask.distributed.Client
+        ``"local"`` (default): Dask's threaded scheduler, one chunk of the batch per core, in this
+        process — no start-up, about 1.6 ms per generation (a LocalCluster costs 3 s to start
+        and 11–15 ms per generation, measured), parallel when ``evaluate`` releases the GIL as
+        the compiled simulators do; ``"processes"`` starts a :class:`dask.distributed.LocalCluster`
+        with one worker process per core for the duration of the call (for an ``evaluate`` that
+        holds the GIL); an address string connects to an existing scheduler; a Client is used as
+        is; ``None`` or ``"sync"`` evaluates in this process, serially.
     checkpoint : path, optional
         Pickle the state here after every generation and resume from it when it exists.
     progress : bool, optional
