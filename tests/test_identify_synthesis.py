@@ -17,7 +17,7 @@ from hbis.identify.stage2 import (
     identify_superstructure,
     superstructure_space,
 )
-from hbis.identify.synthesis import full_building, simulate_release, synthesize
+from hbis.identify.synthesis import full_building, refine_isolation, simulate_release, synthesize
 from conftest import shared_path
 
 N = 13_900.0
@@ -113,3 +113,15 @@ def test_synthesis_of_identified_stages_is_no_worse_than_the_stages():
     assert syn.fitness <= 4 * s2.identification.best_f
     assert max(syn.nrmse_window["rel_vel"]) == pytest.approx(
         max(nrmse(d1.vel[1:, :2001] - d1.vel[0, :2001], r.rel_vel[:, :2001])), rel=1e-9)
+    # refined: stage 1 again on the flexible model with the identified superstructure at λ
+    # (measured: m -0.22 %, k0 -0.51 %, k1 -0.10 %, Q -0.46 % of truth.json; Eq 3.18 0.0182 -> 0.0090,
+    # 1.6x stage 2's own 0.0057; velocity NRMSE 0.3-1.0 % per level)
+    ref = refine_isolation(s1.parameters, s2.model, syn.lam, disp=d1.disp, vel=d1.vel, dt=d1.dt, u0=d1.u0,
+                           push_force_kN=d1.push_force_kN)
+    got, p = ref.parameters.physical(), truth["tests"]["09"]["params"]
+    for name, key in (("m", "m_total"), ("k0", "k0"), ("k1", "k1"), ("Q", "Q")):
+        assert got[name] == pytest.approx(p[key], rel=0.01), name
+    syn2 = synthesize(ref.parameters, s2.model, disp=d1.disp, vel=d1.vel, acc=d1.acc, dt=d1.dt, u0=d1.u0)
+    assert syn2.fitness <= 0.6 * syn.fitness and syn2.fitness <= 2 * s2.identification.best_f
+    assert np.all(np.array(syn2.nrmse["vel"]) <= np.array(syn.nrmse["vel"]))
+    assert syn2.superstructure_mass == pytest.approx(1602.4, rel=0.01)

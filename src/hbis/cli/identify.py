@@ -35,7 +35,7 @@ from hbis.identify.stage2 import (
     superstructure_space,
 )
 from hbis.identify.full import full_space, identify_full, start_from_stages
-from hbis.identify.synthesis import Synthesis, synthesize
+from hbis.identify.synthesis import Synthesis, refine_isolation, synthesize
 from hbis.model import Superstructure
 
 STAGES = ("isolation", "superstructure", "synthesis", "full")
@@ -190,10 +190,12 @@ def _superstructure_dict(res: SuperstructureIdentification) -> dict:
     return out
 
 
-def _synthesis_dict(s: Synthesis, s1: dict, s2: dict) -> dict:
+def _synthesis_dict(s: Synthesis, s1: dict, s2: dict, refined: dict) -> dict:
+    """JSON of the synthesis: ``s1`` the (rigid) stage 1, ``refined`` its flexible refit the
+    model is built from, ``s2`` stage 2."""
     b = s.building
     return {
-        "parameters": {"isolation": s1["parameters"], "superstructure": s2["parameters"], "lambda": s.lam,
+        "parameters": {"isolation": refined["parameters"], "superstructure": s2["parameters"], "lambda": s.lam,
                        "base_mass": s.base_mass, "superstructure_mass": s.superstructure_mass,
                        "floor_masses": b.superstructure.masses.tolist()},
         "error": s.fitness,
@@ -204,8 +206,9 @@ def _synthesis_dict(s: Synthesis, s1: dict, s2: dict) -> dict:
                         "superstructure": {"rel_vel": s2["nrmse_vel"], "rel_acc": s2["nrmse_acc"]}},
         "repeat": {"isolation": s1["repeat"], "superstructure": s2["repeat"]},
         "runs": {"isolation": s1["runs"], "superstructure": s2["runs"]},
-        "derived": {"isolation": s1["derived"], "K_ss": b.superstructure.K.tolist(), "C_ss": b.superstructure.C.tolist()},
+        "derived": {"isolation": refined["derived"], "K_ss": b.superstructure.K.tolist(), "C_ss": b.superstructure.C.tolist()},
         "isolation": s1,
+        "isolation_refined": refined,
         "superstructure": s2,
     }
 
@@ -220,12 +223,19 @@ def _identify(args, pr: ProcessedRecord) -> tuple[dict, tuple]:
     r1 = _stage1(args, pr)
     r2 = _stage2(args, pr)
     d = isolation_data(pr)
-    syn = synthesize(r1.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0, ramp_s=args.ramp)
-    two = _synthesis_dict(syn, r1.as_dict(), _superstructure_dict(r2))
+    rigid = synthesize(r1.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0,
+                       ramp_s=args.ramp)
+    r1f = refine_isolation(r1.parameters, r2.model, rigid.lam, disp=d.disp, vel=d.vel, dt=d.dt, u0=d.u0,
+                           push_force_kN=d.push_force_kN, ramp_s=args.ramp, seed=args.seed,
+                           scheduler=_scheduler(args))
+    syn = synthesize(r1f.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0, ramp_s=args.ramp)
+    two = _synthesis_dict(syn, r1.as_dict(), _superstructure_dict(r2), r1f.as_dict())
+    two["before_refinement"] = {"lambda": rigid.lam, "error": rigid.fitness,
+                                "nrmse": {k: list(v) for k, v in rigid.nrmse.items()}}
     if args.stage == "synthesis":
         return two, (r1, r2, syn)
-    m = r1.parameters.m or float(syn.base_mass + syn.superstructure_mass)
-    start = start_from_stages(r1.parameters.ratios, syn.building.superstructure.masses, r2.model.periods,
+    m = r1f.parameters.m or float(syn.base_mass + syn.superstructure_mass)
+    start = start_from_stages(r1f.parameters.ratios, syn.building.superstructure.masses, r2.model.periods,
                               r2.model.damping, r2.model.modes[:, 0], m)
     one = identify_full(d, superstructure_data(pr), space=full_space(r2.model.n_floors, sigma0=0.05, start=start),
                         runs=args.runs, seed=args.seed, ramp_s=args.ramp, progress=not args.json)

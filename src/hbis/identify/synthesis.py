@@ -14,6 +14,14 @@ and the result is compared with every record channel (NRMSE per channel).
 
 The simulated release starts at the start of the push-load ramp and is sampled from the slip
 onset (Δt = 2μN/P0 · t_r later), the time origin of the processed records (docs/signal.md).
+
+Refinement (:func:`refine_isolation`). Stage 1 fits the isolation on a rigid superstructure and
+carries that model's bias (about 1 % on m, k, μ) into the synthesis. Once stage 2 and λ are
+known, stage 1 is repeated with the flexible (1 + N)-DOF model — the identified superstructure at
+scale λ on the isolation, each floor against its own record — warm-started from the rigid
+result, and λ is calibrated again. Measured on twin test 09: one pass takes ≈ 3 s (1,400
+evaluations) and halves the synthesis' Eq 3.18 (0.0182 → 0.0090); a second pass changes
+nothing (λ to 1e-5).
 """
 
 from __future__ import annotations
@@ -27,11 +35,12 @@ from scipy.optimize import minimize_scalar
 from hbis.engine import Release, SimulationResult, simulate_model
 from hbis.errors import ConfigError
 from hbis.identify.fitness import nrmse, superstructure_fitness
-from hbis.identify.stage1 import IsolationParameters, release_delay
+from hbis.identify.stage1 import (PHYSICAL_NAMES, IsolationIdentification, IsolationParameters, identify_isolation,
+                                  per_unit_mass, release_delay)
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.model import BilinearBearing, Building, CoulombSliders, ViscousDamper
 
-__all__ = ["SampledResponse", "Synthesis", "full_building", "simulate_release", "synthesize"]
+__all__ = ["SampledResponse", "Synthesis", "full_building", "refine_isolation", "simulate_release", "synthesize"]
 
 
 def full_building(isolation: IsolationParameters, superstructure: ModalSuperstructure, lam: float,
@@ -238,3 +247,41 @@ def synthesize(isolation: IsolationParameters, superstructure: ModalSuperstructu
         nrmse={k: tuple(v.tolist()) for k, v in errors.items()},
         nrmse_window={k: tuple(v.tolist()) for k, v in window.items()},
     )
+
+
+def refine_isolation(isolation: IsolationParameters, superstructure: ModalSuperstructure, lam: float, *,
+                     disp: np.ndarray, vel: np.ndarray, dt: float, u0: float, push_force_kN: float | None,
+                     ramp_s: float = 0.02, n_bearings: int = 16, runs: int = 1, seed: int = 1,
+                     sigma0: float = 0.05, scheduler=None) -> IsolationIdentification:
+    """Stage 1 again on the flexible model of the synthesis (module notes), warm-started.
+
+    Parameters
+    ----------
+    isolation : IsolationParameters
+        The rigid stage-1 result (with its mass): start point.
+    superstructure : ModalSuperstructure
+        Stage 2.
+    lam : float
+        The synthesis' superstructure scale λ.
+    disp, vel : ndarray, shape (n_levels, n_samples)
+        Absolute displacements [m] and velocities [m/s] of every level from t1.
+    dt, u0, push_force_kN, ramp_s, n_bearings
+        As for :func:`hbis.identify.stage1.identify_isolation` (the mass comes from the push force
+        again, or is kept when there is none).
+    runs, seed, sigma0, scheduler
+        CMA-ES settings of the refit (a warm start: one run with small steps).
+
+    Returns
+    -------
+    IsolationIdentification
+        With ``model == "flexible"``.
+    """
+    ph = isolation.physical()
+    if ph is None:
+        raise ConfigError("synthesis needs the building mass: stage 1 had no push force and no given mass")
+    floors = per_unit_mass(superstructure.superstructure.scaled(lam), ph["m"])
+    return identify_isolation(disp, vel, dt, u0, push_force_kN=push_force_kN,
+                              mass_t=None if push_force_kN is not None else ph["m"],
+                              x0={k: ph[k] for k in PHYSICAL_NAMES}, sigma0=sigma0, ramp_s=ramp_s, N=isolation.N,
+                              n_bearings=n_bearings, runs=runs, seed=seed, scheduler=scheduler, progress=False,
+                              superstructure=floors)
