@@ -228,7 +228,8 @@ def _run_release(args, folder: Path, t0: float) -> int:
     else:
         print(f"effects added: {', '.join(e['name'] for e in out['effects']) or 'none'}")
         print(f"error (NRMSE, mean over channels): {_fmt(out['error_before'])} -> {_fmt(out['error_after'])}; "
-              f"held out: {_fmt(out['heldout_error_before'])} -> {_fmt(out['heldout_error_after'])}")
+              f"held out: {_fmt(out['heldout_error_before'])} -> {_fmt(out['heldout_error_after'])} "
+              f"(identified model before the loop: {_fmt(out['heldout_identified_error'])})")
         for c in out["candidates"]:
             print(f"  {c['name']:28s} {c['decision']}")
     return 0

@@ -10,6 +10,12 @@ effects' parameters and each training test's ratios together.
 Held-out error. For each validation test the isolation ratios are refitted with the effects'
 parameters kept from training; the error is the mean channel NRMSE [%], averaged over the tests.
 
+Two "before" errors are reported. ``identified`` is the model the loop is handed — stage 1 on
+each test, stage 2 and the synthesis λ, nothing refitted — the error a user sees before the loop.
+``heldout_error_before`` is the base model refitted exactly as every augmented model is (all
+compared channels, warm-started CMA-ES): the like-for-like comparison the acceptance of an
+effect rests on, so that no effect is credited with what a refit of the base model does alone.
+
 Rounds (:func:`diagnose_release_data`):
 
 1. *Probe* every candidate on the training tests: two short refits (a large and a small step of
@@ -386,6 +392,9 @@ class Diagnosis:
         Validation test → channel → NRMSE [%].
     heldout_isolation : dict
         Validation test → IsolationParameters under the final model.
+    identified : dict
+        Test → channel → NRMSE [%] of the identified model the loop starts from (stage 1, stage 2
+        and the synthesis λ, nothing refitted), training and validation tests.
     force_residual_before, force_residual_after : dict
         Training test → IsolationForceResidual.
     sparse : SparseStructure
@@ -405,11 +414,17 @@ class Diagnosis:
     heldout_before: dict[str, dict[str, float]]
     heldout_after: dict[str, dict[str, float]]
     heldout_isolation: dict[str, IsolationParameters]
+    identified: dict[str, dict[str, float]]
     force_residual_before: dict[str, IsolationForceResidual]
     force_residual_after: dict[str, IsolationForceResidual]
     sparse: SparseStructure
     amplitude: dict
     wall_time_s: float
+
+    @property
+    def heldout_identified_error(self) -> float | None:
+        """Mean held-out error of the identified model, before the loop [%]."""
+        return _mean_error({t: e for t, e in self.identified.items() if t in self.heldout_before})
 
     @property
     def effects(self) -> tuple[AppliedEffect, ...]:
@@ -426,6 +441,8 @@ class Diagnosis:
             "error_after": self.error_after,
             "heldout_error_before": self.heldout_error_before,
             "heldout_error_after": self.heldout_error_after,
+            "heldout_identified_error": self.heldout_identified_error,
+            "identified_errors": self.identified,
             "candidates": [{"name": c.name, "round": c.round, "score": c.score, "feature_r2": c.feature_r2,
                             "decision": c.decision, "error": c.error, "heldout_error": c.heldout_error,
                             "delta_bic": c.delta_bic, "parameters": c.parameters} for c in self.candidates],
@@ -557,8 +574,10 @@ def diagnose_release_data(
     if missing:
         raise ConfigError(f"diagnosis: no stage-1 start for test(s) {missing}")
     library = tuple(library if library is not None else release_library(tuple(compared_channels(train[0]))))
-    base_fit = fit_model(base, train, (AppliedEffect(superstructure_scale(), {"scale": 1.0}),), start,
-                         max_evaluations=fit_evaluations, seed=seed)
+    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
+    identified = {d.test_id: fit_model(base, [d], neutral, start, max_evaluations=0).errors[d.test_id]
+                  for d in (*train, *validate)}
+    base_fit = fit_model(base, train, neutral, start, max_evaluations=fit_evaluations, seed=seed)
     n_eff = {}
     for d in train:
         ch = _channels(base, d, [base_fit.isolation[d.test_id]], [base_fit.effects])
@@ -649,13 +668,13 @@ def diagnose_release_data(
         base=base_fit, final=current, candidates=tuple(records),
         error_before=base_fit.error, error_after=current.error,
         heldout_error_before=_mean_error(held_base), heldout_error_after=_mean_error(held_current),
-        heldout_before=held_base, heldout_after=held_current, heldout_isolation=held_iso,
+        heldout_before=held_base, heldout_after=held_current, heldout_isolation=held_iso, identified=identified,
         force_residual_before=_force_residuals(base, base_fit, train), force_residual_after=force_after,
         sparse=sparse, amplitude=amplitude, wall_time_s=_time.perf_counter() - t0,
     )
 
 
-def identify_base(records, *, runs: int = 1, superstructure_runs: int = 4, seed: int = 1
+def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed: int = 1
                   ) -> tuple[BaseModel, dict[str, IsolationParameters]]:
     """Stage 1 on every record, stage 2 and the synthesis (λ) on the first one.
 
@@ -668,7 +687,8 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 4, seed:
     superstructure_runs : int
         IPOP-CMA-ES runs of stage 2. Measured on twin test 05: 1–2 runs leave the third mode on
         its 50 Hz bound (floor accelerations 10–16 % NRMSE in the 2-s window), 4 runs find
-        19.9 Hz (3.7–10 %), 6 runs the same optimum.
+        19.9 Hz (3.7–10 %), 6 runs the same optimum. On the vfriction twin's test 05, 4 runs reach it
+        for 2 of 3 seeds (the third ends on the 50-Hz bound at twice the error), 6 runs for 3 of 3.
 
     Returns
     -------
@@ -722,7 +742,7 @@ def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
 
 
 def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, validate: Sequence[str] | None = None,
-                     *, seed: int = 1, runs: int = 1, superstructure_runs: int = 4, **options) -> Diagnosis:
+                     *, seed: int = 1, runs: int = 1, superstructure_runs: int = 6, **options) -> Diagnosis:
     """The loop on a release-test dataset folder (``hbis diagnose`` for release tests).
 
     Parameters
