@@ -277,8 +277,12 @@ def _print_text(stage: str, test_id: str, out: dict) -> None:
               f"zeta {np.round(p['damping'], 2).tolist()} %, phi1 {np.round(np.array(p['modes'])[0], 3).tolist()}")
         print(f"  error {s2['error']:.5g}, repeat {s2['repeat']}, on bound {s2['on_bound'] or 'none'}")
     if stage == "synthesis":
+        r, p = out["isolation_refined"], out["isolation_refined"]["parameters"]
+        print(f"  stage 1 refined on the flexible model: m {_fmt(p['m'])} t, k0 {_fmt(p['k0'])}, k1 {_fmt(p['k1'])} "
+              f"kN/m, Q {_fmt(p['Q'])} kN, mu {_fmt(p['mu'])} %, zeta {_fmt(p['zeta'])} %, error {r['error']:.5g}")
         print(f"  lambda {out['parameters']['lambda']:.4f}, base {out['parameters']['base_mass']:.1f} t, "
-              f"floors {out['parameters']['superstructure_mass']:.1f} t, error {out['error']:.5g}")
+              f"floors {out['parameters']['superstructure_mass']:.1f} t, error {out['error']:.5g} "
+              f"(with the rigid stage 1: {out['before_refinement']['error']:.5g})")
         for key, values in out["nrmse"].items():
             print(f"  NRMSE {key:>8}: " + " ".join(f"{v:6.2f}" for v in values) + " %")
 
