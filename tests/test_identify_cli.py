@@ -6,9 +6,14 @@ import gzip
 import json
 import shutil
 
+import numpy as np
 import pytest
 
+import hbis
 from hbis.cli import main
+from hbis.identify.datasets import isolation_data, load_processed
+from hbis.identify.fitness import nrmse
+from hbis.identify.stage1 import release_delay
 from conftest import shared_path
 
 TABLE_3_4 = {"D_y", "k_eff", "T_0", "T_eff", "T_1", "f_0", "f_eff", "f_1", "W_D_rubber", "W_D_sliders",
@@ -121,3 +126,16 @@ def test_synthesis_json(capsys, tmp_path):
     assert set(d["repeat"]) == {"isolation", "superstructure"}
     assert (tmp_path / "09_synthesis_response.png").exists()
     assert (tmp_path / "09_superstructure_modes_energy.png").exists()
+    # the synthesized model as a config: rerun, it reproduces the synthesis' errors against the
+    # record (sampled from its own slip onset, as the synthesis does)
+    cfg = hbis.load_config(tmp_path / "09_model.toml")
+    assert cfg.building.base_mass == pytest.approx(d["parameters"]["base_mass"], rel=1e-12)
+    assert cfg.building.superstructure.masses.tolist() == pytest.approx(d["parameters"]["floor_masses"], rel=1e-12)
+    res = hbis.simulate(cfg)
+    data = isolation_data(load_processed(shared_path("augusta-twin"), ["09"])[0])
+    p = d["parameters"]["isolation"]
+    m = p["m"]
+    delay = float(release_delay(p["k0"] / m, p["k1"] / m, p["Q"] / m, p["mu"] / 100 * 13_900 / m, data.u0, 0.02))
+    t = np.arange(data.disp.shape[1]) * data.dt + delay
+    u = np.interp(t, res.time, res.u[:, 0])
+    assert float(nrmse(data.disp[:1], u[None])[0]) == pytest.approx(d["nrmse"]["disp"][0], rel=1e-6)

@@ -62,7 +62,7 @@ from hbis.engine import GroundAcceleration, Release, SimulationResult, simulate_
 from hbis.engine.backends import get_backend
 from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 
-__all__ = ["Config", "load_config", "parse_config", "simulate"]
+__all__ = ["Config", "config_toml", "load_config", "parse_config", "simulate"]
 
 
 @dataclass(frozen=True)
@@ -261,3 +261,69 @@ def simulate(config: Config, solver: str | None = None, dt: float | None = None,
                              (("solver", solver), ("dt", dt), ("duration", duration), ("load", load))
                              if v is not None})
     return simulate_model(cfg.building, cfg.load, cfg.dt, cfg.duration, cfg.solver, cfg.options, cfg.fallback)
+
+
+def _toml_value(x) -> str:
+    if isinstance(x, (list, tuple)) or hasattr(x, "tolist"):
+        x = x.tolist() if hasattr(x, "tolist") else x
+        return "[" + ", ".join(_toml_value(v) for v in x) + "]"
+    if isinstance(x, str):
+        return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, int):
+        return str(x)
+    return repr(float(x))
+
+
+def config_toml(building: Building, load: Release, dt: float, duration: float, *, solver: str = "native",
+                story_heights_m=(), comment: str = "") -> str:
+    """A config file (the schema above) that reproduces ``building`` under a release ``load``.
+
+    The superstructure is written as explicit matrices (masses, K, C: exact, whatever modal data
+    it came from); :func:`load_config` of the text gives back the same building to the last
+    digit (``repr`` of every float). With ``hbis simulate`` it reruns the model, with
+    ``hbis earthquake`` it runs it under ground motions (the load is replaced there).
+
+    Parameters
+    ----------
+    building : Building
+        Bilinear bearings, Coulomb sliders and viscous dampers (the devices of the schema).
+    load : Release
+    dt, duration : float
+        Time step and simulated time, s.
+    solver : str
+    story_heights_m : sequence of float, optional
+    comment : str
+        First lines of the file (each prefixed with ``#``).
+
+    Raises
+    ------
+    ConfigError
+        A device or load the schema cannot express.
+    """
+    if building.superstructure is None:
+        raise ConfigError("config_toml: the schema describes buildings with a superstructure")
+    if not isinstance(load, Release):
+        raise ConfigError(f"config_toml: only a release load can be written, got {type(load).__name__}")
+    lines = [f"# {c}" for c in comment.splitlines()] + ["", "[model]", f"base_mass_t = {_toml_value(building.base_mass)}"]
+    if len(story_heights_m):
+        lines.append(f"story_heights_m = {_toml_value(list(story_heights_m))}")
+    ss = building.superstructure
+    lines += ["", "[model.superstructure]", f"masses_t = {_toml_value(ss.masses)}",
+              f"stiffness_kN_per_m = {_toml_value(ss.K)}", f"damping_kNs_per_m = {_toml_value(ss.C)}"]
+    for b in building.bearings:
+        lines += ["", "[[model.bearings]]", f"k0_kN_per_m = {_toml_value(b.k0)}", f"k1_kN_per_m = {_toml_value(b.k1)}",
+                  f"Q_kN = {_toml_value(b.Q)}", f"count = {int(b.count)}", f"dof = {int(b.dof)}"]
+    for sl in building.sliders:
+        if not isinstance(sl, CoulombSliders):
+            raise ConfigError(f"config_toml: {type(sl).__name__} has no entry in the config schema")
+        lines += ["", "[[model.sliders]]", f"mu = {_toml_value(sl.mu)}", f"axial_load_kN = {_toml_value(sl.axial_load_kN)}",
+                  f"count = {int(sl.count)}", f"dof = {int(sl.dof)}"]
+    for d in building.dampers:
+        lines += ["", "[[model.dampers]]", f"c_kNs_per_m = {_toml_value(d.c)}", f"count = {int(d.count)}",
+                  f"dof = {int(d.dof)}"]
+    lines += ["", "[load]", 'kind = "release"', f"u0_m = {_toml_value(load.u0_m)}", f"ramp_s = {_toml_value(load.ramp_s)}",
+              "", "[time]", f"dt_s = {_toml_value(dt)}", f"duration_s = {_toml_value(duration)}",
+              "", "[solver]", f"name = {_toml_value(solver)}", ""]
+    return "\n".join(lines)

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hbis.config import config_toml
+from hbis.engine import Release
 from hbis.errors import ConfigError
 from hbis.identify.datasets import (
     ProcessedRecord,
@@ -287,6 +289,17 @@ def _print_text(stage: str, test_id: str, out: dict) -> None:
             print(f"  NRMSE {key:>8}: " + " ".join(f"{v:6.2f}" for v in values) + " %")
 
 
+def _write_model(path: Path, syn: Synthesis, pr: ProcessedRecord, args) -> None:
+    """The synthesized model as a config file: ``hbis simulate`` reruns the test with it,
+    ``hbis earthquake`` runs it under ground motions."""
+    d = isolation_data(pr)
+    text = config_toml(syn.building, Release(d.u0, args.ramp), d.dt, round((d.disp.shape[1] + 1) * d.dt + args.ramp, 6),
+                       comment=f"Synthesized model of test {pr.test_id} ({pr.record.path}), "
+                               f"hbis identify --stage synthesis --seed {args.seed} --runs {args.runs};\n"
+                               f"λ = {syn.lam:.5f}, Eq 3.18 error {syn.fitness:.5g}; release from u0 = {d.u0} m.")
+    path.write_text(text)
+
+
 def run(args) -> int:
     """Identify every selected test; print text or JSON; write the report on request."""
     if args.runs < 1:
@@ -312,6 +325,8 @@ def run(args) -> int:
                              {"test_id": pr.test_id, "stage": "synthesis", **out["two_stage"]}, ramp_s=args.ramp)
             else:
                 write_report(args.report, args.stage, pr, results, outputs[-1], ramp_s=args.ramp)
+            if args.stage == "synthesis":
+                _write_model(Path(args.report) / f"{pr.test_id}_model.toml", results[2], pr, args)
         if not args.json:
             _print_text(args.stage, pr.test_id, out)
     if args.json:

@@ -1,0 +1,43 @@
+"""config_toml: an identified building written as a config file and read back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import hbis
+from hbis.config import Config, config_toml, parse_config
+from hbis.engine import Release
+from hbis.errors import ConfigError
+from hbis.model import Building, VelocityDependentSliders, ViscousDamper
+from engine_cases import augusta_config
+
+import tomllib
+
+
+def test_round_trip_gives_the_same_building_and_the_same_response(tmp_path):
+    cfg = augusta_config()
+    b = cfg.building
+    # a damper too, so every device kind of the schema is written
+    b = Building(b.base_mass, b.superstructure, b.bearings, b.sliders, (ViscousDamper(123.4, 2),))
+    path = tmp_path / "model.toml"
+    path.write_text(config_toml(b, Release(0.1011, 0.02), 0.001, 2.0, story_heights_m=(4.25, 3.0, 3.0),
+                                comment="two\nlines"))
+    back = hbis.load_config(path)
+    ref, got = b.assemble(), back.building.assemble()
+    for name in ("M", "C", "K"):  # repr of every float: exact
+        assert np.array_equal(getattr(ref, name), getattr(got, name)), name
+    assert back.story_heights_m == (4.25, 3.0, 3.0) and back.load == Release(0.1011, 0.02)
+    r1 = hbis.simulate(parse_config(tomllib.loads(path.read_text())))
+    r0 = hbis.simulate(Config(b, Release(0.1011, 0.02), 0.001, 2.0))
+    np.testing.assert_array_equal(r1.u, r0.u)
+
+
+def test_what_the_schema_cannot_say_is_refused():
+    cfg = augusta_config()
+    b = cfg.building
+    vf = Building(b.base_mass, b.superstructure, b.bearings, (VelocityDependentSliders(0.005, 0.016, 0.03, 13900.0),))
+    with pytest.raises(ConfigError, match="VelocityDependentSliders"):
+        config_toml(vf, Release(0.1, 0.02), 0.001, 1.0)
+    with pytest.raises(ConfigError, match="release"):
+        config_toml(b, object(), 0.001, 1.0)
