@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from conftest import shared_path
 
+from hbis.cli import main
 from hbis.identify.datasets import isolation_data, load_processed, superstructure_data
-from hbis.identify.full import FullFitness, full_buildings, full_names, full_space, identify_full
+from hbis.identify.full import (WARM_START_RUNS, FullFitness, full_buildings, full_names, full_space, identify_full,
+                                log_channel_errors)
 
 
 @pytest.fixture(scope="module")
@@ -30,6 +32,39 @@ def _truth_vector(truth):
                            phi1[:-1] / phi1[-1]])
 
 
+def _assert_recovers_truth(p, truth):
+    """Issue 4's stage-1 tolerances on the isolation, stage 2's on the frequencies."""
+    t = truth["tests"]["09"]["params"]
+    assert p["m"] == pytest.approx(t["m_total"], rel=0.03)
+    assert p["k0"] == pytest.approx(t["k0"], rel=0.05)
+    assert p["k1"] == pytest.approx(t["k1"], rel=0.03)
+    assert p["Q"] == pytest.approx(t["Q"], rel=0.03)
+    assert p["mu"] == pytest.approx(t["mu_pct"] / 100, rel=0.03)
+    freqs = 1.0 / np.array([p["T1"], p["T2"], p["T3"]])
+    assert freqs == pytest.approx(truth["declared_model"]["superstructure"]["fixed_base_freq_hz"], rel=0.03)
+
+
+def test_log_channel_errors_by_hand():
+    measured = np.array([[1.0, 2.0], [0.0, 3.0]])
+    model = np.array([[[1.5, 2.0], [0.0, 2.0]], [[1.0, 1.0], [1.0, 3.0]]])
+    # channel energies 5 and 9; squared errors (0.25, 1) and (1, 1)
+    expected = [np.log(0.25 / 5) + np.log(1 / 9), np.log(1 / 5) + np.log(1 / 9)]
+    assert log_channel_errors(measured, model) == pytest.approx(expected, rel=1e-14)
+
+
+def test_warm_start_steps_are_relative_to_the_start():
+    start = {"k0/m": 0.88, "T1": 0.244, "T3": 0.0503, "zeta1": 0.035, "phi1": 0.45}
+    space = full_space(3, start=start, step=0.02)
+    x = np.array(space.x0)
+    # one initial standard deviation in physical units: 2 % of each start value
+    for name, value in start.items():
+        i = space.index(name)
+        z = space.to_unit(x)
+        z[i] += np.broadcast_to(space.sigma0, (space.n,))[i]
+        assert space.from_unit(z)[i] - value == pytest.approx(0.02 * value, rel=0.01), name
+        assert x[i] == value
+
+
 def test_truth_is_near_the_optimum_and_unphysical_candidates_are_walled(twin09):
     truth, iso, sup = twin09
     xt = _truth_vector(truth)
@@ -40,23 +75,51 @@ def test_truth_is_near_the_optimum_and_unphysical_candidates_are_walled(twin09):
     assert full_buildings(bad[None], 3) == [None]
     f = fit(np.stack([xt, bad, xt * 1.05]))
     print("fitness at the truth:", f_truth)
-    assert f[1] == 1e3 and f[2] > f_truth and f_truth < 0.1
+    # the truth explains all but 1e-3 of every channel's energy on average (14 channels)
+    assert f[1] == 1e3 and f[2] > f_truth and f_truth < 14 * np.log(1e-3)
 
 
 def test_one_stage_fit_recovers_the_truth_from_a_perturbed_start(twin09):
+    """A start about as far off as the two-stage result (2 % per parameter). From 5 % the third
+    mode falls into the minimum in which it is switched off (T3 on its lower bound, measured),
+    the one stage 2's restarts escape: the default start is the two-stage result."""
     truth, iso, sup = twin09
     xt = _truth_vector(truth)
-    start = dict(zip(full_names(3), xt * np.exp(0.05 * np.random.default_rng(1).standard_normal(xt.size))))
+    start = dict(zip(full_names(3), xt * np.exp(0.02 * np.random.default_rng(1).standard_normal(xt.size))))
     start["zeta"] = 0.002
-    res = identify_full(iso, sup, space=full_space(3, sigma0=0.03, start=start), runs=1, seed=1,
-                        progress=False, maxfevals=2500)
-    p, t = res.parameters, truth["tests"]["09"]["params"]
+    res = identify_full(iso, sup, space=full_space(3, start=start, step=0.02), runs=1, seed=1,
+                        progress=False, maxfevals=3000)
+    p = res.parameters
     print("one-stage:", {k: round(v, 5) for k, v in p.items()}, "NRMSE", res.nrmse, "eval/s", res.evaluations_per_s)
-    assert res.identification.best_f <= FullFitness(iso, sup)(xt[None])[0] * 1.02
-    assert p["m"] == pytest.approx(t["m_total"], rel=0.03)
-    assert p["k0"] == pytest.approx(t["k0"], rel=0.05)
-    assert p["k1"] == pytest.approx(t["k1"], rel=0.03)
-    assert p["Q"] == pytest.approx(t["Q"], rel=0.03)
+    assert res.identification.best_f <= FullFitness(iso, sup)(xt[None])[0]
+    _assert_recovers_truth(p, truth)
     assert json.loads(json.dumps(res.as_dict()))["m"] == pytest.approx(p["m"])
-    freqs = 1.0 / np.array([p["T1"], p["T2"], p["T3"]])
-    assert freqs == pytest.approx(truth["declared_model"]["superstructure"]["fixed_base_freq_hz"], rel=0.03)
+
+
+@pytest.mark.slow
+def test_cli_full_stage_from_its_default_start_recovers_the_truth(capsys, twin09):
+    """``hbis identify --stage full`` as a user runs it: the two-stage warm start, then the joint fit."""
+    truth, iso, sup = twin09
+    code = main(["identify", str(shared_path("augusta-twin")), "--test", "09", "--stage", "full", "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    d = json.loads(out)
+    p = d["parameters"]
+    print("one-stage:", {k: round(v, 5) for k, v in p.items()}, d["evaluations"], "evaluations at",
+          d["evaluations_per_s"], "/s")
+    _assert_recovers_truth(p, truth)
+    assert d["repeat"] == "1/1"
+    two = d["two_stage"]
+    assert len(two["runs"]["isolation"]) == WARM_START_RUNS["isolation"]
+    assert len(two["runs"]["superstructure"]) == WARM_START_RUNS["superstructure"]
+    # the joint fit ends below its own start (the two-stage model) and below the truth
+    fit = FullFitness(iso, sup)
+    iso_2, ss_2 = two["parameters"]["isolation"], two["parameters"]["superstructure"]
+    m = iso_2["m"]
+    phi1 = np.array(ss_2["modes"])[0]
+    x_two = np.concatenate([[iso_2["k0"] / m, iso_2["k1"] / m, iso_2["Q"] / m, iso_2["mu"] / 100 * 13_900 / m,
+                             iso_2["zeta"] / 100], np.array(two["parameters"]["floor_masses"]) / m,
+                            1 / np.array(ss_2["frequencies"]), np.array(ss_2["damping"]) / 100, phi1[:-1] / phi1[-1]])
+    f_two, f_truth = fit(np.stack([x_two, _truth_vector(truth)]))
+    assert d["error"] == pytest.approx(fit(np.array([p[n] for n in full_names(3)])[None])[0], abs=1e-9)
+    assert d["error"] < f_two and d["error"] <= f_truth

@@ -3,16 +3,18 @@
 Stage 1 (isolation) fits the rigid-superstructure model (Eq 3.3) to the absolute response of all
 levels; stage 2 (superstructure) the fixed-base modal model driven by the base acceleration
 (Eq 3.13); synthesis runs both and calibrates the superstructure mass scale λ of the full model
-(Sec 4.7.1); full runs the synthesis and then identifies every parameter at once with the full
-MLF model (:mod:`hbis.identify.full`), starting from the two-stage result, and reports both
-errors. Start points and bounds: ``--start NAME=VALUE`` and ``--bounds NAME=LO:HI`` by the
-stage's parameter names — stage 1 ``m`` [t], ``k0``, ``k1`` [kN/m per bearing], ``Q`` [kN per
+(Sec 4.7.1); full runs the synthesis (stage 1 with 10 runs, stage 2 with 6) and then identifies
+every parameter at once with the full MLF model (:mod:`hbis.identify.full`), one run by default
+starting from the two-stage result with steps of 2 % of each value, and reports both errors
+(docs/one_stage.md). Start points and bounds: ``--start NAME=VALUE`` and ``--bounds NAME=LO:HI``
+by the stage's parameter names — stage 1 ``m`` [t], ``k0``, ``k1`` [kN/m per bearing], ``Q`` [kN per
 bearing], ``mu``, ``zeta`` [%]; stage 2 ``m1..mN`` [t], ``T1..TN`` [s], ``zeta1..zetaN`` [%],
 ``phi1..phi{N-1}`` (roof = 1).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 from pathlib import Path
@@ -36,7 +38,7 @@ from hbis.identify.stage2 import (
     parameter_names,
     superstructure_space,
 )
-from hbis.identify.full import full_space, identify_full, start_from_stages
+from hbis.identify.full import WARM_START_RUNS, WARM_STEP, full_space, identify_full, start_from_stages
 from hbis.identify.synthesis import Synthesis, refine_isolation, synthesize
 from hbis.model import Superstructure
 
@@ -55,7 +57,9 @@ def register(subparsers) -> None:
     p.add_argument("dataset", help="dataset folder (release tests <id>.csv.gz + <id>.json)")
     p.add_argument("--test", action="append", dest="tests", metavar="ID", help="test id (repeatable; default all)")
     p.add_argument("--stage", required=True, choices=STAGES, help="what to identify")
-    p.add_argument("--runs", type=int, default=10, help="IPOP-CMA-ES runs, population doubled at each (default 10)")
+    p.add_argument("--runs", type=int, default=None,
+                   help="IPOP-CMA-ES runs, population doubled at each (default 10; --stage full: runs of the "
+                        "joint fit, default 1; its two-stage start fits stage 1 with 10 runs, stage 2 with 6)")
     p.add_argument("--seed", type=int, default=1, help="base seed of the runs (default 1)")
     p.add_argument("--scheduler", default="local", metavar="ADDR",
                    help="'local' (default: Dask threads in this process), 'processes' (a local Dask cluster of "
@@ -222,8 +226,8 @@ def _identify(args, pr: ProcessedRecord) -> tuple[dict, tuple]:
     if args.stage == "superstructure":
         r2 = _stage2(args, pr)
         return _superstructure_dict(r2), (r2,)
-    r1 = _stage1(args, pr)
-    r2 = _stage2(args, pr)
+    r1 = _stage1(_stage_args(args, "isolation"), pr)
+    r2 = _stage2(_stage_args(args, "superstructure"), pr)
     d = isolation_data(pr)
     rigid = synthesize(r1.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0,
                        ramp_s=args.ramp)
@@ -239,7 +243,7 @@ def _identify(args, pr: ProcessedRecord) -> tuple[dict, tuple]:
     m = r1f.parameters.m or float(syn.base_mass + syn.superstructure_mass)
     start = start_from_stages(r1f.parameters.ratios, syn.building.superstructure.masses, r2.model.periods,
                               r2.model.damping, r2.model.modes[:, 0], m)
-    one = identify_full(d, superstructure_data(pr), space=full_space(r2.model.n_floors, sigma0=0.05, start=start),
+    one = identify_full(d, superstructure_data(pr), space=full_space(r2.model.n_floors, start=start, step=WARM_STEP),
                         runs=args.runs, seed=args.seed, ramp_s=args.ramp, progress=not args.json)
     out = one.as_dict()
     out["two_stage"] = two
@@ -300,8 +304,18 @@ def _write_model(path: Path, syn: Synthesis, pr: ProcessedRecord, args) -> None:
     path.write_text(text)
 
 
+def _stage_args(args, stage: str):
+    """``args`` for a stage fit; under ``--stage full`` with the warm start's runs of that stage
+    (``--runs`` counts the joint fit's runs there)."""
+    if args.stage != "full":
+        return args
+    return argparse.Namespace(**{**vars(args), "runs": WARM_START_RUNS[stage]})
+
+
 def run(args) -> int:
     """Identify every selected test; print text or JSON; write the report on request."""
+    if args.runs is None:
+        args.runs = 1 if args.stage == "full" else 10
     if args.runs < 1:
         raise ConfigError(f"--runs must be >= 1, got {args.runs}")
     if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):

@@ -16,9 +16,13 @@ ratios; the push force then fixes m)::
 The modes 2..N complete the first one M-orthonormally (:func:`~hbis.identify.stage2.complete_modes`,
 Eq 3.17 generalised), K_ss and C_ss follow from Eqs 3.21–3.23.
 
-Fitness, on every channel: Eq 3.6 on the absolute displacements and velocities of all levels
-plus the normalised squared errors of the floor velocities and accelerations relative to the
-base (the channels of Eq 3.18), over the whole processed record.
+Fitness, on every channel — the absolute displacements and velocities of all levels (Eq 3.6's
+channels) and the floor velocities and accelerations relative to the base (Eq 3.18's), over the
+whole processed record — is the sum of the logs of the channel-normalised squared errors
+(:func:`log_channel_errors`), not their sum: at the truth of twin test 09 the absolute channels
+leave 3e-4 of their energy unexplained and the relative ones 8e-2, so a plain sum lets the
+relative channels set the isolation parameters (measured: μ +2.9 %, Q −1.8 % against
+−0.2 %, −0.3 % with the logs; docs/one_stage.md).
 """
 
 from __future__ import annotations
@@ -34,16 +38,25 @@ from hbis.engine.batch import BatchModel, simulate_batch
 from hbis.errors import ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
 from hbis.identify.datasets import IsolationData, SuperstructureData
-from hbis.identify.fitness import isolation_fitness, nrmse, normalised_sse
+from hbis.identify.fitness import nrmse
 from hbis.identify.stage1 import (RATIO_NAMES, _mass, isolation_building, ratio_space, release_delay,
                                   sample_from_slip_onset)
 from hbis.identify.stage2 import complete_modes
 from hbis.model import Superstructure
 
-__all__ = ["full_names", "full_space", "start_from_stages", "full_buildings", "FullFitness", "FullIdentification",
-           "identify_full"]
+__all__ = ["WARM_START_RUNS", "WARM_STEP", "full_names", "full_space", "start_from_stages", "full_buildings",
+           "FullFitness", "log_channel_errors", "FullIdentification", "identify_full"]
 
 _WALL = 1e3
+
+#: IPOP runs of the stage fits of the warm start (the two-stage result): stage 1 is cheap
+#: (exact rigid solver, ≈ 8 s for 10 runs); stage 2 with 6 runs ≈ 20 s, where 10 runs cost
+#: 20 min here (IPOP's tenth population is 5,632) and 4 leave its third mode on a bound for
+#: some seeds.
+WARM_START_RUNS = {"isolation": 10, "superstructure": 6}
+#: Initial step of the joint fit from the warm start, as a fraction of each start value: the
+#: two-stage parameters are within about 1 % (isolation) to 4 % (floor masses) of the truth.
+WARM_STEP = 0.02
 
 
 def full_names(n_floors: int) -> tuple[str, ...]:
@@ -53,11 +66,30 @@ def full_names(n_floors: int) -> tuple[str, ...]:
             + tuple(f"phi{i}" for i in range(1, n_floors)))
 
 
-def full_space(n_floors: int, sigma0: float = 0.25, start: dict | None = None) -> ParameterSpace:
-    """Default search: stage 1's ratio space (Table 3.3 widened) and, for the floors, mass
-    fractions in [0.03, 0.5], periods in [0.02, 1] s, damping in [0, 0.1] and the first mode in
-    [0, 1], starting from Table 3.5's (equal floors, a linear first mode) or from ``start``
-    (name → value, e.g. the two-stage result; see :func:`start_from_stages`)."""
+def full_space(n_floors: int, sigma0: float = 0.25, start: dict | None = None,
+               step: float | None = None) -> ParameterSpace:
+    """The one-stage search space.
+
+    Bounds: stage 1's ratio space (Table 3.3 widened, :func:`~hbis.identify.stage1.ratio_space`)
+    and, for the floors, mass fractions in [0.03, 0.5], periods in [0.02, 1] s (Table 3.5's
+    range), damping in [0, 0.1] and the first mode in [0, 1]. The strictly positive parameters
+    (k0/m, k1/m, Q/m, mass fractions, periods) are searched in log coordinates, so that a step
+    is relative everywhere in ranges that span 5–50× (stage 2 does the same for the periods).
+
+    Parameters
+    ----------
+    n_floors : int
+    sigma0 : float
+        Initial step as a fraction of each (log) range (cold start).
+    start : dict, optional
+        Start values by name (e.g. the two-stage result, :func:`start_from_stages`); the others
+        from Table 3.3 (ratios of its start) and Table 3.5 (equal floors, periods 0.15/(k+1) s,
+        1 % damping, a linear first mode).
+    step : float, optional
+        Warm start: the initial step as a fraction of each start value instead of ``sigma0``
+        (of the range), e.g. 0.02 around a two-stage result that is within a few per cent; a
+        parameter starting near zero gets ``step`` of 1 % of its range.
+    """
     iso = ratio_space({}, {}, {})
     n = n_floors
     x0 = list(iso.x0) + [0.6 / (n + 1)] * n + [0.15 / (k + 1) for k in range(n)] + [0.01] * n \
@@ -66,11 +98,19 @@ def full_space(n_floors: int, sigma0: float = 0.25, start: dict | None = None) -
     for k, name in enumerate(names):
         if start and name in start:
             x0[k] = float(start[name])
-    lo = list(iso.lower) + [0.03] * n + [0.02] * n + [0.0] * n + [0.0] * (n - 1)
-    hi = list(iso.upper) + [0.5] * n + [1.0] * n + [0.1] * n + [1.0] * (n - 1)
+    lo = np.array(list(iso.lower) + [0.03] * n + [0.02] * n + [0.0] * n + [0.0] * (n - 1))
+    hi = np.array(list(iso.upper) + [0.5] * n + [1.0] * n + [0.1] * n + [1.0] * (n - 1))
+    log = np.array([True, True, True, False, False] + [True] * (2 * n) + [False] * (2 * n - 1))
     units = tuple(iso.units) + ("",) * n + ("s",) * n + ("",) * n + ("",) * (n - 1)
-    x0 = [min(max(x, l_ + 1e-9 * (h_ - l_)), h_ - 1e-9 * (h_ - l_)) for x, l_, h_ in zip(x0, lo, hi)]
-    return ParameterSpace(names, tuple(x0), tuple(lo), tuple(hi), sigma0=sigma0, units=units)
+    x0 = np.clip(x0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+    sigma: float | tuple[float, ...] = sigma0
+    if step is not None:
+        span = hi - lo
+        linear = step * np.maximum(np.abs(x0), 0.01 * span) / span
+        logs = np.log1p(step) / np.log(np.where(log, hi, np.e) / np.where(log, lo, 1.0))
+        sigma = tuple(np.minimum(np.where(log, logs, linear), 1.0).tolist())
+    return ParameterSpace(names, tuple(x0.tolist()), tuple(lo.tolist()), tuple(hi.tolist()), sigma0=sigma,
+                          units=units, log_scale=tuple(log.tolist()))
 
 
 def start_from_stages(isolation_ratios, masses_t, periods_s, damping, phi1, building_mass_t: float) -> dict:
@@ -155,10 +195,33 @@ class FullFitness:
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         u, v, a, ok = self.response(X)
-        f = (isolation_fitness(self.iso.disp, self.iso.vel, u, v)
-             + normalised_sse(self.sup.rel_vel, v[:, 1:] - v[:, :1])
-             + normalised_sse(self.sup.rel_acc, a[:, 1:] - a[:, :1]))
+        f = (log_channel_errors(self.iso.disp, u) + log_channel_errors(self.iso.vel, v)
+             + log_channel_errors(self.sup.rel_vel, v[:, 1:] - v[:, :1])
+             + log_channel_errors(self.sup.rel_acc, a[:, 1:] - a[:, :1]))
         return np.where(ok, f, _WALL)
+
+
+def log_channel_errors(measured: np.ndarray, model: np.ndarray) -> np.ndarray:
+    r"""Sum over channels of the log of the channel-normalised squared error,
+
+    .. math:: \sum_i \ln \frac{(x^i_{exp} - x^i)^T (x^i_{exp} - x^i)}{(x^i_{exp})^T x^i_{exp}},
+
+    i.e. −2/n × the Gaussian log-likelihood of the records with one unknown noise variance per
+    channel, maximised over the variances (up to a constant). Every channel weighs by its own
+    misfit: a 1 % smaller error counts the same on any channel, so the absolute displacements
+    (errors of 1e-4 of their energy) are not drowned by the relative accelerations (5e-2).
+
+    Parameters
+    ----------
+    measured : ndarray, shape (n_channels, n_samples)
+    model : ndarray, shape (n_candidates, n_channels, n_samples)
+
+    Returns
+    -------
+    ndarray, shape (n_candidates,)
+    """
+    err = np.einsum("...ct,...ct->...c", model - measured, model - measured)
+    return np.sum(np.log(err / np.einsum("ct,ct->c", measured, measured)), axis=-1)
 
 
 @dataclass(frozen=True)
@@ -208,10 +271,18 @@ def identify_full(iso: IsolationData, sup: SuperstructureData, *, space: Paramet
     iso, sup : IsolationData, SuperstructureData
         The processed test (:mod:`hbis.identify.datasets`).
     space : ParameterSpace, optional
-        Default :func:`full_space`.
+        Default :func:`full_space` (cold: Table 3.3's and 3.5's starts, steps of a quarter of
+        each range; on twin 09 two of three IPOP runs of 30,000 evaluations reached the warm
+        start's optimum, the other the minimum with the third mode switched off). ``hbis
+        identify --stage full`` starts from the two-stage result instead
+        (``full_space(n, start=start_from_stages(...), step=WARM_STEP)``).
     runs, seed, popsize, scheduler, progress
         As :func:`hbis.identify.cmaes.minimize` (in-process by default: the batched kernel
         uses the cores itself).
+    ramp_s, n_bearings, N
+        Release ramp [s], number of rubber bearings, slider axial load [kN] (for μ).
+    **options
+        pycma options (``maxfevals``, ``tolfun``, ...).
     """
     n = iso.disp.shape[0] - 1
     if n < 1:
