@@ -72,10 +72,11 @@ class _NativeSession:
     def __init__(self, P, lb, ub, options):
         self.P = np.ascontiguousarray(P)
         self.act = np.zeros(P.shape[0], dtype=np.int64)
+        self.mt = (0,) * P.shape[0]
 
     def solve(self, q, x0, lb, ub):
         x = np.zeros_like(q)
-        viol = kernel.solve_box_native(self.P, np.ascontiguousarray(q), self.act, x, lb, ub)
+        viol = kernel.solve_box_native(self.mt, self.P, np.ascontiguousarray(q), self.act, x, lb, ub)
         return x, bool(viol <= 1e-9)
 
 

@@ -6,7 +6,7 @@ every candidate's step matrices and runs its time loop inside one numba
 function, chunks of candidates in parallel threads (the loop releases the
 GIL), with the native exact box solver.  It shares every line of physics with :func:`hbis.engine.simulate_model`
 (:func:`hbis.engine.kernel.build_step_data` and
-:func:`hbis.engine.kernel.run_native`), so a batch row equals the single
+:func:`hbis.engine.kernel.run`), so a batch row equals the single
 simulation of that candidate to round-off (the compiler may order the same
 floating-point operations differently in the parallel function).
 
@@ -133,7 +133,7 @@ class BatchResult:
 
 
 @nb.njit(nogil=True, cache=True, error_model="numpy")
-def _run_batch(c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
+def _run_batch(dims, c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
     """Candidates c0 ≤ c < c1, one after the other (threads run chunks side by
     side; numba's ``prange`` was slower per candidate here)."""
     nc, nt, n = u.shape
@@ -181,8 +181,9 @@ def _run_batch(c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u
                 res[k] -= Bf[k, j] * Ff_init[c, j]
         for k in range(n):
             ac[0, k] = res[k] / m[c, k]
-        kkt = np.zeros(nt)
-        kernel.run_native(sd, P, uc, vc, ac, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt)
+        none = np.zeros(0)  # no backend chain: the native solver
+        kernel.run(dims, sd, P, uc, vc, ac, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, np.zeros(nt), none,
+                   np.zeros(0, dtype=np.int64), (none, none, none, none))
         ok[c] = True
 
 
@@ -225,9 +226,10 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
             c(f, dtype=float), c(u0, dtype=float), c(up0, dtype=float), c(Ff_init, dtype=float), u, v, a, ok)
     workers = max(1, min(threads or os.cpu_count() or 1, nc))
     edges = np.linspace(0, nc, workers + 1).astype(int)
+    dims = kernel.sizes(n, batch.Br.shape[1], batch.Bf.shape[1])
     if workers == 1:
-        _run_batch(0, nc, *args)
+        _run_batch(dims, 0, nc, *args)
     else:
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(lambda k: _run_batch(edges[k], edges[k + 1], *args), range(workers)))
+            list(pool.map(lambda k: _run_batch(dims, edges[k], edges[k + 1], *args), range(workers)))
     return BatchResult(t, u, v, a, a + ug[None, :, None], ok)

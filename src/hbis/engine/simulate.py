@@ -1,19 +1,28 @@
 """Time loop of the mixed Lagrangian formulation and the simulation result.
 
-:func:`simulate_model` runs a :class:`~hbis.model.Building` under a load.  With
-``solver="native"`` the whole loop runs compiled (:func:`hbis.engine.kernel.run_native`);
-with any other backend a Python loop calls the same compiled predictor and
-corrector around the backend's solve.  Each backend answer is checked by its
+:func:`simulate_model` runs a :class:`~hbis.model.Building` under a load.  The whole
+loop runs compiled (:func:`hbis.engine.kernel.run`); with ``solver="native"`` it
+solves each step's box QP itself, with any other backend it calls the backend's
+Python session from the compiled loop.  Each backend answer is checked by its
 KKT (natural) residual; a failed or inaccurate step raises
 :class:`~hbis.errors.StepError` naming the step, the time and the solver, unless
 a fallback chain is given, whose solvers are tried in order for that step.
+
+What depends only on the model and the time step (the assembly, the step
+matrices) and on the load and the time grid (P(t), the initial state) is set up
+once and kept for later calls with the same (immutable) building and load
+objects, as long as they live.
+The result's energy histories, absolute accelerations and stick flags are
+computed when first read.
 """
 
 from __future__ import annotations
 
 import time as _time
+import weakref
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from functools import cached_property
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -25,6 +34,19 @@ from hbis.model import Assembly, Building
 
 __all__ = ["SimulationResult", "simulate_model", "step_data", "check_positive_definite"]
 
+
+class _Run(NamedTuple):
+    """The set-up of one simulation, shared by every call with the same building,
+    load, time step and duration."""
+
+    asm: Assembly
+    sd: kernel.StepData
+    dims: tuple
+    time: np.ndarray
+    P: np.ndarray
+    ground_acceleration: np.ndarray
+    row0: tuple  # initial rows of u, v, a, u_p, F_e, F_h, F_p, F_f, F̄_f, F_cap
+    act0: np.ndarray  # initial active pattern
 
 
 @dataclass(frozen=True)
@@ -39,7 +61,7 @@ class SimulationResult:
         Displacement (m), velocity (m/s) and acceleration (m/s²) relative to the
         ground; columns = DOFs, base first.
     a_abs : ndarray (nt, n)
-        Absolute acceleration, m/s².
+        Absolute acceleration, m/s² (computed when first read).
     F_e, F_h, F_p, u_p : ndarray (nt, R)
         Per lumped rubber group: series-spring force F_e (= the bearing force),
         hardening-spring force F_h, plastic-slider force F_p (kN), plastic slip
@@ -49,8 +71,9 @@ class SimulationResult:
     F_f_mean : ndarray (nt, F)
         Step-mean friction force of the step ending at each sample, kN.
     stick : ndarray (nt, F) of bool
-        The group is stuck at the sample.
+        The group is stuck at the sample (computed when first read).
     energy : EnergyTerms
+        Computed when first read.
     solver : str
         Backend that solved the steps (``solver_steps`` says how many each, if
         a fallback was used).
@@ -64,19 +87,34 @@ class SimulationResult:
     u: np.ndarray
     v: np.ndarray
     a: np.ndarray
-    a_abs: np.ndarray
     F_e: np.ndarray
     F_h: np.ndarray
     F_p: np.ndarray
     u_p: np.ndarray
     F_f: np.ndarray
     F_f_mean: np.ndarray
-    stick: np.ndarray
-    energy: EnergyTerms
     solver: str
     solver_steps: Mapping[str, int] = field(default_factory=dict)
     max_kkt_residual: float = 0.0
     wall_s: float = 0.0
+    _run: _Run | None = field(default=None, repr=False, compare=False)
+    _F_cap: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def a_abs(self) -> np.ndarray:
+        """Absolute acceleration, m/s²."""
+        return self.a + self._run.ground_acceleration[:, None]
+
+    @cached_property
+    def stick(self) -> np.ndarray:
+        """Stuck flags (nt, F): the group's DOF at rest and its force below the breakaway capacity."""
+        sd = self._run.sd
+        return (self.v[:, sd.fdof] == 0.0) & (np.abs(self.F_f) < sd.hold)
+
+    @cached_property
+    def energy(self) -> EnergyTerms:
+        """Energy histories (Eq 4.37)."""
+        return energy_terms(self._run.asm, self._run.P, self.u, self.v, self.F_e, self.F_h, self.u_p, self._F_cap)
 
     @property
     def dt(self) -> float:
@@ -154,6 +192,66 @@ def _time_grid(dt: float, duration: float) -> np.ndarray:
     return np.arange(nsteps + 1) * dt
 
 
+class _SetupCache:
+    """Set-ups keyed by the identity of immutable model objects and by plain
+    values; an entry goes when one of its objects is garbage-collected."""
+
+    def __init__(self):
+        self._entries: dict = {}
+
+    def get(self, objects: tuple, values: tuple, build):
+        """The entry of ``objects`` and ``values``; ``build()`` makes a missing one."""
+        key = tuple(id(obj) for obj in objects) + values
+        hit = self._entries.get(key)
+        if hit is not None:
+            return hit[0]
+        entry = build()
+
+        def drop(_, key=key, entries=self._entries):
+            entries.pop(key, None)
+
+        self._entries[key] = (entry, [weakref.ref(obj, drop) for obj in objects])
+        return entry
+
+
+_MODELS = _SetupCache()
+_RUNS = _SetupCache()
+
+
+def _model(building: Building, dt: float):
+    """Assembly, step data and :func:`kernel.sizes` of a building at time step ``dt``."""
+    def build():
+        asm = building.assemble()
+        sd = step_data(asm, dt)
+        return asm, sd, kernel.sizes(asm.n_dof, asm.rubber.k_e.size, asm.friction.F_f0.size)
+
+    return _MODELS.get((building,), (dt,), build)
+
+
+def _setup(building: Building, load, dt: float, duration: float) -> _Run:
+    """The :class:`_Run` of a simulation: model, time grid, P(t) and the initial rows."""
+    def build():
+        t = _time_grid(dt, duration)
+        asm, sd, dims = _model(building, dt)
+        P = np.ascontiguousarray(load.forces(asm, t), dtype=float)
+        s0 = load.initial_state(asm)
+        rb, fr = asm.rubber, asm.friction
+        Fe = rb.k_e * (rb.B.T @ s0.u - s0.up)
+        Fh = rb.k_h * s0.up
+        Fp = Fe - Fh
+        a = sd.minv * (P[0] - asm.C @ s0.v - asm.K @ s0.u - rb.B @ Fe - fr.B @ s0.Ff)
+        act = np.concatenate([np.where(np.abs(Fp) >= rb.F_y * (1 - 1e-12), np.sign(Fp), 0),
+                              np.where(np.abs(s0.Ff) >= fr.F_f0 * (1 - 1e-12), np.sign(s0.Ff), 0)])
+        row0 = (s0.u, s0.v, a, s0.up, Fe, Fh, Fp, s0.Ff, s0.Ff, np.abs(s0.Ff))
+        return _Run(asm, sd, dims, t, P, load.ground_acceleration(t), row0, act.astype(np.int64))
+
+    return _RUNS.get((building, load), (dt, duration), build)
+
+
+#: An empty backend chain (tolerances, step counts, shared arrays): the loop solves natively.
+_NATIVE = (np.zeros(0), np.zeros(0, dtype=np.int64), (np.zeros(0),) * 4)
+
+
 def simulate_model(
     building: Building,
     load,
@@ -184,63 +282,43 @@ def simulate_model(
     -------
     SimulationResult
     """
-    options = dict(options or {})
     chain = [get_backend(solver)] + [get_backend(name) for name in fallback]
-    asm = building.assemble()
-    t = _time_grid(dt, duration)
-    sd = step_data(asm, dt)
-    P = np.ascontiguousarray(load.forces(asm, t))
-    s0 = load.initial_state(asm)
-    nt, n = t.size, asm.n_dof
-    R, F = asm.rubber.k_e.size, asm.friction.F_f0.size
-    u, v, a = np.zeros((nt, n)), np.zeros((nt, n)), np.zeros((nt, n))
-    up, Fe, Fh, Fp = (np.zeros((nt, R)) for _ in range(4))
-    Ff, Ffm, Fcap = np.zeros((nt, F)), np.zeros((nt, F)), np.zeros((nt, F))
-    u[0], v[0], up[0] = s0.u, s0.v, s0.up
-    bu0 = asm.rubber.B.T @ s0.u
-    Fe[0] = asm.rubber.k_e * (bu0 - s0.up)
-    Fh[0] = asm.rubber.k_h * s0.up
-    Fp[0] = Fe[0] - Fh[0]
-    Ff[0] = Ffm[0] = s0.Ff
-    Fcap[0] = np.abs(s0.Ff)
-    a[0] = sd.minv * (P[0] - asm.C @ v[0] - asm.K @ u[0] - asm.rubber.B @ Fe[0] - asm.friction.B @ Ff[0])
-    act = np.zeros(R + F, dtype=np.int64)
-    act[:R] = np.where(np.abs(Fp[0]) >= asm.rubber.F_y * (1 - 1e-12), np.sign(Fp[0]), 0).astype(np.int64)
-    act[R:] = np.where(np.abs(s0.Ff) >= asm.friction.F_f0 * (1 - 1e-12), np.sign(s0.Ff), 0).astype(np.int64)
+    run = _setup(building, load, dt, duration)
+    sd, nt = run.sd, run.time.size
+    st = tuple(np.empty((nt, r.size)) for r in run.row0)
+    for arr, r in zip(st, run.row0):
+        arr[0] = r
+    act = run.act0.copy()
     kkt = np.zeros(nt)
-    sessions, tols = [], np.zeros(len(chain))
-    if chain[0].name != "native":
+    native = chain[0].name == "native"
+    sessions = []
+    if native:
+        tols, used, io = _NATIVE
+    else:
+        tols, used = np.zeros(len(chain)), np.zeros(len(chain), dtype=np.int64)
+        io = tuple(np.zeros(sd.U.size) for _ in range(4))  # x, q, lb, ub, shared with the sessions
         ub = (sd.U > 0).astype(float)
+        options = options or {}
         for k, b in enumerate(chain):
             opts = {**b.defaults, **options.get(b.name, {})}
             tols[k] = float(opts.pop("check_tol", b.check_tol))
             sessions.append(b.setup(sd.Dn, -ub, ub, opts))
-    used = np.zeros(len(chain), dtype=np.int64)
-    kernel._ACTIVE.sessions = sessions
+    kernel._ACTIVE.sessions, kernel._ACTIVE.io = sessions, io
     start = _time.perf_counter()
-    if chain[0].name == "native":
-        kernel.run_native(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt)
-        failed = -1
-    else:
-        try:
-            failed = kernel.run_backends(sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, used)
-        finally:
-            kernel._ACTIVE.sessions = []
+    try:
+        failed = kernel.run(run.dims, sd, run.P, *st, act, kkt, tols, used, io)
+    finally:
+        kernel._ACTIVE.sessions, kernel._ACTIVE.io = [], ()
+    wall = _time.perf_counter() - start
     if failed >= 0:
         names = " → ".join(b.name for b in chain)
-        raise StepError(f"step {failed} (t = {t[failed + 1]:.6f} s): solver {names} failed or was "
+        raise StepError(f"step {failed} (t = {run.time[failed + 1]:.6f} s): solver {names} failed or was "
                         f"inaccurate (KKT residual above {', '.join(f'{x:.0e}' for x in tols)})")
-    counts = {"native": nt - 1} if chain[0].name == "native" else {b.name: int(k) for b, k in zip(chain, used)}
-    wall = _time.perf_counter() - start
-    ug = load.ground_acceleration(t)
-    stick = np.zeros((nt, F), dtype=bool)
-    for j in range(F):
-        d = sd.fdof[j]
-        stick[:, j] = (v[:, d] == 0.0) & (np.abs(Ff[:, j]) < asm.friction.F_static[j])
-    energy = energy_terms(asm, P, u, v, Fe, Fh, up, Fcap)
-    used = [name for name, k in counts.items() if k]
+    counts = {"native": nt - 1} if native else {b.name: int(k) for b, k in zip(chain, used)}
+    names = [name for name, k in counts.items() if k]
+    u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap = st
     return SimulationResult(
-        t, u, v, a, a + ug[:, None], Fe, Fh, Fp, up, Ff, Ffm, stick, energy,
-        solver=used[0] if len(used) == 1 else "+".join(used), solver_steps=counts,
-        max_kkt_residual=float(kkt.max()), wall_s=wall,
+        run.time.copy(), u, v, a, Fe, Fh, Fp, up, Ff, Ffm,
+        solver=names[0] if len(names) == 1 else "+".join(names), solver_steps=counts,
+        max_kkt_residual=float(kkt.max()), wall_s=wall, _run=run, _F_cap=Fcap,
     )
