@@ -161,8 +161,9 @@ def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h):
 @nb.njit(cache=True, error_model="numpy")
 def fill_step(sd, h):
     """The :class:`StepData` of the same model at time step ``h``, written into the
-    h-dependent arrays of ``sd`` (S⁻¹ and its products, D, its block inverses);
-    nothing else is allocated.  Returns ``sd`` with its ``h`` field set."""
+    h-dependent arrays of ``sd`` (S⁻¹ and its products, D, its block inverses,
+    zero if D is not positive definite); only the m×m factor of that check is
+    allocated.  Returns ``sd`` with its ``h`` field set."""
     n = sd.minv.size
     R = sd.ke.size
     m = sd.U.size
