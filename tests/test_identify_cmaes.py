@@ -276,3 +276,27 @@ def test_default_threads_and_local_processes_give_the_same_result():
     ref = minimize(sphere, sphere_space(), runs=2, seed=4, scheduler=None)
     assert minimize(sphere, sphere_space(), runs=2, seed=4).runs == ref.runs
     assert minimize(sphere, sphere_space(), runs=2, seed=4, scheduler="processes").runs == ref.runs
+
+
+def test_runs_equal_pycmas_own_bounded_runs_to_the_last_bit():
+    # independent reference: pycma's CMAEvolutionStrategy with its BoundTransform handler on the
+    # unit box, told the phenotypes one candidate at a time (what the driver does in bulk); the
+    # optimum sits near a bound so that the transform and pycma's std cap both act
+    cma = pytest.importorskip("cma")
+    space = ParameterSpace(("a", "b", "c"), (0.5, 0.9, 0.2), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), sigma0=0.3)
+
+    def f(X):
+        X = np.atleast_2d(X)
+        return ((X - np.array([0.99, 0.97, 0.3])) ** 2).sum(1) + 0.2 * np.sin(9 * X).sum(1)
+
+    got = minimize(f, space, runs=1, seed=5, scheduler=None)
+    opts = {"bounds": [0.0, 1.0], "BoundaryHandler": cma.BoundTransform, "popsize": default_popsize(3),
+            "seed": np.nan, "randn": np.random.RandomState(ipop_seeds(5, 1)[0]).randn, "verbose": -9,
+            "verb_log": 0, "verb_disp": 0, "CMA_stds": [1.0, 1.0, 1.0]}
+    es = cma.CMAEvolutionStrategy(list(space.to_unit(space.x0)), 0.3, opts)
+    while not es.stop():
+        X = es.ask()
+        es.tell(X, f(space.from_unit(np.asarray(X))).tolist())
+    assert got.runs[0].iterations == es.result.iterations
+    assert got.best_f == es.result.fbest
+    np.testing.assert_array_equal(got.best_x, space.from_unit(np.asarray(es.result.xbest)))

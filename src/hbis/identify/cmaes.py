@@ -16,7 +16,10 @@ Design choices
   driver maps the whole batch through the transform at once (flattened: the map acts per
   coordinate and is the same for every coordinate of the unit box) and tells pycma the
   genotypes, which is what pycma's own boundary handler does one candidate at a time — 20 µs per
-  candidate there, more than a stage-1 simulation. Every candidate handed to ``evaluate``
+  candidate there, more than a stage-1 simulation. pycma also caps each coordinate's standard
+  deviation at ``maxstd_boundrange`` (1/3) of its bound range when it has bounds; the driver
+  passes that cap as ``maxstd``, and the runs then equal pycma's bounded runs to the last bit
+  (tested). Every candidate handed to ``evaluate``
   lies inside the box (a simulator never sees a negative mass or a friction coefficient above
   its bound), and the fitness is not distorted by a penalty whose weight must adapt; the
   transform is the identity in the interior and quadratic near a bound, so optima *on* a bound
@@ -344,6 +347,9 @@ def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping) -
     sig = np.broadcast_to(np.asarray(space.sigma0, dtype=float), (space.n,))
     opts = {
         **options,
+        # what pycma's bound handling adds beyond the transform: the std of a coordinate is
+        # capped at maxstd_boundrange (default 1/3) of its bound range, here the unit box
+        "maxstd": options.get("maxstd", options.get("maxstd_boundrange", 1 / 3)),
         "popsize": popsize,
         "seed": np.nan,  # pycma: do not touch the global generator
         "randn": np.random.RandomState(seed).randn,
