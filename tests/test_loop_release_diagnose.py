@@ -150,7 +150,8 @@ def test_vfriction_twin_parameters_within_25_percent_of_the_truth(vfriction):
 @pytest.mark.slow
 def test_vfriction_twin_heldout_mean_falls_by_40_percent_from_the_identified_model(vfriction):
     # before = the identified model the loop is handed (stage 1, stage 2, λ; nothing refitted),
-    # measured 9.32 % on test 09 (u_b 1.10, v_b 2.27); after = the augmented model, refitted
+    # measured 9.32 % on test 09 (u_b 1.10, v_b 2.27) → 5.32 % (u_b 0.22, v_b 0.34); after = the augmented
+    # model, refitted
     d, _ = vfriction
     (held,) = d.heldout_before
     assert d.heldout_error_after <= 0.6 * d.heldout_identified_error
@@ -161,7 +162,7 @@ def test_vfriction_twin_heldout_mean_falls_by_40_percent_from_the_identified_mod
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: held-out mean 8.21 → 5.44 % (−34 %): the six-channel base fit "
+@pytest.mark.xfail(strict=True, reason="measured: held-out mean 8.21 → 5.32–5.44 % (−35 %): the six-channel base fit "
                    "is already at 8.2 % and the accelerometer noise alone gives 5.25 % on test 09, so −40 % is "
                    "out of reach on this measure (docs/loop_release.md)")
 def test_vfriction_twin_heldout_mean_falls_by_40_percent_from_the_refitted_base(vfriction):
