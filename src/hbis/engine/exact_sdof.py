@@ -104,9 +104,7 @@ def _velocity_zero(A0, A1, y0, yv0, sig, w2, kappa, s, span):
         else:
             tau = yv0 / w if w != 0.0 and yv0 / w > 0.0 else math.inf
         return tau if tau <= span else math.inf
-    if not span < math.inf:
-        span = 10.0  # not reached: a load ramp always has a finite length
-    lo = 0.0
+    lo = 0.0  # a load ramp (A1 ≠ 0) always has a finite span
     for j in range(1, _SCAN + 1):
         hi = span * j / _SCAN
         if s * _at(hi, A0, A1, y0, yv0, sig, w2, kappa)[1] <= 0.0:
@@ -281,16 +279,16 @@ def _distance_batch(X, n, u0, ramp, dt, ref_u, ref_v, out):
         out[c, 1] = sv
 
 
-def _checked(X, u0, ramp_s, dt, n_samples, n_bearings) -> np.ndarray:
+def _checked(what, X, u0, ramp_s, dt, n_samples, n_bearings) -> np.ndarray:
     X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
     if X.ndim != 2 or X.shape[1] != 5:
-        raise ConfigError(f"release_response: X must have shape (n, 5), got {X.shape}")
+        raise ConfigError(f"{what}: X must have shape (n, 5), got {X.shape}")
     if not np.all(np.isfinite(X)) or np.any(X[:, :3] <= 0) or np.any(X[:, 3:] < 0) or np.any(X[:, 1] >= X[:, 0]):
-        raise ConfigError("release_response: every row needs finite k0/m > k1/m > 0, Q/m > 0, μN/m ≥ 0, ζ ≥ 0")
+        raise ConfigError(f"{what}: every row needs finite k0/m > k1/m > 0, Q/m > 0, μN/m ≥ 0, ζ ≥ 0")
     for name, value, ok in (("u0", u0, u0 != 0), ("ramp_s", ramp_s, ramp_s >= 0), ("dt", dt, dt > 0),
                             ("n_samples", n_samples, n_samples >= 1), ("n_bearings", n_bearings, n_bearings >= 1)):
         if not (math.isfinite(value) and ok):
-            raise ConfigError(f"release_response: {name} = {value!r} is out of range")
+            raise ConfigError(f"{what}: {name} = {value!r} is out of range")
     return X
 
 
@@ -319,7 +317,7 @@ def release_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_sampl
     delay : ndarray, shape (n_candidates,)
         Slip onset after the start of the release [s].
     """
-    X = _checked(X, u0, ramp_s, dt, n_samples, n_bearings)
+    X = _checked("release_response", X, u0, ramp_s, dt, n_samples, n_bearings)
     u = np.empty((X.shape[0], int(n_samples)))
     v = np.empty_like(u)
     delay = np.empty(X.shape[0])
@@ -351,7 +349,7 @@ def release_distance(X: np.ndarray, u0: float, ramp_s: float, dt: float, ref_u: 
     ref_v = np.ascontiguousarray(ref_v, dtype=float)
     if ref_u.ndim != 1 or ref_u.shape != ref_v.shape:
         raise ConfigError(f"release_distance: references {ref_u.shape}, {ref_v.shape} must be one shape (n_samples,)")
-    X = _checked(X, u0, ramp_s, dt, ref_u.size, n_bearings)
+    X = _checked("release_distance", X, u0, ramp_s, dt, ref_u.size, n_bearings)
     out = np.empty((X.shape[0], 2))
     _distance_batch(X, float(n_bearings), float(u0), float(ramp_s), float(dt), ref_u, ref_v, out)
     return out

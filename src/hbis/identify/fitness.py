@@ -26,7 +26,8 @@ __all__ = [
 ]
 
 
-def _pair(measured: np.ndarray, model: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+def _pair(measured: np.ndarray, model: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Checked arrays and the energy of every measured channel."""
     measured = np.asarray(measured, dtype=float)
     model = np.asarray(model, dtype=float)
     if measured.ndim != 2:
@@ -40,7 +41,7 @@ def _pair(measured: np.ndarray, model: np.ndarray, what: str) -> tuple[np.ndarra
     zero = np.flatnonzero(~(energy > 0))
     if zero.size:
         raise ConfigError(f"{what}: measured channel {zero[0]} is identically zero; it cannot normalise an error")
-    return measured, model
+    return measured, model, energy
 
 
 @dataclass(frozen=True)
@@ -61,10 +62,15 @@ class ChannelCentre:
     spread: float
 
 
-def channel_centre(measured: np.ndarray) -> ChannelCentre:
-    """:class:`ChannelCentre` of measured channels (n_channels, n_samples)."""
+def channel_centre(measured: np.ndarray, energy: np.ndarray | None = None) -> ChannelCentre:
+    """:class:`ChannelCentre` of measured channels (n_channels, n_samples); ``energy``, their
+    energies, when the caller has them."""
     measured = np.asarray(measured, dtype=float)
-    energy = np.einsum("ct,ct->c", measured, measured)
+    if energy is None:
+        energy = np.einsum("ct,ct->c", measured, measured)
+        if not np.all(energy > 0):
+            raise ConfigError(f"channel_centre: measured channel {int(np.argmin(energy > 0))} is identically zero; "
+                              "it cannot normalise an error")
     W = float(np.sum(1.0 / energy))
     mean = (measured / energy[:, None]).sum(axis=0) / W
     return ChannelCentre(mean, W, float(np.sum(np.einsum("ct,ct->c", measured - mean, measured - mean) / energy)))
@@ -86,12 +92,11 @@ def normalised_sse(measured: np.ndarray, model: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (...)
     """
-    measured, model = _pair(measured, model, "normalised_sse")
-    energy = np.einsum("ct,ct->c", measured, measured)
+    measured, model, energy = _pair(measured, model, "normalised_sse")
     if model.shape[-2] == 1 and measured.shape[0] > 1:
         # one history against every channel: one difference per candidate instead of n
         # (einsum: BLAS was 30× slower here, its threads competing with the workers)
-        centre = channel_centre(measured)
+        centre = channel_centre(measured, energy)
         d = model[..., 0, :] - centre.mean
         return centre.weight * np.einsum("...t,...t->...", d, d) + centre.spread
     err = np.sum((model - measured) ** 2, axis=-1)
@@ -105,7 +110,7 @@ def pooled_normalised_sse(measured: np.ndarray, model: np.ndarray) -> np.ndarray
 
     Shapes as in :func:`normalised_sse`.
     """
-    measured, model = _pair(measured, model, "pooled_normalised_sse")
+    measured, model, _ = _pair(measured, model, "pooled_normalised_sse")
     return np.sum((model - measured) ** 2, axis=(-2, -1)) / np.sum(measured**2)
 
 

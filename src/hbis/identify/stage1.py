@@ -33,7 +33,7 @@ Simulator
 ---------
 :func:`isolation_response` is the only place that runs the model. The rigid model is solved
 exactly (:func:`hbis.engine.exact_sdof.release_response`: closed form between located events,
-sampled on the records' axis, ≈ 25 µs for a 4.3-s record), so the fit carries no time-step
+sampled on the records' axis, 13–15 µs for test 9's 4,342 samples), so the fit carries no time-step
 error; the flexible model runs on the engine's batched native kernel
 (:func:`hbis.engine.batch.simulate_batch`), a whole population per compiled call, in parallel
 over candidates; each row equals :func:`hbis.engine.simulate_model` of that candidate.
@@ -48,6 +48,7 @@ compared each with its own record in Eq 3.6; this removes the rigid model's own 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time as _time
 from collections.abc import Mapping
@@ -384,6 +385,12 @@ class IsolationFitness:
         object.__setattr__(self, "disp", u)
         object.__setattr__(self, "vel", v)
 
+    @functools.cached_property
+    def _centres(self):
+        """Channel centres of the records (rigid model: Eq 3.6 of one history against every
+        floor, :class:`~hbis.identify.fitness.ChannelCentre`), computed once per fitness."""
+        return channel_centre(self.disp), channel_centre(self.vel)
+
     def response(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u, v) of the model, shape (n_candidates, n_dof, n_samples) (n_dof = 1 when rigid)."""
         return isolation_response(X, self.u0, self.ramp_s, self.dt, self.disp.shape[1], self.n_bearings,
@@ -396,7 +403,7 @@ class IsolationFitness:
         if self.superstructure is None and ok.size:
             # Eq 3.6 of one history against every floor (fitness.ChannelCentre), the squared
             # distances reduced inside the exact solver: no histories of the population in memory
-            cu, cv = channel_centre(self.disp), channel_centre(self.vel)
+            cu, cv = self._centres
             d = release_distance(X[ok], self.u0, self.ramp_s, self.dt, cu.mean, cv.mean, self.n_bearings)
             f[ok] = cu.weight * d[:, 0] + cu.spread + cv.weight * d[:, 1] + cv.spread
             return f
