@@ -66,7 +66,9 @@ def test_block_held_by_the_sliders_does_not_move():
 
 def test_agrees_with_the_mlf_engine_at_a_small_step():
     # the engine's error at h = 0.25 ms is 7e-9 m on this case (tests/test_engine_sdof.py), and
-    # its linear interpolation between steps adds h²/8·max|a| ≈ 1.2e-8 m
+    # its linear interpolation between steps adds h²/8·max|a| ≈ 1.2e-8 m; on the velocity the
+    # interpolation across a jump of the acceleration (2μN/m = 0.13 m/s² at a reversal, yield
+    # kinks) adds up to h/4·Δa ≈ 8e-6 m/s
     m, k0, k1, Q, muN, zeta, u0, ramp = CASES["damped"]
     h, dt, n = 2.5e-4, 0.001, 4000
     u, v, delay = release_response(np.array([[k0 / m, k1 / m, Q / m, muN / m, zeta]]), u0, ramp, dt, n)
