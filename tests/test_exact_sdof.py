@@ -11,7 +11,8 @@ import pytest
 from hbis.engine import Release, simulate_model
 from hbis.engine.exact_sdof import release_response
 from hbis.errors import ConfigError
-from hbis.identify.stage1 import isolation_building, release_delay
+from hbis.engine import Release
+from hbis.identify.stage1 import isolation_building
 from oracles.sdof_piecewise import SdofSystem, evaluate, push_release_case, simulate
 
 N_B = 16
@@ -46,7 +47,8 @@ def test_matches_the_event_driven_oracle(name):
     ref, onset, sol = oracle(m, k0, k1, Q, muN, zeta, u0, ramp, dt, n)
     u, v, delay = release_response(np.array([[k0 / m, k1 / m, Q / m, muN / m, zeta]]), u0, ramp, dt, n)
     assert delay[0] == pytest.approx(onset, abs=1e-13)
-    assert delay[0] == pytest.approx(float(release_delay(k0, k1, Q, muN, u0, ramp)), rel=1e-12)
+    assert delay[0] == pytest.approx(Release(u0, ramp).slip_delay(isolation_building(m, k0, k1, Q, muN, zeta)),
+                                     rel=1e-12)
     # both are exact: agreement to round-off of the closed forms (the oracle's brentq: 1e-15 s)
     np.testing.assert_allclose(u[0], ref.u, rtol=0, atol=1e-11)
     np.testing.assert_allclose(v[0], ref.v, rtol=0, atol=1e-10)

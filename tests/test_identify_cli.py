@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import hbis
+from hbis.engine import Release
 from hbis.cli import main
 from hbis.identify.datasets import isolation_data, load_processed
 from hbis.identify.fitness import nrmse
-from hbis.identify.stage1 import release_delay
 from conftest import shared_path
 
 TABLE_3_4 = {"D_y", "k_eff", "T_0", "T_eff", "T_1", "f_0", "f_eff", "f_1", "W_D_rubber", "W_D_sliders",
@@ -135,7 +135,7 @@ def test_synthesis_json(capsys, tmp_path):
     data = isolation_data(load_processed(shared_path("augusta-twin"), ["09"])[0])
     p = d["parameters"]["isolation"]
     m = p["m"]
-    delay = float(release_delay(p["k0"] / m, p["k1"] / m, p["Q"] / m, p["mu"] / 100 * 13_900 / m, data.u0, 0.02))
+    delay = Release(data.u0, 0.02).slip_delay(cfg.building)
     t = np.arange(data.disp.shape[1]) * data.dt + delay
     u = np.interp(t, res.time, res.u[:, 0])
     assert float(nrmse(data.disp[:1], u[None])[0]) == pytest.approx(d["nrmse"]["disp"][0], rel=1e-6)

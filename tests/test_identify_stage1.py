@@ -15,14 +15,12 @@ from hbis.identify.stage1 import (
     IsolationFitness,
     fitness_profile,
     identify_isolation,
-    loading_branch_force,
     ratio_space,
-    release_delay,
     isolation_building,
     isolation_response,
     per_unit_mass,
 )
-from hbis.model import Superstructure
+from hbis.model import BilinearBearing, Superstructure
 from conftest import shared_path
 
 N = 13_900.0
@@ -44,18 +42,20 @@ def test_push_force_balances_loading_branch_and_friction():
     # isolation_at_release: F_e of the 16 bearings, F_f = mu N, P0 = F_e + F_f)
     for tid, t in truth().items():
         p, rel = t["params"], t["scenario"]["isolation_at_release"]
-        F_e = 16 * loading_branch_force(p["k0"], p["k1"], p["Q"], p["u0"])
+        F_e = BilinearBearing(p["k0"], p["k1"], p["Q"], count=16).loading_force(p["u0"])
         assert F_e == pytest.approx(rel["F_e"], rel=1e-9), tid
-        assert p["mu_pct"] / 100 * N == pytest.approx(rel["F_f"], rel=1e-9)
+        b = isolation_building(2400.0, p["k0"], p["k1"], p["Q"], p["mu_pct"] / 100 * N, 0.0)
+        assert Release(p["u0"]).push_force(b) == pytest.approx(rel["F_e"] + rel["F_f"], rel=1e-9), tid
     # below the yield displacement the branch is elastic: k0 u0
-    assert loading_branch_force(2000.0, 500.0, 30.0, 0.01) == pytest.approx(20.0)  # u_y = 0.02 m
+    assert BilinearBearing(2000.0, 500.0, 30.0).loading_force(0.01) == pytest.approx(20.0)  # u_y = 0.02 m
+    assert BilinearBearing(2000.0, 500.0, 30.0).loading_force(-0.04) == pytest.approx(-50.0)  # -(Q + k1 |u|)
 
 
 def test_release_delay_is_the_engine_stick_at_release():
     # Delta t = 2 mu N / P0 * t_r; independent reference: the first moving sample of the engine
     # simulation of the same release at a 0.05 ms step
     p = TEST9
-    delay = float(release_delay(p["k0"], p["k1"], p["Q"], p["mu"] * N, p["u0"], 0.02))
+    delay = Release(p["u0"], 0.02).slip_delay(isolation_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.0))
     assert delay == pytest.approx(2 * 157.07 / 1770.83 * 0.02, rel=1e-4)  # 3.547 ms
     h = 5e-5
     res = simulate_model(isolation_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.0),
@@ -76,7 +76,7 @@ def test_response_depends_on_ratios_only():
     p = TEST9
     x = ratios(p, zeta=0.02)
     u, v = isolation_response(x[None], p["u0"], 0.02, 0.001, 3000)
-    delay = float(release_delay(*x[:4], p["u0"], 0.02))
+    delay = Release(p["u0"], 0.02).slip_delay(isolation_building(1.0, *x))
     c = 2 * 0.02 * np.sqrt(16 * p["k0"] * p["m"])
     system = SdofSystem(m=p["m"], k0=16 * p["k0"], k1=16 * p["k1"], Q=16 * p["Q"], F_f0=p["mu"] * N, c=c)
     case = push_release_case(system, p["u0"], 0.02)
@@ -122,7 +122,7 @@ def test_identifies_a_synthetic_rigid_record_and_its_mass_from_the_push_force():
     p = TEST9
     x = ratios(p)
     U, V, dt, u0 = synthetic(x, noise=0.01)
-    P0 = 16 * loading_branch_force(p["k0"], p["k1"], p["Q"], u0) + p["mu"] * N
+    P0 = Release(u0).push_force(isolation_building(p["m"], p["k0"], p["k1"], p["Q"], p["mu"] * N, 0.0))
     res = identify_isolation(U, V, dt, u0, push_force_kN=P0, runs=1, seed=3, scheduler=None)
     got = res.parameters.physical()
     for name in ("m", "k0", "k1", "Q", "mu"):

@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from hbis.engine import Release, simulate_model
+
 from hbis.errors import ConfigError
 from hbis.identify.datasets import isolation_data, load_processed, superstructure_data
 from hbis.identify.fitness import isolation_fitness, nrmse
@@ -17,7 +19,7 @@ from hbis.identify.stage2 import (
     identify_superstructure,
     superstructure_space,
 )
-from hbis.identify.synthesis import full_building, refine_isolation, simulate_release, synthesize
+from hbis.identify.synthesis import full_building, refine_isolation, synthesize
 from conftest import shared_path
 
 N = 13_900.0
@@ -68,9 +70,12 @@ def test_lambda_calibration_recovers_the_twin_superstructure_mass():
     assert s.base_mass + s.superstructure_mass == pytest.approx(2400.0)
     # the synthesized response against the records (measured: disp <= 0.6 %, vel <= 1.1 %)
     assert max(s.nrmse["disp"]) < 1.0 and max(s.nrmse["vel"]) < 2.0
-    # and against an independent engine run of the same building
-    r = simulate_release(s.building, iso, d.u0, d.dt, d.disp.shape[1])
-    np.testing.assert_allclose(r.disp, s.response.disp, atol=1e-12)
+    # and against a single (not batched) engine run of the same building, read by np.interp at
+    # the slip onset: batch rows equal single runs to round-off
+    res = simulate_model(s.building, Release(d.u0, 0.02), d.dt, (d.disp.shape[1] + 2) * d.dt + 0.02)
+    t = np.arange(d.disp.shape[1]) * d.dt + Release(d.u0, 0.02).slip_delay(s.building)
+    np.testing.assert_allclose(s.response.u[0], [np.interp(t, res.time, res.u[:, j]) for j in range(4)],
+                               rtol=0, atol=1e-12)
 
 
 def test_bad_synthesis_input():
@@ -103,7 +108,7 @@ def test_synthesis_of_identified_stages_is_no_worse_than_the_stages():
     syn = synthesize(s1.parameters, s2.model, disp=d1.disp, vel=d1.vel, acc=d1.acc, dt=d1.dt, u0=d1.u0)
     r = syn.response
     # stage 1's own measure (Eq 3.6 over all levels), the synthesized model with its own floors
-    f_syn = float(isolation_fitness(d1.disp, d1.vel, r.disp, r.vel))
+    f_syn = float(isolation_fitness(d1.disp, d1.vel, r.u[0], r.v[0]))
     assert f_syn <= s1.identification.best_f
     assert np.all(np.array(syn.nrmse["vel"]) <= np.array(s1.nrmse_vel) + 0.05)
     # the calibrated floor mass against the twin's declared 1602.4 t (rigid-model bias of m, k:
@@ -112,7 +117,7 @@ def test_synthesis_of_identified_stages_is_no_worse_than_the_stages():
     # stage 2's measure: within 4x of stage 2's own fit (measured 3.4x, see the docstring)
     assert syn.fitness <= 4 * s2.identification.best_f
     assert max(syn.nrmse_window["rel_vel"]) == pytest.approx(
-        max(nrmse(d1.vel[1:, :2001] - d1.vel[0, :2001], r.rel_vel[:, :2001])), rel=1e-9)
+        max(nrmse(d1.vel[1:, :2001] - d1.vel[0, :2001], (r.v[0, 1:] - r.v[0, :1])[:, :2001])), rel=1e-9)
     # refined: stage 1 again on the flexible model with the identified superstructure at λ
     # (measured: m -0.22 %, k0 -0.51 %, k1 -0.10 %, Q -0.46 % of truth.json; Eq 3.18 0.0182 -> 0.0090,
     # 1.6x stage 2's own 0.0057; velocity NRMSE 0.3-1.0 % per level)

@@ -19,7 +19,8 @@ from hbis.identify.datasets import IsolationData
 from hbis.identify.stage1 import IsolationParameters
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.loop.release.diagnose import BaseModel, default_split, diagnose_release, diagnose_release_data
-from hbis.loop.release.effects import AppliedEffect, push_load, release_library, simulate_channels
+from hbis.engine import Release
+from hbis.loop.release.effects import AppliedEffect, release_library, simulate_channels
 
 #: Declared superstructure of the Augusta twins (truth.json "declared_model", at 2400 t).
 SS = ModalSuperstructure(np.array([733.3, 589.5, 279.6]), np.array([4.1, 12.8, 19.9]),
@@ -61,7 +62,7 @@ def _synthetic(effect_name, values, seed):
         disp[0] += 5e-5 * rng.standard_normal(SAMPLES)
         vel[0] += 1e-4 * rng.standard_normal(SAMPLES)
         acc += 2e-3 * 9.80665 * rng.standard_normal(acc.shape)
-        push = push_load(b, u0)[0] * (1 + 0.005 * rng.standard_normal())
+        push = Release(u0).push_force(b) * (1 + 0.005 * rng.standard_normal())
         data.append(IsolationData(tid, DT, disp, vel, acc, u0, push, CHANNELS))
         wrong = np.array([1.05, 0.95, 1.05, 0.95, 1.0])
         r = np.array([k0 / M, k1 / M, Q / M, mu * N / M, 0.01]) * wrong

@@ -13,11 +13,9 @@ from hbis.loop.release.effects import (
     AppliedEffect,
     augmented_building,
     model_effects,
-    push_load,
     release_library,
     sensor_effects,
     simulate_channels,
-    slip_delay,
     superstructure_scale,
 )
 
@@ -108,13 +106,13 @@ def test_slip_delay_and_push_load_match_the_engine(mu_static_ratio):
     dt = 1e-4
     res = simulate_model(b, Release(U0, 0.02), dt, 0.02)
     first = int(np.flatnonzero(res.v[:, 0] != 0)[0])
-    delay = slip_delay(b, U0, 0.02)
+    delay = Release(U0, 0.02).slip_delay(b)
     # the engine's first moving sample is the first or second step after the predicted onset
     assert res.time[first - 2] <= delay + 1e-12 and delay <= res.time[first] + 1e-12
-    asm = b.assemble()
-    rb, fr = asm.rubber, asm.friction
-    P0 = Release(U0).pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static)[3]
-    assert push_load(b, U0)[0] == pytest.approx(abs(P0.sum()), rel=1e-12)
+    # by hand: 16 bearings on the post-yield branch (U0 = 0.1 m > u_y = 26 mm), Q + k1 U0 each,
+    # plus the breakaway force mu_s N of the sliders
+    assert Release(U0).push_force(b) == pytest.approx(16 * (40.2 + 600.0 * U0) + mu_static_ratio * 157.0,
+                                                      rel=1e-12)
 
 
 def test_batched_channels_equal_single_runs():
@@ -123,6 +121,6 @@ def test_batched_channels_equal_single_runs():
     both = simulate_channels([b1, b2], U0, DT, NS, LEVELS)
     for k, b in enumerate((b1, b2)):
         res = simulate_model(b, Release(U0), DT, (NS + 3) * DT)
-        t = np.arange(NS) * DT + slip_delay(b, U0, 0.02)
+        t = np.arange(NS) * DT + Release(U0, 0.02).slip_delay(b)
         np.testing.assert_allclose(both["u_b"][k], np.interp(t, res.time, res.u[:, 0]), rtol=0, atol=1e-9)
         np.testing.assert_allclose(both["a3"][k], np.interp(t, res.time, res.a_abs[:, 3]), rtol=0, atol=1e-7)

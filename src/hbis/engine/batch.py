@@ -13,6 +13,11 @@ floating-point operations differently in the parallel function).
 Loads must be separable, P(t) = P0 · f(t): the release of a push load
 (:class:`~hbis.engine.loads.Release`, P0 from each candidate's pushed state) and
 a ground acceleration (:class:`~hbis.engine.loads.GroundAcceleration`, P0 = −M·1).
+
+:func:`simulate_release` is the one release-test simulation of the identification and the
+loop: candidates of any topologies, each simulated from the start of its release ramp and
+sampled on the records' time axis, which starts at the slip onset
+(:meth:`~hbis.engine.loads.Release.slip_delay`).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from hbis.engine.loads import GroundAcceleration, Release
 from hbis.engine.simulate import _time_grid
 from hbis.errors import ConfigError, ModelError
 
-__all__ = ["BatchModel", "BatchResult", "simulate_batch"]
+__all__ = ["BatchModel", "BatchResult", "ReleaseResponse", "simulate_batch", "simulate_release"]
 
 
 @dataclass(frozen=True)
@@ -233,3 +238,89 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
         with ThreadPoolExecutor(workers) as pool:
             list(pool.map(lambda k: _run_batch(dims, edges[k], edges[k + 1], *args), range(workers)))
     return BatchResult(t, u, v, a, a + ug[None, :, None], ok)
+
+
+@dataclass(frozen=True)
+class ReleaseResponse:
+    """Release tests of candidate buildings on the records' time axis (time 0 = slip onset).
+
+    Attributes
+    ----------
+    u, v, a_abs : ndarray, shape (n_candidates, n_levels, n_samples)
+        Displacement relative to the ground [m], velocity [m/s] and absolute acceleration
+        [m/s²] of DOFs 0..n_levels−1 (base first); NaN rows for candidates whose MLF matrix D
+        is not positive definite.
+    ok : ndarray of bool, shape (n_candidates,)
+    delay : ndarray, shape (n_candidates,)
+        Slip onset of each candidate after the start of its release ramp [s].
+    dt : float
+        Sampling interval [s].
+    """
+
+    u: np.ndarray
+    v: np.ndarray
+    a_abs: np.ndarray
+    ok: np.ndarray
+    delay: np.ndarray
+    dt: float
+
+
+def _topology(asm) -> tuple:
+    return (asm.n_dof, asm.rubber.B.tobytes(), asm.friction.B.tobytes(), asm.friction.laws.shape)
+
+
+def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_levels: int | None = None,
+                     threads: int | None = None) -> ReleaseResponse:
+    """Simulate the release test of every building and sample it from its slip onset.
+
+    Buildings of one topology (DOFs, lumped device groups) run in one batched call; each is
+    simulated from the start of the release ramp with time step ``dt`` [s] and read, by linear
+    interpolation, at ``delay + k·dt`` for k < ``n_samples``, the processed records' samples.
+
+    Parameters
+    ----------
+    buildings : sequence of Building
+    release : Release
+    dt : float
+        Sampling interval of the records = time step of the simulation [s].
+    n_samples : int
+    n_levels : int, optional
+        DOFs returned (the measured levels); default the first building's DOFs. Every building
+        must have at least as many (an unobserved extra DOF, e.g. an appendage, is not returned).
+    threads : int, optional
+        Passed to :func:`simulate_batch`.
+    """
+    buildings = list(buildings)
+    if not buildings:
+        raise ModelError("simulate_release: no building")
+    if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 1):
+        raise ConfigError(f"simulate_release: n_samples must be a positive integer, got {n_samples!r}")
+    asms = [b.assemble() for b in buildings]
+    n_levels = asms[0].n_dof if n_levels is None else int(n_levels)
+    short = [k for k, a in enumerate(asms) if a.n_dof < n_levels]
+    if short:
+        raise ModelError(f"simulate_release: building {short[0]} has {asms[short[0]].n_dof} DOFs, "
+                         f"fewer than the {n_levels} levels asked for")
+    nc = len(buildings)
+    out = tuple(np.full((nc, n_levels, n_samples), np.nan) for _ in range(3))
+    ok = np.zeros(nc, dtype=bool)
+    delay = np.array([release.slip_delay(b) for b in buildings])
+    groups: dict[tuple, list[int]] = {}
+    for k, a in enumerate(asms):
+        groups.setdefault(_topology(a), []).append(k)
+    steps = np.arange(n_samples)
+    for members in groups.values():
+        d = delay[members]
+        res = simulate_batch(BatchModel.from_buildings([buildings[k] for k in members]), release, dt,
+                             (n_samples + 2) * dt + float(d.max()), threads)
+        shift = d / dt
+        i0 = np.floor(shift).astype(int)
+        w = (shift - i0)[:, None, None]
+        idx = i0[:, None] + steps[None, :]
+        rows = np.arange(len(members))[:, None]
+        for dest, x in zip(out, (res.u, res.v, res.a_abs)):
+            y = (1 - w) * x[rows, idx, :n_levels] + w * x[rows, idx + 1, :n_levels]  # (m, n_samples, levels)
+            y[~res.ok] = np.nan
+            dest[members] = y.transpose(0, 2, 1)
+        ok[members] = res.ok
+    return ReleaseResponse(*out, ok, delay, float(dt))

@@ -30,15 +30,32 @@ the compiler then removes its counts); such counts were most of the loop's time 
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
+from hbis.model.devices import friction_coefficient
+
 #: Backend sessions of the simulation running in this thread, and the arrays
 #: (x, q, lb, ub) the compiled loop shares with them (see :func:`run`).
 _ACTIVE = threading.local()
+
+
+@contextlib.contextmanager
+def bind_sessions(sessions, io):
+    """Within the ``with`` block, :func:`run` in this thread calls ``sessions`` (the
+    backend sessions of the chain, in the order of its ``tols``) and shares with them
+    ``io`` = (x, q, lb, ub), the arrays it is given as ``io``; the previous binding
+    is restored on exit (a session may itself run a simulation)."""
+    previous = (getattr(_ACTIVE, "sessions", []), getattr(_ACTIVE, "io", ()))
+    _ACTIVE.sessions, _ACTIVE.io = sessions, io
+    try:
+        yield
+    finally:
+        _ACTIVE.sessions, _ACTIVE.io = previous
 
 
 def _solve_callback(b: int) -> int:
@@ -277,6 +294,10 @@ def is_positive_definite(D):
     return True
 
 
+#: The slider friction law of the model layer, compiled for the loop.
+_mu = nb.njit(**_LEAF)(friction_coefficient)
+
+
 @nb.njit(**_LEAF)
 def capacity(hold, slide, laws, j, speed):
     """Friction capacity of group j at slip speed ``speed`` (m/s), kN; at zero
@@ -289,7 +310,7 @@ def capacity(hold, slide, laws, j, speed):
     cap = 0.0
     for k in range(laws.shape[0]):
         if int(laws[k, 0]) == j:
-            cap += laws[k, 1] * (laws[k, 3] - (laws[k, 3] - laws[k, 2]) * np.exp(-speed / laws[k, 4]))
+            cap += laws[k, 1] * _mu(speed, laws[k, 2], laws[k, 3], laws[k, 4])
     return cap
 
 
@@ -793,7 +814,8 @@ def run(dims, sd, P, u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap, act, kkt, tols, use
     ``tols`` empty: the native solver; else the KKT tolerances of the active
     backend chain (``used`` counts the steps each solved; event sub-steps are
     native), whose sessions read and write the arrays ``io`` = (x, q, lb, ub),
-    each of length m, allocated in Python and also held in ``_ACTIVE.io``
+    each of length m, allocated in Python and bound with the sessions by
+    :func:`bind_sessions`
     (empty arrays for the native solver).
 
     Returns

@@ -14,13 +14,14 @@ state the building starts from.  Three kinds cover the method:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from hbis.errors import ConfigError
-from hbis.model import Assembly
+from hbis.errors import ConfigError, ModelError
+from hbis.model import Assembly, Building
 
 __all__ = ["Release", "GroundAcceleration", "ForceHistory", "InitialState"]
 
@@ -99,6 +100,34 @@ class Release:
         Ff = np.asarray(Ff0, dtype=float) * np.sign(self.u0_m)
         P0 = (ke * (bu - up)) @ Br.T + Ff @ Bf.T
         return u, up, Ff, P0
+
+    def push_force(self, building: Building) -> float:
+        """Jack force at release, |P0| [kN]: the quasi-static push holds the rubber at the end
+        of its loading branch to ``u0`` and the friction at its breakaway capacity F_s,
+        |P0| = |Σ F_e(u0)| + F_s (:meth:`pushed_state`)."""
+        asm = building.assemble()
+        rb, fr = asm.rubber, asm.friction
+        return float(abs(self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static)[3].sum()))
+
+    def slip_delay(self, building: Building) -> float:
+        """Time from the start of the release ramp to the slip onset [s].
+
+        While the push load falls the sliders unload and reverse with the base at rest; the
+        base slips once the load has fallen by 2 F_s, so Δt = 2 F_s/|P0| · ``ramp_s``
+        (:meth:`push_force`; docs/signal.md). Zero without friction or push."""
+        P0 = self.push_force(building)
+        F_s = float(building.assemble().friction.F_static.sum())
+        return 2.0 * F_s / P0 * self.ramp_s if P0 > 0 else 0.0
+
+    def mass_scale(self, building: Building, push_force_kN: float) -> float:
+        """Factor on every mass and device force of ``building`` that makes its push force at
+        release equal the measured |``push_force_kN``| [kN]. Free vibration fixes only
+        force-to-mass ratios; the load-cell reading fixes the scale (shared/DATA_FORMAT.md)."""
+        P0 = self.push_force(building)
+        if not (math.isfinite(push_force_kN) and push_force_kN != 0 and P0 > 0):
+            raise ModelError(f"mass from the push force: measured {push_force_kN!r} kN, model {P0!r} kN; "
+                             "both must be finite and non-zero")
+        return abs(push_force_kN) / P0
 
     def time_function(self, time: np.ndarray) -> np.ndarray:
         """Fraction of the push load acting at each time: 1 falling linearly to 0."""

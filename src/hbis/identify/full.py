@@ -2,7 +2,8 @@
 
 All isolation and superstructure parameters at once, each candidate simulated with the full
 MLF model — the thesis estimated a working week per run for this (Sec 3.4); the batched
-kernel (:func:`hbis.engine.batch.simulate_batch`) simulates a whole CMA-ES population per call.
+release-test simulation (:func:`hbis.engine.batch.simulate_release`) runs a whole CMA-ES population
+per call.
 
 Parameters (N floors), scale-free as in stage 1 (free vibration fixes only force-to-mass
 ratios; the push force then fixes m)::
@@ -34,13 +35,12 @@ from typing import Any
 import numpy as np
 
 from hbis.engine import Release
-from hbis.engine.batch import BatchModel, simulate_batch
+from hbis.engine.batch import simulate_release
 from hbis.errors import ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
 from hbis.identify.datasets import IsolationData, SuperstructureData
 from hbis.identify.fitness import nrmse
-from hbis.identify.stage1 import (RATIO_NAMES, _mass, isolation_building, ratio_space, release_delay,
-                                  sample_from_slip_onset)
+from hbis.identify.stage1 import RATIO_NAMES, isolation_building, mass_from_push, ratio_space
 from hbis.identify.stage2 import complete_modes
 from hbis.model import Superstructure
 
@@ -185,12 +185,9 @@ class FullFitness:
         if not ok.any():
             return u, v, a, ok
         idx = np.flatnonzero(ok)
-        delay = release_delay(X[idx, 0], X[idx, 1], X[idx, 2], X[idx, 3], self.iso.u0, self.ramp_s, self.n_bearings)
-        dt = self.iso.dt
-        res = simulate_batch(BatchModel.from_buildings([buildings[i] for i in idx]), Release(self.iso.u0, self.ramp_s),
-                             dt, (n_s + 1) * dt + float(delay.max()))
+        res = simulate_release([buildings[i] for i in idx], Release(self.iso.u0, self.ramp_s), self.iso.dt, n_s)
         ok[idx] = res.ok
-        u[idx], v[idx], a[idx] = sample_from_slip_onset(res.time, (res.u, res.v, res.a_abs), delay, dt, n_s)
+        u[idx], v[idx], a[idx] = res.u, res.v, res.a_abs
         return u, v, a, ok
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
@@ -296,7 +293,7 @@ def identify_full(iso: IsolationData, sup: SuperstructureData, *, space: Paramet
     x = np.asarray(res.best_x)
     params = dict(zip(space.names, map(float, x)))
     # the scale from the push force, as stage 1 does (the first five parameters are its ratios)
-    m = _mass(x[:5], iso.u0, n_bearings, iso.push_force_kN, None)
+    m = mass_from_push(x[:5], iso.u0, ramp_s, n_bearings, iso.push_force_kN)
     if m is not None:
         params.update({"m": m, "k0": float(x[0] * m), "k1": float(x[1] * m), "Q": float(x[2] * m),
                        "mu": float(x[3] * m / N)})

@@ -25,6 +25,7 @@ import numpy as np
 
 from hbis.errors import ConfigError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
+from hbis.model.devices import plastic_slip
 
 __all__ = [
     "NONPHYSICAL_FITNESS",
@@ -44,6 +45,10 @@ NONPHYSICAL_FITNESS = 1e3
 _NAMES = ("k0", "k1", "Q")
 
 
+#: The bilinear return map of the model layer, compiled for the candidate loop.
+_slip = numba.njit(cache=True)(plastic_slip)
+
+
 @numba.njit(cache=True)
 def _return_mapping(u, k_e, k_h, F_y, F):  # pragma: no cover - compiled
     n_c, n_t = F.shape
@@ -51,12 +56,7 @@ def _return_mapping(u, k_e, k_h, F_y, F):  # pragma: no cover - compiled
         ke, kh, fy = k_e[c], k_h[c], F_y[c]
         up = 0.0
         for k in range(n_t):
-            ftr = ke * (u[k] - up)
-            xi = ftr - kh * up
-            if xi > fy:
-                up += (xi - fy) / (ke + kh)
-            elif xi < -fy:
-                up += (xi + fy) / (ke + kh)
+            up = _slip(u[k], up, ke, kh, fy)
             F[c, k] = ke * (u[k] - up)
 
 

@@ -27,16 +27,16 @@ The processed records start at t1, the onset of base motion (docs/signal.md): th
 starts to drop Δt = 2μN/P0 · t_r earlier (the sliders unload and reverse while the base
 sticks). The model is simulated from the start of the release ramp (engine
 :class:`~hbis.engine.Release`, push-phase friction, load P0) and sampled at Δt + k·dt, i.e.
-the same motion that starts at t1; Δt is a function of the candidate's own ratios.
+the same motion that starts at t1; Δt (:meth:`~hbis.engine.Release.slip_delay`) is a function
+of the candidate's own ratios.
 
 Simulator
 ---------
 :func:`isolation_response` is the only place that runs the model. The rigid model is solved
 exactly (:func:`hbis.engine.exact_sdof.release_response`: closed form between located events,
-sampled on the records' axis, 13–15 µs for test 9's 4,342 samples), so the fit carries no time-step
-error; the flexible model runs on the engine's batched native kernel
-(:func:`hbis.engine.batch.simulate_batch`), a whole population per compiled call, in parallel
-over candidates; each row equals :func:`hbis.engine.simulate_model` of that candidate.
+sampled on the records' axis), so the fit carries no time-step error; the flexible model runs
+through the engine's release-test simulation (:func:`hbis.engine.batch.simulate_release`), a
+whole population per compiled call, in parallel over candidates.
 
 Flexible variant
 ----------------
@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from hbis.engine import Release
-from hbis.engine.batch import BatchModel, simulate_batch
+from hbis.engine.batch import simulate_release
 from hbis.engine.exact_sdof import release_distance, release_response
 from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
@@ -77,11 +77,9 @@ __all__ = [
     "RATIO_NAMES",
     "THESIS_TABLE_3_3",
     "DEFAULT_SEARCH",
-    "loading_branch_force",
-    "release_delay",
     "isolation_building",
     "isolation_response",
-    "sample_from_slip_onset",
+    "mass_from_push",
     "per_unit_mass",
     "ratio_space",
     "IsolationFitness",
@@ -137,29 +135,6 @@ def _check_physical(name: str, mapping: Mapping[str, float]) -> dict[str, float]
         if not math.isfinite(out[k]):
             raise ConfigError(f"stage 1 {name}: {k} = {v!r} is not finite")
     return out
-
-
-def loading_branch_force(k0, k1, Q, u0):
-    """Force of one bilinear bearing at ``u0`` on its monotonic loading branch from zero [kN].
-
-    ``k0 u0`` while ``u0 ≤ u_y = Q/(k0 − k1)``, else ``Q + k1 u0`` (Eq 3.1). Broadcasts; the
-    arguments may all be per-unit-mass ratios (the result is then a ratio too).
-    """
-    k0, k1, Q = (np.asarray(x, dtype=float) for x in (k0, k1, Q))
-    u_y = Q / (k0 - k1)
-    a = abs(u0)
-    return np.sign(u0) * np.where(a <= u_y, k0 * a, Q + k1 * a)
-
-
-def release_delay(k0, k1, Q, muN, u0: float, ramp_s: float, n_bearings: int = 16):
-    """Time from the start of the release ramp to the slip onset, Δt = 2μN/P0 · t_r [s].
-
-    While the push load P falls from ``P0 = n F_e(u0) + sign(u0) μN`` the sliders unload and
-    reverse; the base slips once P = n F_e(u0) − sign(u0) μN. Arguments as in :func:`loading_branch_force`
-    (ratios allowed: only μN/P0 enters).
-    """
-    P0 = n_bearings * loading_branch_force(k0, k1, Q, u0) + np.sign(u0) * np.asarray(muN, dtype=float)
-    return 2 * np.asarray(muN, dtype=float) / np.abs(P0) * ramp_s
 
 
 def isolation_building(m: float, k0: float, k1: float, Q: float, muN: float, zeta: float,
@@ -241,42 +216,13 @@ def isolation_response(X: np.ndarray, u0: float, ramp_s: float, dt: float, n_sam
     if superstructure is None:
         u, v, _ = release_response(X, u0, ramp_s, dt, n_samples, n_bearings)
         return u[:, None], v[:, None]
-    delay = release_delay(X[:, 0], X[:, 1], X[:, 2], X[:, 3], u0, ramp_s, n_bearings)
     buildings = [isolation_building(1.0, k0, k1, Q, muN, zeta, n_bearings, superstructure)
                  for k0, k1, Q, muN, zeta in X]
-    res = simulate_batch(BatchModel.from_buildings(buildings), Release(u0, ramp_s), dt,
-                         (n_samples + 1) * dt + float(delay.max()))
+    res = simulate_release(buildings, Release(u0, ramp_s), dt, n_samples)
     if not np.all(res.ok):
         bad = int(np.flatnonzero(~res.ok)[0])
         raise ModelError(f"stage 1: candidate {X[bad].tolist()} has a singular MLF matrix D")
-    return sample_from_slip_onset(res.time, (res.u, res.v), delay, dt, n_samples)
-
-
-def sample_from_slip_onset(time: np.ndarray, histories, delay: np.ndarray, dt: float, n_samples: int):
-    """Resample batched histories at ``delay + k·dt`` (k < ``n_samples``): the records' time axis,
-    which starts at the slip onset, ``delay`` after the start of the release ramp (per candidate).
-
-    Parameters
-    ----------
-    time : ndarray (nt,)
-        Simulation time [s].
-    histories : sequence of ndarray (n_candidates, nt, n_dof)
-    delay : ndarray (n_candidates,)
-        Slip-onset delay of each candidate [s] (:func:`release_delay`).
-
-    Returns
-    -------
-    tuple of ndarray (n_candidates, n_dof, n_samples), one per history.
-    """
-    t_out = np.arange(n_samples) * dt
-    out = []
-    for h in histories:
-        r = np.empty((h.shape[0], h.shape[2], n_samples))
-        for i in range(h.shape[0]):
-            for j in range(h.shape[2]):
-                r[i, j] = np.interp(t_out + delay[i], time, h[i, :, j])
-        out.append(r)
-    return tuple(out)
+    return res.u, res.v
 
 
 def ratio_space(x0: Mapping[str, float], lower: Mapping[str, float], upper: Mapping[str, float],
@@ -454,15 +400,17 @@ class IsolationParameters:
                 "mu": self.muN_m * m / self.N, "zeta": self.zeta}
 
 
-def _mass(ratios: np.ndarray, u0: float, n_bearings: int, push_force_kN: float | None,
-          mass_t: float | None) -> float | None:
+def mass_from_push(ratios, u0: float, ramp_s: float, n_bearings: int, push_force_kN: float | None,
+                   mass_t: float | None = None) -> float | None:
+    """Building mass [t] of stage-1 ratios: ``mass_t`` when given, else the mass whose model
+    push force at release equals the load-cell reading (:meth:`hbis.engine.Release.mass_scale`
+    of the model per unit mass), else None (not identifiable)."""
     if mass_t is not None:
         return float(mass_t)
     if push_force_kN is None:
         return None
-    k0, k1, Q, muN, _ = ratios
-    per_mass = n_bearings * float(loading_branch_force(k0, k1, Q, u0)) * np.sign(u0) + muN
-    return float(abs(push_force_kN) / per_mass)
+    unit = isolation_building(1.0, *(float(r) for r in ratios[:5]), n_bearings)
+    return Release(u0, ramp_s).mass_scale(unit, push_force_kN)
 
 
 @dataclass(frozen=True)
@@ -645,7 +593,7 @@ def identify_isolation(
 
     def params(x) -> IsolationParameters:
         x = np.asarray(x, dtype=float)
-        return IsolationParameters(*x.tolist(), m=_mass(x, u0, n_bearings, push_force_kN, mass_t), N=N)
+        return IsolationParameters(*x.tolist(), m=mass_from_push(x, u0, ramp_s, n_bearings, push_force_kN, mass_t), N=N)
 
     runs_p = tuple(params(r.x) for r in result.runs)
     best = params(result.best_x)

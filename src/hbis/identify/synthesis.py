@@ -13,7 +13,8 @@ accelerations over the first ``window_s`` seconds — of the 4-DOF model simulat
 and the result is compared with every record channel (NRMSE per channel).
 
 The simulated release starts at the start of the push-load ramp and is sampled from the slip
-onset (Δt = 2μN/P0 · t_r later), the time origin of the processed records (docs/signal.md).
+onset (:func:`hbis.engine.batch.simulate_release`), the time origin of the processed records
+(docs/signal.md).
 
 Refinement (:func:`refine_isolation`). Stage 1 fits the isolation on a rigid superstructure and
 carries that model's bias (about 1 % on m, k, μ) into the synthesis. Once stage 2 and λ are
@@ -32,15 +33,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from hbis.engine import Release, SimulationResult, simulate_model
+from hbis.engine import Release
+from hbis.engine.batch import ReleaseResponse, simulate_release
 from hbis.errors import ConfigError
 from hbis.identify.fitness import nrmse, superstructure_fitness
 from hbis.identify.stage1 import (PHYSICAL_NAMES, IsolationIdentification, IsolationParameters, identify_isolation,
-                                  per_unit_mass, release_delay)
+                                  per_unit_mass)
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.model import BilinearBearing, Building, CoulombSliders, ViscousDamper
 
-__all__ = ["SampledResponse", "Synthesis", "full_building", "refine_isolation", "simulate_release", "synthesize"]
+__all__ = ["Synthesis", "full_building", "refine_isolation", "synthesize"]
 
 
 def full_building(isolation: IsolationParameters, superstructure: ModalSuperstructure, lam: float,
@@ -81,54 +83,6 @@ def full_building(isolation: IsolationParameters, superstructure: ModalSuperstru
 
 
 @dataclass(frozen=True)
-class SampledResponse:
-    """Engine response sampled on the processed records' grid (time 0 = slip onset).
-
-    Attributes
-    ----------
-    disp, vel, acc : ndarray, shape (n_levels, n_samples)
-        Absolute (relative to the ground) displacement [m], velocity [m/s], absolute
-        acceleration [m/s²] of base and floors.
-    result : SimulationResult
-        The full engine result, from the start of the release ramp.
-    delay : float
-        Slip onset in engine time [s].
-    """
-
-    disp: np.ndarray
-    vel: np.ndarray
-    acc: np.ndarray
-    result: SimulationResult
-    delay: float
-
-    @property
-    def rel_vel(self) -> np.ndarray:
-        return self.vel[1:] - self.vel[0]
-
-    @property
-    def rel_acc(self) -> np.ndarray:
-        return self.acc[1:] - self.acc[0]
-
-    @property
-    def rel_disp(self) -> np.ndarray:
-        return self.disp[1:] - self.disp[0]
-
-
-def simulate_release(building: Building, isolation: IsolationParameters, u0: float, dt: float,
-                     n_samples: int, ramp_s: float = 0.02, n_bearings: int = 16) -> SampledResponse:
-    """Simulate the release test of ``building`` and sample it from the slip onset on."""
-    delay = float(release_delay(isolation.k0_m, isolation.k1_m, isolation.Q_m, isolation.muN_m, u0, ramp_s,
-                                n_bearings))
-    res = simulate_model(building, Release(u0, ramp_s), dt, (n_samples + 1) * dt + delay)
-    t = np.arange(n_samples) * dt + delay
-
-    def at(x):
-        return np.vstack([np.interp(t, res.time, x[:, j]) for j in range(x.shape[1])])
-
-    return SampledResponse(at(res.u), at(res.v), at(res.a_abs), res, delay)
-
-
-@dataclass(frozen=True)
 class Synthesis:
     """Result of :func:`synthesize`.
 
@@ -146,7 +100,8 @@ class Synthesis:
         ``"lower"``/``"upper"`` when λ ended within 0.1 % of a bound of its search.
     fitness : float
         Eq 3.18 at λ over the calibration window.
-    response : SampledResponse
+    response : ReleaseResponse
+        The model's release test on the records' samples (one candidate: index 0).
     nrmse : dict of str → tuple of float
         NRMSE [%] per channel over the whole record: ``disp``, ``vel``, ``acc`` per level,
         ``rel_vel``, ``rel_acc``, ``rel_disp`` per floor.
@@ -160,7 +115,7 @@ class Synthesis:
     base_mass: float
     lambda_on_bound: str | None
     fitness: float
-    response: SampledResponse
+    response: ReleaseResponse
     nrmse: dict[str, tuple[float, ...]]
     nrmse_window: dict[str, tuple[float, ...]]
 
@@ -215,13 +170,14 @@ def synthesize(isolation: IsolationParameters, superstructure: ModalSuperstructu
         raise ConfigError(f"synthesis: window_s = {window_s} s holds fewer than 2 samples")
     rel_v, rel_a, rel_u = vel[1:] - vel[0], acc[1:] - acc[0], disp[1:] - disp[0]
 
-    def run(lam: float, n_samples: int) -> SampledResponse:
-        return simulate_release(full_building(isolation, superstructure, lam, n_bearings), isolation, u0, dt,
-                                n_samples, ramp_s, n_bearings)
+    def run(lam: float, n_samples: int) -> ReleaseResponse:
+        return simulate_release([full_building(isolation, superstructure, lam, n_bearings)], Release(u0, ramp_s), dt,
+                                n_samples)
 
     def objective(lam: float) -> float:
         r = run(lam, n_w)
-        return float(superstructure_fitness(rel_v[:, :n_w], rel_a[:, :n_w], r.rel_vel, r.rel_acc))
+        return float(superstructure_fitness(rel_v[:, :n_w], rel_a[:, :n_w], r.v[0, 1:] - r.v[0, :1],
+                                            r.a_abs[0, 1:] - r.a_abs[0, :1]))
 
     opt = minimize_scalar(objective, bounds=(lo, hi), method="bounded", options={"xatol": 1e-4 * (hi - lo)})
     lam = float(opt.x)
@@ -229,13 +185,14 @@ def synthesize(isolation: IsolationParameters, superstructure: ModalSuperstructu
     on_bound = "lower" if z <= 1e-3 else "upper" if z >= 1 - 1e-3 else None
     resp = run(lam, n)
     building = full_building(isolation, superstructure, lam, n_bearings)
+    u, v, a = resp.u[0], resp.v[0], resp.a_abs[0]
     errors = {
-        "disp": nrmse(disp, resp.disp), "vel": nrmse(vel, resp.vel), "acc": nrmse(acc, resp.acc),
-        "rel_disp": nrmse(rel_u, resp.rel_disp), "rel_vel": nrmse(rel_v, resp.rel_vel),
-        "rel_acc": nrmse(rel_a, resp.rel_acc),
+        "disp": nrmse(disp, u), "vel": nrmse(vel, v), "acc": nrmse(acc, a),
+        "rel_disp": nrmse(rel_u, u[1:] - u[0]), "rel_vel": nrmse(rel_v, v[1:] - v[0]),
+        "rel_acc": nrmse(rel_a, a[1:] - a[0]),
     }
-    window = {"rel_vel": nrmse(rel_v[:, :n_w], resp.rel_vel[:, :n_w]),
-              "rel_acc": nrmse(rel_a[:, :n_w], resp.rel_acc[:, :n_w])}
+    window = {"rel_vel": nrmse(rel_v[:, :n_w], v[1:, :n_w] - v[0, :n_w]),
+              "rel_acc": nrmse(rel_a[:, :n_w], a[1:, :n_w] - a[0, :n_w])}
     return Synthesis(
         building=building,
         lam=lam,

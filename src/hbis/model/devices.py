@@ -12,9 +12,46 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from hbis.model import _validate as check
 
-__all__ = ["BilinearBearing", "CoulombSliders", "VelocityDependentSliders", "ViscousDamper"]
+__all__ = [
+    "BilinearBearing",
+    "CoulombSliders",
+    "VelocityDependentSliders",
+    "ViscousDamper",
+    "friction_coefficient",
+    "plastic_slip",
+]
+
+
+def plastic_slip(u, up, k_e, k_h, F_y):
+    """Return map of the bilinear element: the plastic slip after a step to displacement ``u``.
+
+    The element (Fig 4.2) is a series spring ``k_e`` [kN/m] and a hardening spring ``k_h``
+    [kN/m] in parallel with a plastic slider of strength ``F_y`` [kN]; ``up`` [m] is the slip
+    before the step. With the trial slider force ``ξ = k_e (u − up) − k_h up``, the slider
+    holds while ``|ξ| ≤ F_y``; otherwise it slips until ``|ξ| = F_y``:
+    ``up' = (k_e u − sign(ξ) F_y)/(k_e + k_h)``. Exact for a displacement monotonic over the
+    step; the element force is then ``k_e (u − up')``. Plain arithmetic on scalars, so that
+    compiled loops (numba) call the same law as the array code.
+    """
+    xi = k_e * (u - up) - k_h * up
+    if xi > F_y:
+        return (k_e * u - F_y) / (k_e + k_h)
+    if xi < -F_y:
+        return (k_e * u + F_y) / (k_e + k_h)
+    return up
+
+
+def friction_coefficient(speed, mu_min, mu_max, v_ref):
+    """Friction coefficient of a PTFE–steel slider at slip speed ``speed`` = |v| [m/s].
+
+    ``μ(v) = μ_max − (μ_max − μ_min)·exp(−|v|/v_ref)`` with ``v_ref`` [m/s] the transition
+    speed; ``μ_min = μ_max`` is Coulomb. Works on scalars (compiled loops) and arrays.
+    """
+    return mu_max - (mu_max - mu_min) * np.exp(-speed / v_ref)
 
 
 @dataclass(frozen=True)
@@ -81,6 +118,29 @@ class BilinearBearing:
         """Yield displacement, m (independent of ``count``)."""
         return self.Q / (self.k0 - self.k1)
 
+    def loading_force(self, u):
+        """Force of all ``count`` bearings at ``u`` [m] on the monotonic loading branch from
+        zero, kN: ``k0 u`` while ``|u| ≤ u_y``, else ``sign(u)(Q + k1|u|)`` (Eq 3.1) times
+        ``count``. Broadcasts over ``u``."""
+        a = np.abs(np.asarray(u, dtype=float))
+        return self.count * np.sign(u) * np.where(a <= self.u_y, self.k0 * a, self.Q + self.k1 * a)
+
+    def force_history(self, u, u_start: float = 0.0):
+        """Force of all ``count`` bearings along a displacement history ``u`` [m] → kN.
+
+        The bearings are at the end of a monotonic loading branch from zero to ``u_start``
+        [m] (undeformed for 0), then follow the return map :func:`plastic_slip`, exact for a
+        displacement linear between samples.
+        """
+        u = np.asarray(u, dtype=float)
+        ke, kh, Fy = self.k_e, self.k_h, self.F_y
+        up = plastic_slip(u_start, 0.0, ke, kh, Fy)
+        out = np.empty_like(u)
+        for i, ui in enumerate(u.flat):
+            up = plastic_slip(ui, up, ke, kh, Fy)
+            out.flat[i] = ke * (ui - up)
+        return out
+
 
 @dataclass(frozen=True)
 class CoulombSliders:
@@ -121,6 +181,10 @@ class CoulombSliders:
     def law(self) -> tuple[float, float, float, float, float]:
         """Friction law of the group: (N·count kN, μ_min, μ_max, v_ref m/s, μ_static)."""
         return (self.axial_load_kN * self.count, self.mu, self.mu, 1.0, self.mu)
+
+    def capacity(self, v):
+        """Sliding force of the group at velocity ``v`` [m/s], kN: μN·count at every speed."""
+        return np.full(np.shape(v), self.F_f0)
 
 
 @dataclass(frozen=True)
@@ -177,6 +241,12 @@ class VelocityDependentSliders:
     def law(self) -> tuple[float, float, float, float, float]:
         """Friction law of the group: (N·count kN, μ_min, μ_max, v_ref m/s, μ_static)."""
         return (self.axial_load_kN * self.count, self.mu_min, self.mu_max, self.v_ref_mps, self.mu_static)
+
+    def capacity(self, v):
+        """Sliding force of the group at velocity ``v`` [m/s], kN:
+        ``N·count·μ(|v|)`` (:func:`friction_coefficient`)."""
+        return self.axial_load_kN * self.count * friction_coefficient(
+            np.abs(np.asarray(v, dtype=float)), self.mu_min, self.mu_max, self.v_ref_mps)
 
 
 @dataclass(frozen=True)

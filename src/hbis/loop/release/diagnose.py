@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hbis.engine import Release
 from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import ParameterSpace, minimize
 from hbis.identify.datasets import IsolationData, isolation_data, load_processed, superstructure_data
@@ -64,7 +65,6 @@ from hbis.loop.release.effects import (
     AppliedEffect,
     ReleaseEffect,
     augmented_building,
-    push_load,
     release_library,
     simulate_channels,
     superstructure_scale,
@@ -121,10 +121,10 @@ class BaseModel:
     def scaled(self, iso: IsolationParameters, effects: Sequence[AppliedEffect], data: IsolationData
                ) -> IsolationParameters:
         """``iso`` with the mass that makes the model's push force at release equal the measured
-        one (the model's own friction held by the push, :func:`~hbis.loop.release.effects.push_load`;
+        one (the model's own friction held by the push, :meth:`hbis.engine.Release.mass_scale`;
         every isolation force scales with m at fixed ratios)."""
-        P0, _ = push_load(self.building(iso, effects), data.u0)
-        return dataclasses.replace(iso, m=iso.m * abs(data.push_force_kN) / P0)
+        scale = Release(data.u0, self.ramp_s).mass_scale(self.building(iso, effects), data.push_force_kN)
+        return dataclasses.replace(iso, m=iso.m * scale)
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hbis.engine import Release
-from hbis.engine.batch import BatchModel, simulate_batch
+from hbis.engine.batch import simulate_release
 from hbis.errors import ConfigError, ModelError
 from hbis.model import (
     BilinearBearing,
@@ -67,8 +67,6 @@ __all__ = [
     "sensor_effects",
     "model_effects",
     "augmented_building",
-    "push_load",
-    "slip_delay",
     "simulate_channels",
 ]
 
@@ -336,42 +334,14 @@ def augmented_building(building: Building, effects: Sequence[AppliedEffect]) -> 
     return building
 
 
-def _loading_force(b: BilinearBearing, u0: float) -> float:
-    a = abs(u0)
-    f = b.k0 * a if a <= b.u_y else b.Q + b.k1 * a
-    return math.copysign(b.count * f, u0)
-
-
-def push_load(building: Building, u0: float) -> tuple[float, float]:
-    """Push force at release and the friction it holds, |P0| and F_s [kN].
-
-    The quasi-static push holds the friction at its breakaway capacity F_s and the rubber at the
-    end of its loading branch: |P0| = |Σ F_e(u0)| + F_s (Coulomb: F_s = μN).
-    """
-    Fs = float(building.assemble().friction.F_static.sum())
-    return abs(sum(_loading_force(b, u0) for b in building.bearings if b.dof == 0)) + Fs, Fs
-
-
-def slip_delay(building: Building, u0: float, ramp_s: float) -> float:
-    """Time from the start of the release ramp to the slip onset, s.
-
-    The base slips once the push load has fallen by 2 F_s (:func:`push_load`):
-    Δt = 2 F_s/|P0| · t_r (docs/signal.md §2).
-    """
-    P0, Fs = push_load(building, u0)
-    return 2 * Fs / P0 * ramp_s if P0 > 0 else 0.0
-
-
 def simulate_channels(buildings: Sequence[Building], u0: float, dt: float, n_samples: int,
                       channel_levels: Mapping[str, tuple[str, int]], ramp_s: float = 0.02) -> dict[str, np.ndarray]:
-    """Simulate release tests of buildings of one topology and sample them from their slip onset.
+    """Compared channels of the release tests of ``buildings`` (:func:`hbis.engine.batch.simulate_release`).
 
     Parameters
     ----------
     buildings : sequence of Building
-        Candidates; those of one topology (DOFs, lumped device groups) are simulated in one
-        batched call (e.g. a second rubber group with the first one's yield displacement is
-        lumped into it: another topology).
+        Candidates, of any topologies.
     u0 : float
         Push displacement, m.
     dt : float
@@ -386,28 +356,10 @@ def simulate_channels(buildings: Sequence[Building], u0: float, dt: float, n_sam
     Returns
     -------
     dict
-        Channel name → array (n_candidates, n_samples); a candidate whose MLF matrix is not
-        positive definite gets NaN.
+        Channel name → array (n_candidates, n_samples); NaN rows for candidates whose MLF
+        matrix is not positive definite.
     """
-    out = {name: np.full((len(buildings), n_samples), np.nan) for name in channel_levels}
-    groups: dict[tuple, list[int]] = {}
-    for k, b in enumerate(buildings):
-        asm = b.assemble()
-        groups.setdefault((asm.n_dof, asm.rubber.B.tobytes(), asm.friction.B.tobytes()), []).append(k)
-    for members in groups.values():
-        group = [buildings[k] for k in members]
-        delays = np.array([slip_delay(b, u0, ramp_s) for b in group])
-        res = simulate_batch(BatchModel.from_buildings(group), Release(u0, ramp_s), dt,
-                             (n_samples + 2) * dt + float(delays.max()))
-        shift = delays / dt
-        i0 = np.floor(shift).astype(int)
-        w = (shift - i0)[:, None]
-        idx = i0[:, None] + np.arange(n_samples)[None, :]
-        rows = np.arange(len(group))[:, None]
-        fields = {"disp": res.u, "vel": res.v, "acc": res.a_abs}
-        for name, (quantity, level) in channel_levels.items():
-            x = fields[quantity][:, :, level]
-            y = (1 - w) * x[rows, idx] + w * x[rows, idx + 1]
-            y[~res.ok] = np.nan
-            out[name][members] = y
-    return out
+    n_levels = 1 + max(level for _, level in channel_levels.values())
+    res = simulate_release(buildings, Release(u0, ramp_s), dt, n_samples, n_levels)
+    fields = {"disp": res.u, "vel": res.v, "acc": res.a_abs}
+    return {name: fields[q][:, level] for name, (q, level) in channel_levels.items()}

@@ -29,7 +29,7 @@ import numpy as np
 
 from hbis.errors import ConfigError
 from hbis.identify.datasets import IsolationData
-from hbis.model import Building, CoulombSliders
+from hbis.model import Building
 
 __all__ = [
     "compared_channels",
@@ -106,38 +106,16 @@ def channel_residuals(measured: Mapping[str, np.ndarray], model: Mapping[str, np
 
 
 def rubber_force(building: Building, u: np.ndarray, u0: float) -> np.ndarray:
-    """Force of the base rubber groups along the base displacement ``u`` [m] → [kN].
-
-    Each lumped group (series spring k_e, hardening spring k_h, plastic slider F_y; Sec 4.2.2)
-    starts at the end of a monotonic loading branch to ``u0`` and follows the exact return map.
-    """
-    rb = building.assemble().rubber
-    out = np.zeros_like(np.asarray(u, dtype=float))
-    for r in range(rb.k_e.size):
-        if rb.B[0, r] == 0:
-            continue
-        ke, kh, Fy = rb.k_e[r], rb.k_h[r], rb.F_y[r]
-        up = (ke * u0 - np.clip(ke * u0, -Fy, Fy)) / (ke + kh)
-        for i, ui in enumerate(u):
-            fp = ke * (ui - up) - kh * up
-            if abs(fp) > Fy:
-                up = (ke * ui - np.sign(fp) * Fy) / (ke + kh)
-            out[i] += ke * (ui - up)
-    return out
+    """Force of the base rubber bearings along the base displacement ``u`` [m] → [kN], each
+    from the end of a monotonic loading branch to ``u0``
+    (:meth:`hbis.model.BilinearBearing.force_history`)."""
+    u = np.asarray(u, dtype=float)
+    return sum((b.force_history(u, u0) for b in building.bearings if b.dof == 0), np.zeros_like(u))
 
 
 def _capacity(building: Building, v: np.ndarray) -> np.ndarray:
-    """Sliding capacity of the base sliders at speed |v| [kN]."""
-    cap = np.zeros_like(v)
-    for s in building.sliders:
-        if s.dof != 0:
-            continue
-        if isinstance(s, CoulombSliders):
-            cap += s.F_f0
-        else:
-            N = s.axial_load_kN * s.count
-            cap += N * (s.mu_max - (s.mu_max - s.mu_min) * np.exp(-np.abs(v) / s.v_ref_mps))
-    return cap
+    """Sliding capacity of the base sliders at velocity v [m/s] → [kN]."""
+    return sum((s.capacity(v) for s in building.sliders if s.dof == 0), np.zeros_like(v))
 
 
 @dataclass(frozen=True)
