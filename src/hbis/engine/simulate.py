@@ -290,7 +290,7 @@ def simulate_model(
         arr[0] = r
     act = run.act0.copy()
     kkt = np.zeros(nt)
-    native = chain[0].name == "native"
+    native = chain[0].compiled  # solved inside the compiled loop; the fallbacks are not used
     sessions = []
     if native:
         tols, used, io = _NATIVE
@@ -303,18 +303,15 @@ def simulate_model(
             opts = {**b.defaults, **options.get(b.name, {})}
             tols[k] = float(opts.pop("check_tol", b.check_tol))
             sessions.append(b.setup(sd.Dn, -ub, ub, opts))
-    kernel._ACTIVE.sessions, kernel._ACTIVE.io = sessions, io
-    start = _time.perf_counter()
-    try:
+    with kernel.bind_sessions(sessions, io):
+        start = _time.perf_counter()
         failed = kernel.run(run.dims, sd, run.P, *st, act, kkt, tols, used, io)
-    finally:
-        kernel._ACTIVE.sessions, kernel._ACTIVE.io = [], ()
-    wall = _time.perf_counter() - start
+        wall = _time.perf_counter() - start
     if failed >= 0:
         names = " → ".join(b.name for b in chain)
         raise StepError(f"step {failed} (t = {run.time[failed + 1]:.6f} s): solver {names} failed or was "
                         f"inaccurate (KKT residual above {', '.join(f'{x:.0e}' for x in tols)})")
-    counts = {"native": nt - 1} if native else {b.name: int(k) for b, k in zip(chain, used)}
+    counts = {chain[0].name: nt - 1} if native else {b.name: int(k) for b, k in zip(chain, used)}
     names = [name for name, k in counts.items() if k]
     u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap = st
     return SimulationResult(
