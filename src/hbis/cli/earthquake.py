@@ -118,15 +118,13 @@ def run(args) -> int:
 
 
 def _report(out_dir: Path, study, spectrum, records, out) -> None:
-    from hbis.reports.earthquake_plots import plot_record, plot_scaled_spectra, plot_study
+    import shlex
+    import sys
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for hist in study.histories:
-        plot_record(hist, out_dir, study.drift_limit)
-    plot_study(study, out_dir)
-    if study.scaling is not None:
-        plot_scaled_spectra(study.scaling, spectrum, study.T_is, [r.name for r in records], out_dir)
-    (out_dir / "study.json").write_text(json.dumps(out, indent=2))
+    from hbis.reports.earthquake_plots import write_report
+
+    write_report(out_dir, study, spectrum, [r.name for r in records], out,
+                 command=shlex.join(["hbis", *sys.argv[1:]]))
 
 
 def _print_table(study, spectrum) -> None:

@@ -7,30 +7,33 @@
   training and validation;
 * ``validation.png`` — measured and modelled force of every validation test, against time and stroke;
 * ``report.md`` — the effects with their identified parameters and physical meaning, the error table,
-  the baselines and every candidate's decision.
+  the baselines and every candidate's decision;
+* ``index.html`` — one self-contained page with the figures embedded, the same tables and the command
+  line that made the report.
 
-matplotlib is imported inside the functions with the Agg backend.
+For a release-test dataset (the building-level loop) :func:`write_release_report` writes
+``diagnosis.json`` and an ``index.html`` of its tables.
+
+The figures are :class:`matplotlib.figure.Figure` objects made without ``pyplot`` (no backend is
+selected or switched), returned by the ``*_figure`` functions. matplotlib and the loop's modules
+(whose optimiser pulls in ``matplotlib.pyplot``) are imported only when a figure is made.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hbis.loop.diagnose import DeviceCase, Diagnosis, Fit, force_residual
-from hbis.loop.residuals import binned_residual, residual_spectrum, reversal_state
+from hbis.reports._figure import new_figure, save
 
-__all__ = ["write_device_report"]
+if TYPE_CHECKING:  # pragma: no cover
+    from hbis.loop.diagnose import DeviceCase, Diagnosis, Fit
 
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+__all__ = ["diagnostic_figure", "residuals_figure", "validation_figure", "write_device_report",
+           "write_release_report"]
 
 
 def _force(fit: Fit, case: DeviceCase, state: dict | None = None) -> np.ndarray:
@@ -38,9 +41,15 @@ def _force(fit: Fit, case: DeviceCase, state: dict | None = None) -> np.ndarray:
     return fit.model.simulate(x, case.inp)[0]
 
 
-def _diagnostic(d: Diagnosis, train: list[DeviceCase], path: Path) -> Path:
-    plt = _pyplot()
-    fig, ax = plt.subplots(2, 3, figsize=(16, 9))
+def diagnostic_figure(d: Diagnosis, train: list[DeviceCase], fig=None):
+    """Force vs stroke and vs velocity of the training tests, and the base model's residual (kN)
+    binned against the distance and time since the last reversal, the velocity and the stroke,
+    per direction of motion, with η²; drawn into ``fig`` (else a new 16 × 9 in figure), returned."""
+    fig = new_figure(fig, figsize=(16, 9), layout="tight")
+    from hbis.loop.diagnose import force_residual
+    from hbis.loop.residuals import binned_residual, reversal_state
+
+    ax = fig.subplots(2, 3)
     r = np.concatenate([force_residual(d.base.model, d.base.params, c) for c in train])
     states = [reversal_state(c.inp.u, c.inp.dt) for c in train]
     var = {
@@ -65,17 +74,17 @@ def _diagnostic(d: Diagnosis, train: list[DeviceCase], path: Path) -> Path:
         a.set(xlabel=name, ylabel="direction × residual [kN]", title=f"{d.base.model.label()} residual")
         a.axhline(0, color="k", lw=0.5)
         a.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig
 
 
-def _residuals(d: Diagnosis, train: list[DeviceCase], validate: list[DeviceCase], path: Path) -> Path:
-    plt = _pyplot()
+def residuals_figure(d: Diagnosis, train: list[DeviceCase], validate: list[DeviceCase], fig=None):
+    """Residual (kN) of the base and of the final model over time and its spectrum (kN²/Hz), one
+    row per test; drawn into ``fig`` (else a new figure 16 in wide), returned."""
     cases = train + validate
-    fig, ax = plt.subplots(len(cases), 2, figsize=(16, 2.2 * len(cases)), squeeze=False,
-                           gridspec_kw={"width_ratios": (3, 1)})
+    fig = new_figure(fig, figsize=(16, 2.2 * len(cases)), layout="tight")
+    from hbis.loop.residuals import residual_spectrum
+
+    ax = fig.subplots(len(cases), 2, squeeze=False, gridspec_kw={"width_ratios": (3, 1)})
     label = d.final.model.label()
     for a, c in zip(ax, cases):
         t = np.arange(c.inp.n) * c.inp.dt
@@ -91,15 +100,14 @@ def _residuals(d: Diagnosis, train: list[DeviceCase], validate: list[DeviceCase]
         a[1].set_ylabel("PSD [kN²/Hz]")
     ax[-1, 0].set_xlabel("time [s]")
     ax[-1, 1].set_xlabel("frequency [Hz]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return fig
 
 
-def _validation(d: Diagnosis, validate: list[DeviceCase], path: Path) -> Path:
-    plt = _pyplot()
-    fig, ax = plt.subplots(len(validate), 2, figsize=(15, 4 * len(validate)), squeeze=False)
+def validation_figure(d: Diagnosis, validate: list[DeviceCase], fig=None):
+    """Measured and modelled force (kN) of every validation test against time and stroke; drawn
+    into ``fig`` (else a new figure 15 in wide), returned."""
+    fig = new_figure(fig, figsize=(15, 4 * len(validate)), layout="tight")
+    ax = fig.subplots(len(validate), 2, squeeze=False)
     label = d.final.model.label()
     for row, c in zip(ax, validate):
         t = np.arange(c.inp.n) * c.inp.dt
@@ -111,10 +119,7 @@ def _validation(d: Diagnosis, validate: list[DeviceCase], path: Path) -> Path:
         row[1].plot(c.inp.u * 1e3, c.force, lw=0.4, label="measured")
         row[1].plot(c.inp.u * 1e3, F, lw=0.4, label=label)
         row[1].set(xlabel="stroke [mm]", ylabel="force [kN]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _pct(v) -> str:
@@ -157,15 +162,81 @@ def _markdown(out: dict) -> str:
     return "\n".join(lines)
 
 
+def _error_rows(out: dict) -> list[dict]:
+    """The rows of the error table of ``report.md`` (NRMSE of the force, %)."""
+    rows = [{"model": f"before: {out['base']['name']}", "train": out["error_before"],
+             "held-out": out["heldout_error_before"]},
+            {"model": f"after: {out['model']}", "train": out["error_after"], "held-out": out["heldout_error_after"]},
+            {"model": "after, validation started unloaded", "train": None,
+             "held-out": out["heldout_error_after_unloaded_start"]},
+            {"model": "after, samples after the state window only", "train": None,
+             "held-out": out["heldout_error_after_excluding_state_window"]}]
+    for b in out.get("baselines", []):
+        rows.append({"model": f"baseline {b['model']}", "train": b["error"], "held-out": b["heldout_error"],
+                     "held-out, unloaded start": b["heldout_error_unloaded_start"]})
+    if "measured_input_model" in out:
+        m = out["measured_input_model"]
+        rows.append({"model": f"uses measured inputs {', '.join(m['uses_measured_inputs'])}: {m['model']}",
+                     "train": m["error"], "held-out": m["heldout_error"]})
+    return rows
+
+
+def _effect_rows(out: dict) -> list[dict]:
+    return [{"effect": e["name"], "parameter": n, "value": p["value"], "unit": p["unit"], "meaning": p["meaning"]}
+            for e in out["effects"] for n, p in e["parameters"].items()]
+
+
 def write_device_report(d: Diagnosis, train: list[DeviceCase], validate: list[DeviceCase], out: dict,
-                        folder) -> list[Path]:
-    """Write the figures and ``report.md`` of a device diagnosis into ``folder``; return the paths."""
+                        folder, command: str | None = None) -> list[Path]:
+    """Write the figures, ``report.md`` and ``index.html`` of a device diagnosis into ``folder``;
+    return the paths. ``out`` is the JSON object of the CLI; ``command``, the command line that
+    made the report, is shown on ``index.html``."""
+    from hbis.reports.html import Section, summary_tables, write_index
+
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    paths = [_diagnostic(d, train, folder / "diagnostic.png"),
-             _residuals(d, train, validate, folder / "residuals.png")]
+    paths = [save(diagnostic_figure(d, train), folder / "diagnostic.png", dpi=90),
+             save(residuals_figure(d, train, validate), folder / "residuals.png", dpi=80)]
     if validate:
-        paths.append(_validation(d, validate, folder / "validation.png"))
+        paths.append(save(validation_figure(d, validate), folder / "validation.png", dpi=80))
     md = folder / "report.md"
     md.write_text(_markdown(out), encoding="utf-8")
-    return paths + [md]
+    sections = [
+        Section("effects found", text=f"Training tests: {', '.join(out['train'])}; validation tests: "
+                f"{', '.join(out['validate']) or '—'}.", tables=[
+                    ("identified parameters", _effect_rows(out)),
+                    ("effects", [{"effect": e["name"], "description": e["description"]} for e in out["effects"]]),
+                    ("errors (NRMSE of the force, %)", _error_rows(out))]),
+        Section("figures", figures=paths),
+        Section("candidates", tables=[("every candidate's decision", out["candidates"])]),
+        Section("all results", tables=summary_tables(
+            out, skip=("effects", "candidates", "report"))),
+    ]
+    index = write_index(folder, f"hbis diagnose: {out['model']}", command, sections, files=[md])
+    return paths + [md, index]
+
+
+def write_release_report(out: dict, folder, command: str | None = None) -> list[Path]:
+    """Write ``diagnosis.json`` (``out``, the JSON object of the building-level loop) and an
+    ``index.html`` of its effects, errors (NRMSE %, mean over channels), candidates and
+    identified isolation parameters into ``folder``; return the paths. ``command``, the command
+    line that made the report, is shown on ``index.html``."""
+    from hbis.reports.html import Section, summary_tables, write_index
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    js = folder / "diagnosis.json"
+    js.write_text(json.dumps(out, indent=2, default=float))
+    errors = {k: out.get(k) for k in ("error_before", "error_after", "heldout_error_before", "heldout_error_after",
+                                      "heldout_identified_error") if k in out}
+    effects = [{"effect": e["name"], "parameter": n, "value": p["value"], "unit": p["unit"], "meaning": p["meaning"]}
+               for e in out.get("effects", []) for n, p in e["parameters"].items()]
+    sections = [
+        Section("effects and errors", text=out.get("error_unit", ""), tables=[
+            ("effects added", effects or {"effects added": "none"}), ("errors (NRMSE, %)", errors)]),
+        Section("candidates", tables=[("every candidate's decision", out.get("candidates", []))]),
+        Section("all results", tables=summary_tables(out, skip=("effects", "candidates", "report", *errors))),
+    ]
+    index = write_index(folder, f"hbis diagnose (release tests): {out.get('model', '')}", command, sections,
+                        files=[js])
+    return [js, index]

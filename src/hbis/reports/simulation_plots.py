@@ -1,24 +1,31 @@
 """Summary figure of a simulation: displacements, absolute accelerations,
-isolation hysteresis and energy histories."""
+isolation hysteresis and energy histories.
+
+The figure is a :class:`matplotlib.figure.Figure` made without ``pyplot`` (no backend is
+selected); matplotlib is imported only when a figure is made.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from hbis.reports._figure import new_figure, save
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["simulation_figure", "plot_simulation"]
 
 
-def plot_simulation(res, path, title: str = "") -> Path:
-    """Write a 2×2 summary figure of a :class:`~hbis.engine.SimulationResult` to ``path``."""
-    import matplotlib
+def simulation_figure(res, title: str = "", fig: "Figure | None" = None) -> "Figure":
+    """2×2 summary of a :class:`~hbis.engine.SimulationResult`: displacements (mm) and absolute
+    accelerations (g) of every level, isolation hysteresis (kN vs mm) and energies (kN·m).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    Drawn into ``fig`` if given, else into a new 12 × 8 in figure; the figure is returned."""
+    fig = new_figure(fig, figsize=(12, 8), layout="constrained")
     names = ["base"] + [f"floor {k}" for k in range(1, res.u.shape[1])]
-    fig, ax = plt.subplots(2, 2, figsize=(12, 8), constrained_layout=True)
+    ax = fig.subplots(2, 2)
     for k, name in enumerate(names):
         ax[0, 0].plot(res.time, res.u[:, k] * 1e3, label=name, lw=1)
         ax[0, 1].plot(res.time, res.a_abs[:, k] / 9.80665, label=name, lw=0.8)
@@ -42,6 +49,9 @@ def plot_simulation(res, path, title: str = "") -> Path:
         a.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def plot_simulation(res, path, title: str = "") -> Path:
+    """Write the :func:`simulation_figure` of ``res`` to ``path`` (PNG, 110 dpi); return the path."""
+    return save(simulation_figure(res, title), path, dpi=110)
