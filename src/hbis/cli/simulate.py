@@ -1,13 +1,14 @@
-"""``hbis simulate CONFIG [--solver NAME] [--dt S] [--out FILE.npz] [--plot FILE.png]``."""
+"""``hbis simulate CONFIG [--solver NAME] [--dt S] [--out FILE.npz] [--plot FILE.png] [--json]``.
+
+The engine (numba), the QP solvers and matplotlib are imported inside :func:`run`,
+so that building the command-line parser stays fast.
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
-
-import numpy as np
-
-from hbis.config import load_config, simulate
+from typing import Any
 
 
 def register(sub) -> None:
@@ -20,51 +21,111 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, help="simulated time, s; overrides the config")
     p.add_argument("--out", type=Path, help="write the response to this .npz file")
     p.add_argument("--plot", type=Path, help="write a summary figure (PNG)")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as one JSON object (SI units, keys named with them)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the simulation and print a summary."""
+    """Run the simulation and print a summary (text, or one JSON object with
+    ``--json``, which then lists the files written under ``"wrote"``)."""
+    from hbis.config import load_config, simulate
+
     cfg = load_config(args.config)
     res = simulate(cfg, solver=args.solver, dt=args.dt, duration=args.duration)
-    print(summary(res))
+    as_json = getattr(args, "json", False)
+    if not as_json:
+        print(summary(res))
+    wrote = []
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         res.to_npz(args.out)
-        print(f"wrote {args.out}")
+        wrote.append(args.out)
     if args.plot:
         from hbis.reports.simulation_plots import plot_simulation
 
         plot_simulation(res, args.plot, title=str(args.config.name))
-        print(f"wrote {args.plot}")
+        wrote.append(args.plot)
+    if as_json:
+        from hbis.cli import _json
+
+        print(_json.dumps({**summary_data(res), "wrote": [str(p) for p in wrote]}, indent=2))
+    else:
+        for path in wrote:
+            print(f"wrote {path}")
     return 0
+
+
+#: Standard gravity, m/s² (accelerations are reported in g).
+G = 9.80665
+
+
+def summary_data(res) -> dict[str, Any]:
+    """The summary as plain numbers: what :func:`summary` prints, in SI units
+    (m, s; accelerations in g), with None where the text omits a line.
+
+    Keys: ``solver``, ``solver_steps`` (steps per backend), ``steps``, ``dt_s``,
+    ``wall_s``, ``base_displacement_m`` (``start``, ``peak_abs``, ``final``),
+    ``peak_abs_acceleration_g`` (per DOF, base first), ``base_stick_phases`` (None
+    without sliders), ``at_rest_from_s`` (start of the final stick phase, if it
+    lasts to the end), ``first_cycle_s`` (release to second reversal),
+    ``energy_balance_error`` (fraction of the input energy), ``max_kkt_residual``
+    (fraction of capacity).
+    """
+    import numpy as np
+
+    u_b = res.u[:, 0]
+    has_sliders = res.stick.shape[1] > 0
+    phases = res.stick_phases() if has_sliders else []
+    rest = first_cycle = None
+    if phases:
+        rest = phases[-1][0] if phases[-1][1] >= res.time[-1] else None
+        rev = reversal_times(res)
+        if len(rev) >= 2:
+            first_cycle = rev[1]
+    return {
+        "solver": res.solver,
+        "solver_steps": {name: int(k) for name, k in res.solver_steps.items()},
+        "steps": int(res.time.size - 1),
+        "dt_s": res.dt,
+        "wall_s": float(res.wall_s),
+        "base_displacement_m": {"start": float(u_b[0]), "peak_abs": float(np.abs(u_b).max()),
+                                "final": float(u_b[-1])},
+        "peak_abs_acceleration_g": (np.abs(res.a_abs).max(axis=0) / G).tolist(),
+        "base_stick_phases": len(phases) if has_sliders else None,
+        "at_rest_from_s": rest,
+        "first_cycle_s": first_cycle,
+        "energy_balance_error": float(res.energy_balance_error),
+        "max_kkt_residual": float(res.max_kkt_residual),
+    }
 
 
 def summary(res) -> str:
     """A few lines an engineer checks first: peaks, residual, stick phases,
     apparent period, energy balance."""
-    u_b = res.u[:, 0]
-    phases = res.stick_phases() if res.stick.shape[1] else []
+    d = summary_data(res)
+    disp = {k: v * 1e3 for k, v in d["base_displacement_m"].items()}
     lines = [
-        f"solver {res.solver}: {res.time.size - 1} steps of {res.dt * 1e3:g} ms in {res.wall_s:.4f} s",
-        f"base displacement: start {u_b[0] * 1e3:.2f} mm, peak |u_b| {np.abs(u_b).max() * 1e3:.2f} mm, "
-        f"final {u_b[-1] * 1e3:.2f} mm",
-        f"peak absolute acceleration per DOF (g): "
-        + ", ".join(f"{x:.4f}" for x in np.abs(res.a_abs).max(axis=0) / 9.80665),
+        f"solver {d['solver']}: {d['steps']} steps of {d['dt_s'] * 1e3:g} ms in {d['wall_s']:.4f} s",
+        f"base displacement: start {disp['start']:.2f} mm, peak |u_b| {disp['peak_abs']:.2f} mm, "
+        f"final {disp['final']:.2f} mm",
+        "peak absolute acceleration per DOF (g): " + ", ".join(f"{x:.4f}" for x in d["peak_abs_acceleration_g"]),
     ]
-    if phases:
-        rest = phases[-1][0] if phases[-1][1] >= res.time[-1] else None
-        lines.append(f"base stick phases: {len(phases)}" + (f", at rest from t = {rest:.3f} s" if rest else ""))
-        rev = reversal_times(res)
-        if len(rev) >= 2:
-            lines.append(f"first cycle (release to second reversal): {rev[1]:.3f} s")
-    lines.append(f"energy balance error: {res.energy_balance_error:.2e} of the input energy")
+    if d["base_stick_phases"]:
+        rest = d["at_rest_from_s"]
+        lines.append(f"base stick phases: {d['base_stick_phases']}"
+                     + (f", at rest from t = {rest:.3f} s" if rest else ""))
+        if d["first_cycle_s"] is not None:
+            lines.append(f"first cycle (release to second reversal): {d['first_cycle_s']:.3f} s")
+    lines.append(f"energy balance error: {d['energy_balance_error']:.2e} of the input energy")
     return "\n".join(lines)
 
 
 def reversal_times(res) -> list[float]:
     """Times, s, at which the base velocity changes sign or the base stops
     (the release at t = 0 excluded)."""
+    import numpy as np
+
     s = np.sign(res.v[:, 0])
     direct = np.flatnonzero(s[1:] * s[:-1] < 0) + 1
     stops = np.flatnonzero((s[1:] == 0) & (s[:-1] != 0)) + 1
