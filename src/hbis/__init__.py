@@ -5,12 +5,33 @@ Layers (bottom to top): :mod:`hbis.model` (building description),
 :mod:`hbis.signal` (record processing), :mod:`hbis.identify` (CMA-ES
 identification), :mod:`hbis.loop` (residual diagnosis), :mod:`hbis.earthquake`.
 Units are SI with structural units throughout: kN, m, s, t.
+
+The names below are imported when first read, so that ``import hbis`` and
+``hbis --help`` load neither the compiled engine (numba) nor the QP backends.
 """
 
-from hbis.config import Config, load_config, simulate
-from hbis.engine import available_backends
-from hbis.errors import HbisError
+from __future__ import annotations
+
+from hbis._lazy import exports
 
 __version__ = "0.1.0"
 
-__all__ = ["Config", "HbisError", "available_backends", "load_config", "simulate", "__version__"]
+#: Public name -> the module that defines it (imported when the name is first read).
+_LAZY = {
+    "Config": "hbis.config",
+    "load_config": "hbis.config",
+    "simulate": "hbis.config",
+    "available_backends": "hbis.engine.backends",
+    "HbisError": "hbis.errors",
+}
+
+__all__ = [
+    "Config",
+    "HbisError",
+    "available_backends",
+    "load_config",
+    "simulate",
+    "__version__",
+]
+
+__getattr__, __dir__ = exports(__name__, _LAZY)

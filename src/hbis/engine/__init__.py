@@ -1,9 +1,24 @@
-"""Time stepping of the mixed Lagrangian formulation (MLF) on interchangeable backends."""
+"""Time stepping of the mixed Lagrangian formulation (MLF) on interchangeable backends.
 
-from hbis.engine.backends import available_backends, get_backend
-from hbis.engine.energy import EnergyTerms
-from hbis.engine.loads import ForceHistory, GroundAcceleration, Release
-from hbis.engine.simulate import SimulationResult, simulate_model
+The names below are imported when first read: the loads need numpy only, while the
+time loop and the backends compile numba kernels and import the QP solvers.
+"""
+
+from __future__ import annotations
+
+from hbis._lazy import exports
+
+#: Public name -> the module that defines it (imported when the name is first read).
+_LAZY = {
+    "available_backends": "hbis.engine.backends",
+    "get_backend": "hbis.engine.backends",
+    "EnergyTerms": "hbis.engine.energy",
+    "ForceHistory": "hbis.engine.loads",
+    "GroundAcceleration": "hbis.engine.loads",
+    "Release": "hbis.engine.loads",
+    "SimulationResult": "hbis.engine.simulate",
+    "simulate_model": "hbis.engine.simulate",
+}
 
 __all__ = [
     "EnergyTerms",
@@ -15,3 +30,5 @@ __all__ = [
     "get_backend",
     "simulate_model",
 ]
+
+__getattr__, __dir__ = exports(__name__, _LAZY)

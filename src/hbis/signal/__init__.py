@@ -1,34 +1,44 @@
 """Signal processing of release-test records (thesis Ch 2): windows, baseline fitting,
-relative response, filters, spectra.  Pure functions on arrays; never imports the engine."""
+relative response, filters, spectra.  Pure functions on arrays; never imports the engine.
 
-from hbis.signal.baseline import EndConditions, baseline_fit, end_conditions, integrate
-from hbis.signal.process import AUGUSTA_STORY_HEIGHTS_M, ProcessedTest, ProcessOptions, process_test
-from hbis.signal.response import (
-    drifts,
-    e2_percent,
-    filtered_refit,
-    lowcut_fir,
-    peak_abs,
-    relative_to_base,
-)
-from hbis.signal.spectra import LogDecrement, fourier_amplitude, log_decrement, spectral_peaks
-from hbis.signal.window import (
-    StrongMotionWindow,
-    csa_normalised,
-    csa_rate,
-    detect_end,
-    detect_onset,
-    moving_mean,
-    noise_sigma,
-)
+The names below are imported when first read (they need scipy.signal and scipy.integrate).
+"""
+
+from __future__ import annotations
+
+from hbis._lazy import exports
+
+#: Public name -> the module that defines it (imported when the name is first read).
+_LAZY = {
+    "EndConditions": "hbis.signal.baseline",
+    "baseline_fit": "hbis.signal.baseline",
+    "end_conditions": "hbis.signal.baseline",
+    "integrate": "hbis.signal.baseline",
+    "AUGUSTA_STORY_HEIGHTS_M": "hbis.signal.process",
+    "ProcessedTest": "hbis.signal.process",
+    "ProcessOptions": "hbis.signal.process",
+    "process_test": "hbis.signal.process",
+    "drifts": "hbis.signal.response",
+    "e2_percent": "hbis.signal.response",
+    "filtered_refit": "hbis.signal.response",
+    "lowcut_fir": "hbis.signal.response",
+    "peak_abs": "hbis.signal.response",
+    "relative_to_base": "hbis.signal.response",
+    "LogDecrement": "hbis.signal.spectra",
+    "fourier_amplitude": "hbis.signal.spectra",
+    "log_decrement": "hbis.signal.spectra",
+    "spectral_peaks": "hbis.signal.spectra",
+    "StrongMotionWindow": "hbis.signal.window",
+    "csa_normalised": "hbis.signal.window",
+    "csa_rate": "hbis.signal.window",
+    "detect_end": "hbis.signal.window",
+    "detect_onset": "hbis.signal.window",
+    "moving_mean": "hbis.signal.window",
+    "noise_sigma": "hbis.signal.window",
+}
 
 __all__ = [
     "AUGUSTA_STORY_HEIGHTS_M",
-    "EndConditions",
-    "LogDecrement",
-    "ProcessOptions",
-    "ProcessedTest",
-    "StrongMotionWindow",
     "baseline_fit",
     "csa_normalised",
     "csa_rate",
@@ -48,4 +58,11 @@ __all__ = [
     "process_test",
     "relative_to_base",
     "spectral_peaks",
+    "EndConditions",
+    "LogDecrement",
+    "ProcessOptions",
+    "ProcessedTest",
+    "StrongMotionWindow",
 ]
+
+__getattr__, __dir__ = exports(__name__, _LAZY)
