@@ -46,11 +46,11 @@ GOOD = TEST9.read_text()
 
 @pytest.mark.parametrize("edit, message", [
     (lambda s: s.replace("k1_kN_per_m = 600.0", "k1_kN_per_m = 3000.0"), "k1 must be < k0"),
-    (lambda s: s.replace("Q_kN = 40.2", "Q_kN = -1"), "Q must be >= 0"),
+    (lambda s: s.replace("Q_kN = 40.2", "Q_kN = -1"), "Q_kN must be >= 0"),
     (lambda s: s.replace("base_mass_t = 797.5", "base_mass_t = 797.5\nbase_mas = 1"), "unknown key"),
     (lambda s: s.replace('name = "native"', 'name = "nosuch"'), "unknown or uninstalled solver 'nosuch'"),
     (lambda s: s.replace("dt_s = 0.001", 'dt_s = "fast"'), "dt_s must be a number"),
-    (lambda s: s.replace("masses_t = [733.3, 589.5, 279.6]", "masses_t = [733.3, -589.5, 279.6]"), r"masses\[1\]"),
+    (lambda s: s.replace("masses_t = [733.3, 589.5, 279.6]", "masses_t = [733.3, -589.5, 279.6]"), r"masses_t\[1\]"),
     (lambda s: s.replace('kind = "release"', 'kind = "quake"'), "kind must be"),
     (lambda s: s.replace("[time]", "[time"), "invalid TOML"),
 ])
@@ -61,18 +61,18 @@ def test_config_errors_name_file_and_key(tmp_path, edit, message):
     assert str(path) in str(info.value)
 
 
-def test_cli_error_is_one_message_and_exit_2(tmp_path):
+def test_cli_error_is_one_message_and_exit_1(tmp_path):
     path = _bad(tmp_path, GOOD.replace("Q_kN = 40.2", "Q_kN = -1"))
     proc = subprocess.run([sys.executable, "-m", "hbis", "simulate", str(path)], capture_output=True, text=True)
-    assert proc.returncode == 2
+    assert proc.returncode == 1
     assert "Traceback" not in proc.stderr
-    assert "Q must be >= 0" in proc.stderr
+    assert "Q_kN must be >= 0" in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "hbis", "simulate", str(TEST9), "--solver", "gurobi"],
                           capture_output=True, text=True)
-    assert proc.returncode == 2 and "available: native" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 1 and "available: native" in proc.stderr and "Traceback" not in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "hbis", "simulate", str(tmp_path / "missing.toml")],
                           capture_output=True, text=True)
-    assert proc.returncode == 2 and "no such config file" in proc.stderr
+    assert proc.returncode == 1 and "no such config file" in proc.stderr
 
 
 def test_keyword_overrides_win_over_file():

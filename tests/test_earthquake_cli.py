@@ -65,7 +65,7 @@ def test_table_and_report(tmp_path, capsys):
     ],
 )
 def test_errors_name_the_missing_input(extra, message, capsys):
-    assert _run([str(CONFIG), str(RECORDS[1]), *extra]) == 2
+    assert _run([str(CONFIG), str(RECORDS[1]), *extra]) == 1
     assert message in capsys.readouterr().err
 
 
@@ -73,6 +73,6 @@ def test_bad_record_is_one_message(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("time,acc\n0,0\n0.01,nan\n")
     (tmp_path / "bad.json").write_text('{"unit": "g"}')
-    assert _run([str(CONFIG), str(bad)]) == 2
+    assert _run([str(CONFIG), str(bad)]) == 1
     err = capsys.readouterr().err
     assert "bad.csv" in err and "non-finite" in err

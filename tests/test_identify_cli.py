@@ -84,10 +84,10 @@ def test_text_output(capsys):
         (["--superstructure", "modes.json"], "--superstructure is used by --model flexible only"),
     ],
 )
-def test_bad_input_exits_2_with_one_message(capsys, extra, message):
+def test_bad_input_exits_1_with_one_message(capsys, extra, message):
     code, out, err = run_cli(capsys, str(shared_path("augusta-twin")), "--stage", "isolation", "--runs", "1",
                              "--scheduler", "sync", *extra)
-    assert code == 2
+    assert code == 1
     assert message in err and "Traceback" not in err
     assert err.startswith("hbis identify: error:")
 
@@ -107,10 +107,10 @@ def test_records_without_floor_channels_and_missing_dataset(capsys, tmp_path):
             row = line.rstrip("\n").split(",")
             out.write(",".join(row[c] for c in cols) + "\n")
     code, _, err = run_cli(capsys, str(tmp_path), "--stage", "superstructure", "--runs", "1", "--scheduler", "sync")
-    assert code == 2 and "needs accelerometers above the base" in err and "Traceback" not in err
+    assert code == 1 and "needs accelerometers above the base" in err and "Traceback" not in err
     shutil.rmtree(tmp_path / "none", ignore_errors=True)
     code, _, err = run_cli(capsys, str(tmp_path / "none"), "--stage", "isolation", "--scheduler", "sync")
-    assert code == 2 and "not a directory" in err
+    assert code == 1 and "not a directory" in err
 
 
 @pytest.mark.slow

@@ -70,9 +70,9 @@ def test_diagnose_json_finds_the_backlash_and_reports_every_key(dataset, tmp_pat
 
 
 def test_diagnose_rejects_unknown_ids_and_broken_release_datasets(dataset, tmp_path, capsys):
-    assert main(["diagnose", str(dataset), "--validate", "nope"]) == 2
+    assert main(["diagnose", str(dataset), "--validate", "nope"]) == 1
     assert "unknown test id" in capsys.readouterr().err
     # a release-test folder goes to the building-level loop, whose loader names what is missing
     (tmp_path / "r.json").write_text(json.dumps({"test_id": "01", "kind": "release"}))
-    assert main(["diagnose", str(tmp_path)]) == 2
+    assert main(["diagnose", str(tmp_path)]) == 1
     assert "r.csv.gz: file not found" in capsys.readouterr().err

@@ -55,12 +55,12 @@ def test_json_plot_and_npz(main, tmp_path, capsys):
         (["process", "{rec}", "--story-heights", "4,3"], "story heights"),
     ],
 )
-def test_bad_input_gives_one_message_and_exit_2(main, tmp_path, capsys, argv, fragment):
+def test_bad_input_gives_one_message_and_exit_1(main, tmp_path, capsys, argv, fragment):
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"test_id": "x", "kind": "release", "channels": {}}))
     (tmp_path / "bad.csv.gz").write_bytes(gzip.compress(b"time,A\n0,1\n"))
     rec = shared_path("augusta-twin", "01.json")
     argv = [a.format(bad=bad, rec=rec) for a in argv]
-    assert main(argv) == 2
+    assert main(argv) == 1
     err = capsys.readouterr().err
     assert fragment in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -52,17 +52,63 @@ Schema (units in the key names; every key not listed here is an error)::
 
 from __future__ import annotations
 
+import math
+import os
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
+import numpy as np
+
+from hbis.engine.loads import GroundAcceleration, Release
 from hbis.errors import ConfigError, HbisError
-from hbis.engine import GroundAcceleration, Release, SimulationResult, simulate_model
-from hbis.engine.backends import get_backend
 from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 
-__all__ = ["Config", "config_toml", "load_config", "parse_config", "simulate"]
+if TYPE_CHECKING:  # the engine's time loop compiles numba kernels: imported when a simulation runs
+    from hbis.engine.simulate import SimulationResult
+
+__all__ = ["Config", "MAX_STEPS", "RANGES", "check_finite", "check_steps", "config_toml", "load_config",
+           "parse_config", "simulate"]
+
+#: Accepted range (low, high) of every numeric key, in the key's unit, both ends included
+#: except where the key must be > 0 (a ``0.0`` low end marked by :data:`_POSITIVE`).  The ranges
+#: are wide (far beyond any building) and exist so that a typo such as ``1e300`` is rejected
+#: where it is read, not met later as an overflow inside the time loop.
+RANGES: dict[str, tuple[float, float]] = {
+    "base_mass_t": (1e-6, 1e9),
+    "masses_t": (1e-6, 1e9),
+    "frequencies_hz": (1e-6, 1e4),
+    "damping_ratios": (0.0, 10.0),
+    "mode_shapes": (-1e6, 1e6),
+    "stiffness_kN_per_m": (-1e15, 1e15),
+    "damping_kNs_per_m": (-1e15, 1e15),
+    "mass_scale": (1e-6, 1e6),
+    "story_heights_m": (1e-3, 1e3),
+    "k0_kN_per_m": (1e-6, 1e12),
+    "k1_kN_per_m": (1e-6, 1e12),
+    "Q_kN": (0.0, 1e9),
+    "mu": (0.0, 1.0),
+    "mu_percent": (0.0, 100.0),
+    "axial_load_kN": (0.0, 1e9),
+    "c_kNs_per_m": (0.0, 1e12),
+    "count": (1, 1_000_000),
+    "dof": (0, 1_000),
+    "u0_m": (-100.0, 100.0),
+    "ramp_s": (0.0, 1e4),
+    "scale": (-1e6, 1e6),
+    "dt_s": (1e-9, 10.0),
+    "duration_s": (1e-9, 1e7),
+}
+#: Keys that must be strictly > 0 (their low end above is the smallest accepted value).
+_POSITIVE = {"base_mass_t", "masses_t", "frequencies_hz", "mass_scale", "story_heights_m", "k0_kN_per_m",
+             "k1_kN_per_m", "dt_s", "duration_s"}
+#: Largest derived device quantity (count × k, count × μ·N, the bilinear F_y = count·Q·k0/(k0 − k1)),
+#: kN or kN/m: beyond it the step matrices lose every digit.
+MAX_DERIVED = 1e15
+#: Largest number of time steps of a simulation (duration / dt); beyond it, or beyond the memory
+#: the result would need, the run is refused before anything is allocated.
+MAX_STEPS = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -124,17 +170,85 @@ def _get(table: Mapping, key: str, where: str, default=...):
     return default
 
 
+def _number(x, where: str, key: str | None = None) -> float:
+    """``x`` as a finite float; with ``key`` also inside :data:`RANGES` [key]."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise ConfigError(f"{where} must be a number, got {x!r}")
+    try:
+        v = float(x)
+    except OverflowError:  # a TOML integer beyond the float range
+        raise ConfigError(f"{where} is too large, got {x!r}") from None
+    if not math.isfinite(v):
+        raise ConfigError(f"{where} must be finite, got {x!r}")
+    if key is not None:
+        lo, hi = RANGES[key]
+        if key in _POSITIVE and v <= 0.0:
+            raise ConfigError(f"{where} must be > 0, got {x!r}")
+        if v < lo:
+            raise ConfigError(f"{where} must be >= {lo:g}, got {x!r}")
+        if v > hi:
+            raise ConfigError(f"{where} must be <= {hi:g}, got {x!r}")
+    return v
+
+
+def _value(table: Mapping, key: str, where: str, default=...) -> float:
+    """The number ``table[key]`` (or ``default``), checked against :data:`RANGES` [key]."""
+    return _number(_get(table, key, where, default), f"{where} {key}", key)
+
+
+def _integer(table: Mapping, key: str, where: str, default: int) -> int:
+    """The integer ``table[key]`` (or ``default``) inside :data:`RANGES` [key]."""
+    x = table.get(key, default)
+    lo, hi = RANGES[key]
+    if isinstance(x, bool) or not isinstance(x, int) or not lo <= x <= hi:
+        raise ConfigError(f"{where} {key} must be an integer from {lo} to {hi}, got {x!r}")
+    return x
+
+
+def _array(table: Mapping, key: str, where: str, ndim: int) -> np.ndarray:
+    """The ``ndim``-dimensional array of numbers ``table[key]``, every entry inside :data:`RANGES` [key]."""
+    x = _get(table, key, where)
+
+    def walk(v, depth: int, index: str):
+        if depth == ndim:
+            return _number(v, f"{where} {key}{index}", key)
+        if not isinstance(v, list) or not v:
+            shape = "a non-empty array" if depth == 0 else "a non-empty array of arrays"
+            raise ConfigError(f"{where} {key}{index} must be {shape} of numbers, got {v!r}")
+        return [walk(e, depth + 1, f"{index}[{i}]") for i, e in enumerate(v)]
+
+    rows = walk(x, 0, "")
+    if ndim == 2 and len({len(r) for r in rows}) != 1:
+        raise ConfigError(f"{where} {key}: rows of different lengths {[len(r) for r in rows]}")
+    return np.array(rows, dtype=float)
+
+
+def _derived(value: float, what: str, where: str) -> None:
+    """Reject a product of config values (μ·N·count, count·k, F_y, ...) that leaves the float range."""
+    if not (math.isfinite(value) and abs(value) <= MAX_DERIVED):
+        raise ConfigError(f"{where}: {what} = {value:.3g} is beyond {MAX_DERIVED:g} (overflow)")
+
+
 def _superstructure(t: Mapping) -> Superstructure:
     where = "[model.superstructure]"
     modal = {"masses_t", "frequencies_hz", "damping_ratios", "mode_shapes"}
     matrices = {"masses_t", "stiffness_kN_per_m", "damping_kNs_per_m"}
     _keys(t, modal | matrices | {"mass_scale"}, where)
     if "mode_shapes" in t or "frequencies_hz" in t:
-        ss = Superstructure.from_modal(*(_get(t, k, where) for k in
-                                         ("masses_t", "frequencies_hz", "damping_ratios", "mode_shapes")))
+        keys, ndims = ("masses_t", "frequencies_hz", "damping_ratios", "mode_shapes"), (1, 1, 1, 2)
     else:
-        ss = Superstructure(*(_get(t, k, where) for k in ("masses_t", "stiffness_kN_per_m", "damping_kNs_per_m")))
-    return ss.scaled(t["mass_scale"]) if "mass_scale" in t else ss
+        keys, ndims = ("masses_t", "stiffness_kN_per_m", "damping_kNs_per_m"), (1, 2, 2)
+    arrays = [_array(t, k, where, nd) for k, nd in zip(keys, ndims)]
+    n = arrays[0].size
+    if any(a.shape != (n,) * a.ndim for a in arrays):
+        shapes = ", ".join(f"{k} {'×'.join(map(str, a.shape))}" for k, a in zip(keys, arrays))
+        raise ConfigError(f"{where}: one value (one row and column) per floor, got {shapes}")
+    ss = (Superstructure.from_modal if len(keys) == 4 else Superstructure)(*arrays)
+    if "mass_scale" in t:
+        ss = ss.scaled(_value(t, "mass_scale", where))
+    for name, A in (("stiffness", ss.K), ("damping", ss.C)):
+        _derived(float(np.abs(A).max()), f"the largest {name} matrix entry", where)
+    return ss
 
 
 def _devices(model: Mapping) -> tuple[tuple, tuple, tuple]:
@@ -148,28 +262,33 @@ def _devices(model: Mapping) -> tuple[tuple, tuple, tuple]:
     for i, b in enumerate(items("bearings")):
         where = f"[[model.bearings]] #{i + 1}"
         _keys(b, {"k0_kN_per_m", "k1_kN_per_m", "Q_kN", "count", "dof"}, where)
-        bearings.append(BilinearBearing(_get(b, "k0_kN_per_m", where), _get(b, "k1_kN_per_m", where),
-                                        _get(b, "Q_kN", where), b.get("count", 1), b.get("dof", 0)))
+        bearing = BilinearBearing(_value(b, "k0_kN_per_m", where), _value(b, "k1_kN_per_m", where),
+                                  _value(b, "Q_kN", where), _integer(b, "count", where, 1),
+                                  _integer(b, "dof", where, 0))
+        _derived(bearing.k_e, "count × k0_kN_per_m", where)
+        _derived(bearing.k_h, "count × k0·k1/(k0 − k1) (hardening spring)", where)
+        _derived(bearing.F_y, "count × Q·k0/(k0 − k1) (yield force)", where)
+        bearings.append(bearing)
     sliders = []
     for i, s in enumerate(items("sliders")):
         where = f"[[model.sliders]] #{i + 1}"
         _keys(s, {"mu", "mu_percent", "axial_load_kN", "count", "dof"}, where)
         if ("mu" in s) == ("mu_percent" in s):
             raise ConfigError(f"{where}: give exactly one of 'mu' (fraction) or 'mu_percent'")
-        mu = s["mu"] if "mu" in s else _number(s["mu_percent"], f"{where} mu_percent") / 100.0
-        sliders.append(CoulombSliders(mu, _get(s, "axial_load_kN", where), s.get("count", 1), s.get("dof", 0)))
+        mu = _value(s, "mu", where) if "mu" in s else _value(s, "mu_percent", where) / 100.0
+        slider = CoulombSliders(mu, _value(s, "axial_load_kN", where), _integer(s, "count", where, 1),
+                                _integer(s, "dof", where, 0))
+        _derived(slider.F_f0, f"{'mu' if 'mu' in s else 'mu_percent/100'} × axial_load_kN × count", where)
+        sliders.append(slider)
     dampers = []
     for i, d in enumerate(items("dampers")):
         where = f"[[model.dampers]] #{i + 1}"
         _keys(d, {"c_kNs_per_m", "count", "dof"}, where)
-        dampers.append(ViscousDamper(_get(d, "c_kNs_per_m", where), d.get("count", 1), d.get("dof", 0)))
+        damper = ViscousDamper(_value(d, "c_kNs_per_m", where), _integer(d, "count", where, 1),
+                               _integer(d, "dof", where, 0))
+        _derived(damper.c * damper.count, "c_kNs_per_m × count", where)
+        dampers.append(damper)
     return tuple(bearings), tuple(sliders), tuple(dampers)
-
-
-def _number(x, where: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise ConfigError(f"{where} must be a number, got {x!r}")
-    return float(x)
 
 
 def _load(t: Mapping, base: Path | None):
@@ -177,45 +296,117 @@ def _load(t: Mapping, base: Path | None):
     kind = _get(t, "kind", where)
     if kind == "release":
         _keys(t, {"kind", "u0_m", "ramp_s"}, where)
-        return Release(_number(_get(t, "u0_m", where), f"{where} u0_m"),
-                       _number(t.get("ramp_s", 0.02), f"{where} ramp_s"))
+        return Release(_value(t, "u0_m", where), _value(t, "ramp_s", where, 0.02))
     if kind == "ground_motion":
         _keys(t, {"kind", "record", "scale"}, where)
         from hbis.io.ground_motion import read_ground_motion
 
-        path = Path(_get(t, "record", where))
+        record = _get(t, "record", where)
+        if not isinstance(record, str) or not record:
+            raise ConfigError(f"{where} record must be a file name, got {record!r}")
+        path = Path(record)
         if base is not None and not path.is_absolute():
             path = base / path
         rec = read_ground_motion(path)
-        return GroundAcceleration(rec.dt, rec.acc, _number(t.get("scale", 1.0), f"{where} scale"))
+        return GroundAcceleration(rec.dt, rec.acc, _value(t, "scale", where, 1.0))
     raise ConfigError(f"{where} kind must be 'release' or 'ground_motion', got {kind!r}")
 
 
+def _available_memory_bytes() -> int | None:
+    """Memory the system can still give, bytes (``MemAvailable``), or None where unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_steps(dt: float, duration: float, building: Building | None = None, *,
+                dt_name: str = "[time] dt_s", duration_name: str = "[time] duration_s") -> int:
+    """Number of time steps ``round(duration/dt)``, refused when it cannot be run.
+
+    Refused (:class:`ConfigError` naming both keys): a step or duration that is not a positive
+    finite number of seconds, fewer than one step, more than :data:`MAX_STEPS`, or histories
+    (about ``2·(5n + 4R + 3F + 12)`` floats per step for n DOFs, R rubber and F friction groups,
+    the factor 2 for the copies written to a file) larger than the memory available.
+    """
+    for name, x in ((dt_name, dt), (duration_name, duration)):
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not (math.isfinite(x) and x > 0):
+            raise ConfigError(f"{name} must be a positive number of seconds, got {x!r}")
+    steps = duration / dt
+    if not math.isfinite(steps) or steps > MAX_STEPS:
+        raise ConfigError(f"{duration_name} / {dt_name} = {duration!r} / {dt!r} = {steps:.3g} time steps, "
+                          f"more than the {MAX_STEPS:.0e} a run may take: raise dt or shorten the duration")
+    n = int(round(steps))
+    if n < 1:
+        raise ConfigError(f"{duration_name} = {duration!r} s is shorter than one step {dt_name} = {dt!r} s")
+    if building is not None:
+        ndof = building.n_dof
+        groups = len(building.bearings) + len(building.sliders)
+        need = 2 * 8 * (n + 1) * (5 * ndof + 4 * groups + 3 * groups + 12)
+        free = _available_memory_bytes()
+        if free is not None and need > free:
+            raise ConfigError(f"{duration_name} / {dt_name} = {n} time steps would need about {need / 2**30:.1f} GiB, "
+                              f"more than the {free / 2**30:.1f} GiB available: raise dt or shorten the duration")
+    return n
+
+
+def _solver(st: Mapping) -> tuple[str, tuple[str, ...], dict]:
+    from hbis.engine.backends import get_backend
+
+    where = "[solver]"
+    _keys(st, {"name", "fallback", "options"}, where)
+    name = st.get("name", "native")
+    if not isinstance(name, str):
+        raise ConfigError(f"{where} name must be a solver name (see `hbis solvers`), got {name!r}")
+    fallback = st.get("fallback", [])
+    if not isinstance(fallback, list) or not all(isinstance(f, str) for f in fallback):
+        raise ConfigError(f"{where} fallback must be an array of solver names, got {fallback!r}")
+    options = st.get("options", {})
+    if not isinstance(options, dict) or not all(isinstance(o, dict) for o in options.values()):
+        raise ConfigError(f"{where} options must be tables [solver.options.NAME], got {options!r}")
+    for backend, opts in options.items():
+        for key, value in opts.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"[solver.options.{backend}] {key} must be finite, got {value!r}")
+            if not isinstance(value, (bool, int, float, str)):
+                raise ConfigError(f"[solver.options.{backend}] {key} must be a number, a string or a boolean, "
+                                  f"got {value!r}")
+    for n in (name, *fallback, *options):
+        get_backend(n)
+    return name, tuple(fallback), options
+
+
 def parse_config(data: Mapping, path: Path | None = None) -> Config:
-    """Build a :class:`Config` from a parsed TOML mapping (see the module docstring)."""
+    """Build a :class:`Config` from a parsed TOML mapping (see the module docstring).
+
+    Every number is checked where it is read: a number (not a string or a boolean), finite,
+    inside :data:`RANGES`; products of them that the engine uses must stay below
+    :data:`MAX_DERIVED`; the step count below :data:`MAX_STEPS` and the available memory.
+    """
     _keys(data, {"model", "load", "time", "solver"}, "config")
     model = _table(data, "model", "config")
     _keys(model, {"base_mass_t", "story_heights_m", "superstructure", "bearings", "sliders", "dampers"}, "[model]")
     ss = _superstructure(_table(model, "superstructure", "[model]"))
     bearings, sliders, dampers = _devices(model)
-    building = Building(_get(model, "base_mass_t", "[model]"), ss, bearings, sliders, dampers)
-    heights = tuple(_number(h, "[model] story_heights_m") for h in model.get("story_heights_m", []))
+    building = Building(_value(model, "base_mass_t", "[model]"), ss, bearings, sliders, dampers)
+    heights = tuple(_array(model, "story_heights_m", "[model]", 1)) if "story_heights_m" in model else ()
     if heights and len(heights) != ss.n_floors:
         raise ConfigError(f"[model] story_heights_m has {len(heights)} values, the model has {ss.n_floors} floors")
     load = _load(_table(data, "load", "config"), path.parent if path else None)
     tt = _table(data, "time", "config")
     _keys(tt, {"dt_s", "duration_s"}, "[time]")
-    dt = _number(_get(tt, "dt_s", "[time]"), "[time] dt_s")
-    default_duration = getattr(load, "duration", ...)
-    duration = _number(_get(tt, "duration_s", "[time]", default_duration), "[time] duration_s")
-    st = _table(data, "solver", "config", required=False)
-    _keys(st, {"name", "fallback", "options"}, "[solver]")
-    solver = st.get("name", "native")
-    fallback = tuple(st.get("fallback", ()))
-    options = st.get("options", {})
-    for name in (solver, *fallback, *options):
-        get_backend(name)
-    return Config(building, load, dt, duration, solver, fallback, options, heights, path)
+    dt = _value(tt, "dt_s", "[time]")
+    duration = _value(tt, "duration_s", "[time]", getattr(load, "duration", ...))
+    check_steps(dt, duration, building)
+    solver, fallback, options = _solver(_table(data, "solver", "config", required=False))
+    return Config(building, load, dt, duration, solver, fallback, options, tuple(map(float, heights)), path)
 
 
 def load_config(path) -> Config:
@@ -237,7 +428,7 @@ def load_config(path) -> Config:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     try:
         return parse_config(data, path)
-    except (HbisError, ValueError, TypeError) as exc:
+    except (HbisError, ValueError, TypeError, ArithmeticError) as exc:
         raise ConfigError(f"{path}: {exc}") from None
 
 
@@ -257,10 +448,42 @@ def simulate(config: Config, solver: str | None = None, dt: float | None = None,
     load : optional
         A load replacing the configured one (e.g. a ground motion).
     """
+    from hbis.engine.simulate import simulate_model
+
     cfg = replace(config, **{k: v for k, v in
                              (("solver", solver), ("dt", dt), ("duration", duration), ("load", load))
                              if v is not None})
-    return simulate_model(cfg.building, cfg.load, cfg.dt, cfg.duration, cfg.solver, cfg.options, cfg.fallback)
+    origin = f"{config.path}: " if config.path is not None else ""
+    try:
+        check_steps(cfg.dt, cfg.duration, cfg.building,
+                    dt_name="dt" if dt is not None else "[time] dt_s",
+                    duration_name="duration" if duration is not None else "[time] duration_s")
+    except ConfigError as exc:
+        raise ConfigError(f"{origin}{exc}") from None
+    res = simulate_model(cfg.building, cfg.load, cfg.dt, cfg.duration, cfg.solver, cfg.options, cfg.fallback)
+    check_finite(res, origin)
+    return res
+
+
+def check_finite(res: SimulationResult, origin: str = "") -> None:
+    """Raise :class:`ConfigError` if a history of ``res`` holds NaN or inf.
+
+    Checked: every history a result file holds (displacements, velocities, accelerations,
+    device forces and the energy terms).  The message names the first non-finite sample, so
+    that a config whose magnitudes overflow the time loop gives an error, never a result file
+    with NaN/inf.
+    """
+    e = res.energy
+    histories = [(name, getattr(res, name)) for name in ("u", "v", "a", "a_abs", "F_e", "F_h", "F_p", "u_p", "F_f")]
+    histories += [(f"energy ({name})", np.asarray(getattr(e, name)).reshape(res.time.size, -1))
+                  for name in ("kinetic", "strain_superstructure", "strain_rubber", "viscous", "plastic_rubber",
+                               "friction", "input")]
+    for name, x in histories:
+        bad = np.flatnonzero(~np.isfinite(x).all(axis=1)) if x.size else ()
+        if len(bad):
+            raise ConfigError(f"{origin}the simulation gave a non-finite {name} from t = {res.time[bad[0]]:.6g} s "
+                              "on: the config's magnitudes (masses, stiffnesses, loads, time step) overflow the "
+                              "time step; check them")
 
 
 def _toml_value(x) -> str:

@@ -2,9 +2,14 @@
 
 Each sub-command lives in its own module of this package and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` to a callable
-taking the parsed arguments and returning an exit code.  Errors raised by hbis
-(:class:`hbis.errors.HbisError`) and by the operating system (missing files) are
-printed as one message and give exit code 2; no traceback reaches the user.
+taking the parsed arguments and returning an exit code.  The modules import the
+engine, the optimisers and the plotting libraries inside ``run``, so that building
+the parser (``hbis --help``) stays fast.
+
+Exit codes: 0 success; 1 a data or model error — errors raised by hbis
+(:class:`hbis.errors.HbisError`) and by the operating system (a missing or unreadable
+file) — printed as one line naming the file and the problem, without a traceback;
+2 a usage error (argparse); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -17,18 +22,28 @@ from hbis.errors import HbisError
 
 #: Sub-command modules, in the order ``hbis --help`` lists them.
 COMMANDS = ("simulate", "solvers", "process", "earthquake", "identify", "diagnose")
+#: Exit code of a data or model error (usage errors exit 2, as argparse does).
+EXIT_ERROR = 1
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the top-level parser with every sub-command registered."""
+    from hbis import __version__
+
     parser = argparse.ArgumentParser(
         prog="hbis",
         description="Simulate and identify hybrid base-isolated buildings.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         importlib.import_module(f"hbis.cli.{name}").register(sub)
     return parser
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (an OSError names its file: ``[Errno 2] ...: 'path'``)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (HbisError, OSError) as exc:
-        print(f"hbis {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"hbis {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:
         print(f"hbis {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -14,7 +14,9 @@ from hbis.errors import ModelError
 
 
 def finite(owner: str, field: str, value) -> float:
-    """Return ``value`` as a finite float."""
+    """Return ``value`` as a finite float (a number: not a string or a boolean)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ModelError(f"{owner}.{field} must be a number, got {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -38,6 +40,14 @@ def non_negative(owner: str, field: str, value) -> float:
     if x < 0.0:
         raise ModelError(f"{owner}.{field} must be >= 0, got {value!r}")
     return x
+
+
+def derived(owner: str, what: str, value: float) -> float:
+    """Return ``value``, a product of validated fields (e.g. ``mu·axial_load_kN·count``), if it
+    is finite; its fields are finite but their product may overflow to inf."""
+    if not math.isfinite(value):
+        raise ModelError(f"{owner}: {what} overflows the float range (= {value!r})")
+    return value
 
 
 def count(owner: str, field: str, value) -> int:

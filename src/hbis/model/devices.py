@@ -97,6 +97,8 @@ class BilinearBearing:
         object.__setattr__(self, "Q", check.non_negative(name, "Q", self.Q))
         object.__setattr__(self, "count", check.count(name, "count", self.count))
         object.__setattr__(self, "dof", _dof(name, self.dof))
+        check.derived(name, "count·k0·k1/(k0 − k1) (k_h)", self.k_h)
+        check.derived(name, "count·Q·k0/(k0 − k1) (F_y)", self.F_y)
 
     @property
     def k_e(self) -> float:
@@ -171,6 +173,7 @@ class CoulombSliders:
         )
         object.__setattr__(self, "count", check.count(name, "count", self.count))
         object.__setattr__(self, "dof", _dof(name, self.dof))
+        check.derived(name, "mu·axial_load_kN·count", self.F_f0)
 
     @property
     def F_f0(self) -> float:
@@ -231,6 +234,7 @@ class VelocityDependentSliders:
         object.__setattr__(self, "mu_static", check.non_negative(name, "mu_static", mus))
         object.__setattr__(self, "count", check.count(name, "count", self.count))
         object.__setattr__(self, "dof", _dof(name, self.dof))
+        check.derived(name, "max(mu_min, mu_max, mu_static)·axial_load_kN·count", self.F_f0)
 
     @property
     def F_f0(self) -> float:
@@ -272,6 +276,7 @@ class ViscousDamper:
         object.__setattr__(self, "c", check.non_negative(name, "c", self.c))
         object.__setattr__(self, "count", check.count(name, "count", self.count))
         object.__setattr__(self, "dof", _dof(name, self.dof))
+        check.derived(name, "c·count", self.c * self.count)
 
 
 def _dof(owner: str, value) -> int:
