@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hbis.cli import _json
 from hbis.errors import ConfigError, RecordError
 from hbis.io.records import load_device_test
 from hbis.loop.diagnose import (
@@ -206,7 +207,7 @@ def run(args) -> int:
 
         out["report"] = [str(p) for p in write_device_report(d, tr, va, out, args.report)]
     if args.json:
-        print(json.dumps(out, indent=2, default=float))
+        print(_json.dumps(out, indent=2, default=float))
     else:
         _print(out)
     return 0
@@ -221,10 +222,10 @@ def _run_release(args, folder: Path, t0: float) -> int:
     if args.report:
         report = Path(args.report)
         report.mkdir(parents=True, exist_ok=True)
-        (report / "diagnosis.json").write_text(json.dumps(out, indent=2, default=float))
+        (report / "diagnosis.json").write_text(_json.dumps(out, indent=2, default=float))
         out["report"] = [str(report / "diagnosis.json")]
     if args.json:
-        print(json.dumps(out, indent=2, default=float))
+        print(_json.dumps(out, indent=2, default=float))
     else:
         print(f"effects added: {', '.join(e['name'] for e in out['effects']) or 'none'}")
         print(f"error (NRMSE, mean over channels): {_fmt(out['error_before'])} -> {_fmt(out['error_after'])}; "

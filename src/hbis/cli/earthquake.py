@@ -11,9 +11,9 @@ first scaled to the NTC08 rule (mean spectrum ≥ 90 % of the code spectrum on
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
+from hbis.cli import _json
 from hbis.errors import ConfigError
 
 __all__ = ["register"]
@@ -111,7 +111,7 @@ def run(args) -> int:
     if args.report is not None:
         _report(args.report, study, spectrum, records, out)
     if args.json:
-        print(json.dumps(out, indent=2))
+        print(_json.dumps(out, indent=2))
     else:
         _print_table(study, spectrum)
     return 0

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hbis.cli import _json
 from hbis.config import config_toml
 from hbis.engine import Release
 from hbis.errors import ConfigError
@@ -344,5 +345,5 @@ def run(args) -> int:
         if not args.json:
             _print_text(args.stage, pr.test_id, out)
     if args.json:
-        print(json.dumps(outputs[0] if len(outputs) == 1 else outputs, indent=2))
+        print(_json.dumps(outputs[0] if len(outputs) == 1 else outputs, indent=2))
     return 0
