@@ -16,23 +16,17 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hbis.cli import _json
 from hbis.errors import ConfigError, RecordError
 from hbis.io.records import load_device_test
-from hbis.loop.diagnose import (
-    STATE_WINDOW_FRACTION,
-    DeviceCase,
-    Diagnosis,
-    baselines,
-    device_case,
-    diagnose_device,
-    fit_device_model,
-    validate_fit,
-)
-from hbis.loop.effects import DEVICE_EFFECTS, Effect, measured_input_effect
+
+if TYPE_CHECKING:  # the loop compiles numba kernels and imports the optimiser: imported in run()
+    from hbis.loop.diagnose import DeviceCase, Diagnosis
+    from hbis.loop.effects import Effect
 
 #: Models a user tries first, reported beside the loop's result (effects added to Coulomb).
 BASELINES = ((), ("viscous",), ("bouc_wen",), ("lugre",))
@@ -48,9 +42,10 @@ def register(subparsers) -> None:
         "before and after on the validation tests (device-test datasets).",
     )
     p.add_argument("dataset", help="dataset folder")
-    p.add_argument("--train", nargs="+", metavar="ID", help="training test ids (default: all but --validate)")
-    p.add_argument("--validate", nargs="+", metavar="ID",
-                   help="validation test ids (default: the test whose stroke is least periodic)")
+    p.add_argument("--train", nargs="+", action="extend", metavar="ID",
+                   help="training test ids; repeated flags add up (default: all but --validate)")
+    p.add_argument("--validate", nargs="+", action="extend", metavar="ID",
+                   help="validation test ids, repeatable (default: the test whose stroke is least periodic)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--report", metavar="DIR", help="write figures and report.md into DIR")
     p.add_argument("--measured-inputs", action="store_true",
@@ -58,6 +53,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
     p.add_argument("--max-evaluations", type=int, default=3000, metavar="N",
                    help="CMA-ES evaluations per run and fit (default 3000)")
+    p.add_argument("--scheduler", default="local", metavar="ADDR",
+                   help="as for `hbis identify`: 'local' (default), 'processes', 'sync' or a Dask scheduler address")
     p.set_defaults(func=run)
 
 
@@ -138,6 +135,8 @@ def correlated_inputs(corr: dict) -> list[str]:
 
 def summary(d: Diagnosis, train: list[str], validate: list[str], extra: dict) -> dict:
     """The JSON object of a diagnosis (keys of issue 5 plus the baselines and diagnostics)."""
+    from hbis.loop.diagnose import STATE_WINDOW_FRACTION
+
     f = d.final
     return {
         "train": train,
@@ -170,6 +169,9 @@ def summary(d: Diagnosis, train: list[str], validate: list[str], extra: dict) ->
 
 
 def run(args) -> int:
+    from hbis.loop.diagnose import baselines, device_case, diagnose_device, fit_device_model, validate_fit
+    from hbis.loop.effects import DEVICE_EFFECTS, measured_input_effect
+
     t0 = time.perf_counter()
     folder = Path(args.dataset)
     found = _sidecars(folder)

@@ -4,19 +4,16 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hbis.cli import _json
 from hbis.errors import ConfigError, RecordError
 from hbis.io.records import load_dataset, load_test
-from hbis.signal import (
-    AUGUSTA_STORY_HEIGHTS_M,
-    ProcessedTest,
-    fourier_amplitude,
-    process_test,
-    spectral_peaks,
-)
+
+if TYPE_CHECKING:  # the processing chain needs scipy.signal: imported in run()
+    from hbis.signal import ProcessedTest
 
 
 def register(subparsers) -> None:
@@ -34,8 +31,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--story-heights",
         metavar="H1,H2,...",
-        default=",".join(str(h) for h in AUGUSTA_STORY_HEIGHTS_M),
-        help="story heights from the base up, m (default: Augusta's %(default)s)",
+        help="story heights from the base up, m (default: Augusta's, hbis.signal.AUGUSTA_STORY_HEIGHTS_M)",
     )
     p.add_argument("--lowcut", type=float, default=0.30, metavar="HZ",
                    help="corner of the low-cut FIR of the relative response (default 0.30 Hz)")
@@ -54,6 +50,8 @@ def _heights(text: str) -> tuple[float, ...]:
 
 def summary(p: ProcessedTest) -> dict:
     """The JSON object of one processed test."""
+    from hbis.signal import fourier_amplitude, spectral_peaks
+
     return {
         "test_id": p.test_id,
         "t1": p.t1,
@@ -93,7 +91,9 @@ def _npz(path: Path, tests: list[ProcessedTest]) -> None:
 
 def run(args) -> int:
     """Process the record(s); print a table or JSON; write plots and arrays on request."""
-    heights = _heights(args.story_heights)
+    from hbis.signal import AUGUSTA_STORY_HEIGHTS_M, process_test
+
+    heights = AUGUSTA_STORY_HEIGHTS_M if args.story_heights is None else _heights(args.story_heights)
     source = Path(args.record)
     if source.is_dir():
         records = load_dataset(source)
