@@ -250,3 +250,54 @@ def test_generator_covers_every_kind_of_edit():
                   "shortened", "unknown key", "renamed", "table"):
         assert label in descs, label
     assert len(CASES) >= 200
+
+
+def test_step_count_limits_name_the_time_keys(monkeypatch):
+    from hbis.config import MAX_STEPS, check_steps
+    from hbis.errors import ConfigError
+
+    assert check_steps(0.001, 6.0) == 6000
+    with pytest.raises(ConfigError, match=r"dt_s.*more than the 1e\+08"):
+        check_steps(6.0 / (MAX_STEPS + 10), 6.0)
+    with pytest.raises(ConfigError, match="shorter than one step"):
+        check_steps(0.01, 0.001)
+    # histories larger than the memory left: 1e7 steps of the example (4 DOFs, 4 device groups)
+    # need 2·8·(1e7 + 1)·(5·4 + 7·4 + 12) bytes = 9.6e9 bytes
+    import hbis
+    import hbis.config as config
+
+    building = hbis.load_config(EXAMPLE).building
+    monkeypatch.setattr(config, "_available_memory_bytes", lambda: 9_000_000_000)
+    with pytest.raises(ConfigError, match=r"duration_s / \[time\] dt_s = 10000000 time steps would need about 8\.9 GiB"):
+        check_steps(1e-6, 10.0, building)
+    monkeypatch.setattr(config, "_available_memory_bytes", lambda: 10_000_000_000)
+    assert check_steps(1e-6, 10.0, building) == 10_000_000
+
+
+def test_non_finite_result_is_refused_before_writing():
+    import dataclasses
+
+    import hbis
+    from hbis.config import check_finite
+    from hbis.errors import ConfigError
+
+    res = hbis.simulate(hbis.load_config(EXAMPLE), duration=0.05)
+    check_finite(res)
+    u = res.u.copy()
+    u[20, 2] = np.nan
+    bad = dataclasses.replace(res, u=u)
+    with pytest.raises(ConfigError, match=rf"non-finite u from t = {res.time[20]:.6g} s"):
+        check_finite(bad, "x.toml: ")
+
+
+def test_model_classes_reject_overflowing_products_and_strings():
+    from hbis.errors import ModelError
+    from hbis.model import BilinearBearing, CoulombSliders
+
+    with pytest.raises(ModelError, match=r"mu·axial_load_kN·count overflows"):
+        CoulombSliders(1.0, 1e306, 1000)  # 1e309: beyond the float range
+    with pytest.raises(ModelError, match=r"F_y\) overflows"):
+        BilinearBearing(2.0, 1.0, 1e308, 10)  # F_y = 10·1e308·2/(2 − 1)
+    with pytest.raises(ModelError, match="must be a number"):
+        CoulombSliders("0.01", 100.0)
+    assert CoulombSliders(0.0113, 750.0, 4).F_f0 == pytest.approx(0.0113 * 750.0 * 4, rel=1e-15)
