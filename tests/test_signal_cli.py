@@ -1,4 +1,4 @@
-"""``hbis process``: JSON keys and values, plots, npz, and clean errors (exit code 2)."""
+"""``hbis process``: JSON keys and values, plots, npz, and clean errors (exit code 1)."""
 
 from __future__ import annotations
 

@@ -48,6 +48,11 @@ Schema (units in the key names; every key not listed here is an error)::
     fallback = []                       # backends tried when a step fails
     [solver.options.osqp]               # per-backend options overriding hbis's
     eps_abs = 1e-10
+
+Every number is checked where it is read (:func:`parse_config`): a TOML number, finite, inside
+its range in :data:`RANGES`; the products the engine forms from them stay below
+:data:`MAX_DERIVED`, and ``duration_s / dt_s`` below :data:`MAX_STEPS` steps and the memory
+available.  :func:`simulate` refuses a result holding NaN or inf.
 """
 
 from __future__ import annotations
