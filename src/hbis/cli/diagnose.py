@@ -205,9 +205,13 @@ def run(args) -> int:
     out = summary(d, train, validate, extra)
     out["wall_time_s"] = time.perf_counter() - t0
     if args.report:
+        import shlex
+        import sys
+
         from hbis.reports.loop_plots import write_device_report
 
-        out["report"] = [str(p) for p in write_device_report(d, tr, va, out, args.report)]
+        out["report"] = [str(p) for p in write_device_report(d, tr, va, out, args.report,
+                                                              command=shlex.join(["hbis", *sys.argv[1:]]))]
     if args.json:
         print(_json.dumps(out, indent=2, default=float))
     else:
@@ -222,10 +226,13 @@ def _run_release(args, folder: Path, t0: float) -> int:
     out = diagnose_release(folder, train=args.train, validate=args.validate, seed=args.seed).as_dict()
     out["wall_time_s"] = time.perf_counter() - t0
     if args.report:
-        report = Path(args.report)
-        report.mkdir(parents=True, exist_ok=True)
-        (report / "diagnosis.json").write_text(_json.dumps(out, indent=2, default=float))
-        out["report"] = [str(report / "diagnosis.json")]
+        import shlex
+        import sys
+
+        from hbis.reports.loop_plots import write_release_report
+
+        out["report"] = [str(p) for p in write_release_report(out, args.report,
+                                                               command=shlex.join(["hbis", *sys.argv[1:]]))]
     if args.json:
         print(_json.dumps(out, indent=2, default=float))
     else:

@@ -10,7 +10,6 @@ CLI) costs nothing when no report is asked for.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -179,10 +178,11 @@ def write_report(out_dir: str | Path, study: "StudyResult", spectrum: "ElasticSp
     Into ``out_dir``: the figures of every record kept with histories (:func:`plot_record`),
     ``peak_demands.png``, ``scaled_spectra.png`` when the set was scaled (``spectrum`` is then
     the code spectrum, ``names`` the record names in the order of the scaling), ``study.json``
-    (``summary``, the JSON object the CLI prints) and ``index.html``: every figure embedded,
-    tables of the peak demands and the study settings, and ``command``, the command line that
-    made the report.
+    (``summary``, the JSON object the CLI prints, NaN written as null) and ``index.html``: every
+    figure embedded, tables of the peak demands and the study settings, and ``command``, the
+    command line that made the report.
     """
+    from hbis.cli import _json as strict_json
     from hbis.reports.html import Section, write_index
 
     out_dir = Path(out_dir)
@@ -202,6 +202,6 @@ def write_report(out_dir: str | Path, study: "StudyResult", spectrum: "ElasticSp
         record_paths += paths
         sections.append(Section(f"record {hist.name}", figures=paths))
     json_path = out_dir / "study.json"
-    json_path.write_text(json.dumps(summary, indent=2))
+    json_path.write_text(strict_json.dumps(summary, indent=2))
     index = write_index(out_dir, "hbis earthquake", command, sections, files=[json_path])
     return study_paths + record_paths + [json_path, index]

@@ -85,8 +85,10 @@ def _scalar(v) -> str:
         return format(v, ".6g") if math.isfinite(v) else str(v)
     if _is_number(v):
         return str(v)
-    if hasattr(v, "item") and callable(v.item):  # numpy scalars
-        return _scalar(v.item())
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_scalar(x) for x in v) + "]"
+    if hasattr(v, "tolist") and callable(v.tolist):  # numpy scalars and arrays
+        return _scalar(v.tolist())
     return str(v)
 
 

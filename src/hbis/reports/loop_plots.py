@@ -21,7 +21,6 @@ selected or switched), returned by the ``*_figure`` functions. matplotlib and th
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -217,16 +216,17 @@ def write_device_report(d: Diagnosis, train: list[DeviceCase], validate: list[De
 
 
 def write_release_report(out: dict, folder, command: str | None = None) -> list[Path]:
-    """Write ``diagnosis.json`` (``out``, the JSON object of the building-level loop) and an
+    """Write ``diagnosis.json`` (``out``, the JSON object of the building-level loop, NaN as null) and an
     ``index.html`` of its effects, errors (NRMSE %, mean over channels), candidates and
     identified isolation parameters into ``folder``; return the paths. ``command``, the command
     line that made the report, is shown on ``index.html``."""
+    from hbis.cli import _json as strict_json
     from hbis.reports.html import Section, summary_tables, write_index
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     js = folder / "diagnosis.json"
-    js.write_text(json.dumps(out, indent=2, default=float))
+    js.write_text(strict_json.dumps(out, indent=2, default=float))
     errors = {k: out.get(k) for k in ("error_before", "error_after", "heldout_error_before", "heldout_error_after",
                                       "heldout_identified_error") if k in out}
     effects = [{"effect": e["name"], "parameter": n, "value": p["value"], "unit": p["unit"], "meaning": p["meaning"]}
