@@ -332,14 +332,19 @@ def run(args) -> int:
         out, results = _identify(args, pr)
         outputs.append({"test_id": pr.test_id, "stage": args.stage, **out})
         if args.report:
+            import shlex
+            import sys
+
             from hbis.reports.identify_plots import write_report
 
+            command = shlex.join(["hbis", *sys.argv[1:]])
             # the full stage's figures are those of the two-stage model it starts from
             if args.stage == "full":
                 write_report(args.report, "synthesis", pr, results,
-                             {"test_id": pr.test_id, "stage": "synthesis", **out["two_stage"]}, ramp_s=args.ramp)
+                             {"test_id": pr.test_id, "stage": "synthesis", **out["two_stage"]}, ramp_s=args.ramp,
+                             command=command)
             else:
-                write_report(args.report, args.stage, pr, results, outputs[-1], ramp_s=args.ramp)
+                write_report(args.report, args.stage, pr, results, outputs[-1], ramp_s=args.ramp, command=command)
             if args.stage == "synthesis":
                 _write_model(Path(args.report) / f"{pr.test_id}_model.toml", results[2], pr, args)
         if not args.json:
