@@ -14,34 +14,22 @@ bearing], ``mu``, ``zeta`` [%]; stage 2 ``m1..mN`` [t], ``T1..TN`` [s], ``zeta1.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hbis.cli import _json
-from hbis.config import config_toml
-from hbis.engine import Release
 from hbis.errors import ConfigError
-from hbis.identify.datasets import (
-    ProcessedRecord,
-    isolation_data,
-    load_processed,
-    superstructure_data,
-)
-from hbis.identify.stage1 import PHYSICAL_NAMES, IsolationIdentification, identify_isolation, per_unit_mass
-from hbis.identify.stage2 import (
-    THESIS_TABLE_3_5,
-    SuperstructureIdentification,
-    identify_superstructure,
-    parameter_names,
-    superstructure_space,
-)
-from hbis.identify.full import WARM_START_RUNS, WARM_STEP, full_space, identify_full, start_from_stages
-from hbis.identify.synthesis import Synthesis, refine_isolation, synthesize
 from hbis.model import Superstructure
+
+if TYPE_CHECKING:  # the identification imports numba, cma and dask: imported in the functions below
+    from hbis.identify.datasets import ProcessedRecord
+    from hbis.identify.stage1 import IsolationIdentification
+    from hbis.identify.stage2 import SuperstructureIdentification
+    from hbis.identify.synthesis import Synthesis
 
 STAGES = ("isolation", "superstructure", "synthesis", "full")
 #: Parameters given in percent on the command line (and reported in percent).
@@ -119,6 +107,9 @@ def _settings(args, known: tuple[str, ...]) -> tuple[dict, dict, dict]:
 
 
 def _known_names(args) -> set[str]:
+    from hbis.identify.stage1 import PHYSICAL_NAMES
+    from hbis.identify.stage2 import THESIS_TABLE_3_5
+
     names = set(PHYSICAL_NAMES) if args.stage in ("isolation", "synthesis") else set()
     if args.stage in ("superstructure", "synthesis"):
         names |= set(THESIS_TABLE_3_5["x0"]) - {"m_s"}
@@ -135,6 +126,8 @@ def _scheduler(args):
 
 def _declared_superstructure(args) -> Superstructure | None:
     """The floors per unit building mass for ``--model flexible``, from ``--superstructure``."""
+    from hbis.identify.stage1 import per_unit_mass
+
     if args.model == "rigid":
         if args.superstructure:
             raise ConfigError("--superstructure is used by --model flexible only")
@@ -158,6 +151,9 @@ def _declared_superstructure(args) -> Superstructure | None:
 
 
 def _stage1(args, pr: ProcessedRecord) -> IsolationIdentification:
+    from hbis.identify.datasets import isolation_data
+    from hbis.identify.stage1 import PHYSICAL_NAMES, identify_isolation
+
     x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
     pick = (lambda d: {k: v for k, v in d.items() if k in PHYSICAL_NAMES})
     d = isolation_data(pr)
@@ -169,19 +165,31 @@ def _stage1(args, pr: ProcessedRecord) -> IsolationIdentification:
     )
 
 
-def _stage2(args, pr: ProcessedRecord) -> SuperstructureIdentification:
-    d = superstructure_data(pr)
-    n = d.rel_vel.shape[0]
-    names = parameter_names(n)
-    table = {key: {k: v for k, v in THESIS_TABLE_3_5[key].items() if k != "m_s"} for key in ("x0", "lower", "upper")}
-    if set(names) != set(table["x0"]):
-        raise ConfigError(f"{pr.record.path}: the default superstructure search (Table 3.5) is for 3 floors; "
-                          f"this record has {n}")
+def _superstructure_settings(args, n_floors: int) -> dict:
+    """``--start``/``--bounds`` of the stage-2 names, as ``{"x0": …, "lower": …, "upper": …}``."""
+    from hbis.identify.stage2 import parameter_names
+
+    names = parameter_names(n_floors)
     x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
-    pick = (lambda d: {k: v for k, v in d.items() if k in names})
-    space = superstructure_space({**table["x0"], **pick(x0)}, {**table["lower"], **pick(lower)},
-                                 {**table["upper"], **pick(upper)})
-    total = sum(v for k, v in {**table["x0"], **pick(x0)}.items() if k.startswith("m"))
+    return {k: {n: v for n, v in d.items() if n in names} for k, d in (("x0", x0), ("lower", lower), ("upper", upper))}
+
+
+def _isolation_settings(args) -> dict:
+    """``--start``/``--bounds`` of the stage-1 names, as ``{"x0": …, "lower": …, "upper": …}``."""
+    from hbis.identify.stage1 import PHYSICAL_NAMES
+
+    x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
+    return {k: {n: v for n, v in d.items() if n in PHYSICAL_NAMES}
+            for k, d in (("x0", x0), ("lower", lower), ("upper", upper))}
+
+
+def _stage2(args, pr: ProcessedRecord) -> SuperstructureIdentification:
+    from hbis.identify.datasets import superstructure_data
+    from hbis.identify.pipeline import superstructure_search
+    from hbis.identify.stage2 import identify_superstructure
+
+    d = superstructure_data(pr)
+    space, total = superstructure_search(d.rel_vel.shape[0], **_superstructure_settings(args, d.rel_vel.shape[0]))
     return identify_superstructure(
         d.base_acc, d.rel_vel, d.rel_acc, d.dt, space, rel_disp=d.rel_disp, total_mass=total, runs=args.runs,
         seed=args.seed, scheduler=_scheduler(args), checkpoint=_checkpoint(args, pr.test_id, "superstructure"),
@@ -221,34 +229,37 @@ def _synthesis_dict(s: Synthesis, s1: dict, s2: dict, refined: dict) -> dict:
 
 
 def _identify(args, pr: ProcessedRecord) -> tuple[dict, tuple]:
+    from hbis.identify.datasets import superstructure_data
+    from hbis.identify.full import WARM_START_RUNS
+    from hbis.identify.pipeline import identify_building
+
     if args.stage == "isolation":
         r1 = _stage1(args, pr)
         return r1.as_dict(), (r1,)
     if args.stage == "superstructure":
         r2 = _stage2(args, pr)
         return _superstructure_dict(r2), (r2,)
-    r1 = _stage1(_stage_args(args, "isolation"), pr)
-    r2 = _stage2(_stage_args(args, "superstructure"), pr)
-    d = isolation_data(pr)
-    rigid = synthesize(r1.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0,
-                       ramp_s=args.ramp)
-    r1f = refine_isolation(r1.parameters, r2.model, rigid.lam, disp=d.disp, vel=d.vel, dt=d.dt, u0=d.u0,
-                           push_force_kN=d.push_force_kN, ramp_s=args.ramp, seed=args.seed,
-                           scheduler=_scheduler(args))
-    syn = synthesize(r1f.parameters, r2.model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0, ramp_s=args.ramp)
-    two = _synthesis_dict(syn, r1.as_dict(), _superstructure_dict(r2), r1f.as_dict())
-    two["before_refinement"] = {"lambda": rigid.lam, "error": rigid.fitness,
-                                "nrmse": {k: list(v) for k, v in rigid.nrmse.items()}}
-    if args.stage == "synthesis":
-        return two, (r1, r2, syn)
-    m = r1f.parameters.m or float(syn.base_mass + syn.superstructure_mass)
-    start = start_from_stages(r1f.parameters.ratios, syn.building.superstructure.masses, r2.model.periods,
-                              r2.model.damping, r2.model.modes[:, 0], m)
-    one = identify_full(d, superstructure_data(pr), space=full_space(r2.model.n_floors, start=start, step=WARM_STEP),
-                        runs=args.runs, seed=args.seed, ramp_s=args.ramp, progress=not args.json)
-    out = one.as_dict()
+    full = args.stage == "full"
+    n_floors = superstructure_data(pr).rel_vel.shape[0]
+    b = identify_building(
+        pr, isolation_runs=WARM_START_RUNS["isolation"] if full else args.runs,
+        superstructure_runs=WARM_START_RUNS["superstructure"] if full else args.runs,
+        one_stage_runs=args.runs if full else 0, seed=args.seed, scheduler=_scheduler(args), ramp_s=args.ramp,
+        mass_t=args.mass, isolation_search=_isolation_settings(args),
+        superstructure_overrides=_superstructure_settings(args, n_floors),
+        superstructure_model=_declared_superstructure(args),
+        checkpoint=lambda stage: _checkpoint(args, pr.test_id, stage), progress=None if not args.json else False)
+    syn = b.synthesis
+    two = _synthesis_dict(syn, b.isolation.as_dict(), _superstructure_dict(b.superstructure), b.isolation_final.as_dict())
+    two["before_refinement"] = {"lambda": b.rigid_synthesis.lam, "error": b.rigid_synthesis.fitness,
+                                "nrmse": {k: list(v) for k, v in b.rigid_synthesis.nrmse.items()}}
+    two["findings"] = [f.as_dict() for f in b.findings]
+    results = (b.isolation, b.superstructure, syn)
+    if not full:
+        return two, results
+    out = b.one_stage.as_dict()
     out["two_stage"] = two
-    return out, (r1, r2, syn)
+    return out, results
 
 
 def _fmt(x, spec=".4g") -> str:
@@ -297,6 +308,10 @@ def _print_text(stage: str, test_id: str, out: dict) -> None:
 def _write_model(path: Path, syn: Synthesis, pr: ProcessedRecord, args) -> None:
     """The synthesized model as a config file: ``hbis simulate`` reruns the test with it,
     ``hbis earthquake`` runs it under ground motions."""
+    from hbis.config import config_toml
+    from hbis.engine import Release
+    from hbis.identify.datasets import isolation_data
+
     d = isolation_data(pr)
     text = config_toml(syn.building, Release(d.u0, args.ramp), d.dt, round((d.disp.shape[1] + 1) * d.dt + args.ramp, 6),
                        comment=f"Synthesized model of test {pr.test_id} ({pr.record.path}), "
@@ -305,16 +320,10 @@ def _write_model(path: Path, syn: Synthesis, pr: ProcessedRecord, args) -> None:
     path.write_text(text)
 
 
-def _stage_args(args, stage: str):
-    """``args`` for a stage fit; under ``--stage full`` with the warm start's runs of that stage
-    (``--runs`` counts the joint fit's runs there)."""
-    if args.stage != "full":
-        return args
-    return argparse.Namespace(**{**vars(args), "runs": WARM_START_RUNS[stage]})
-
-
 def run(args) -> int:
     """Identify every selected test; print text or JSON; write the report on request."""
+    from hbis.identify.datasets import load_processed
+
     if args.runs is None:
         args.runs = 1 if args.stage == "full" else 10
     if args.runs < 1:

@@ -73,11 +73,10 @@ def full_building(isolation: IsolationParameters, superstructure: ModalSuperstru
         raise ConfigError(f"synthesis: λ = {lam} puts {ss.masses.sum():.1f} t on the floors, "
                           f"more than the building mass {ph['m']:.1f} t")
     c = 2 * ph["zeta"] * math.sqrt(n_bearings * ph["k0"] * ph["m"])
-    muN = isolation.muN_m * ph["m"]
     return Building(
         base, ss,
         bearings=(BilinearBearing(ph["k0"], ph["k1"], ph["Q"], count=n_bearings),),
-        sliders=(CoulombSliders(muN, 1.0),),
+        sliders=(CoulombSliders(ph["mu"], isolation.N),),
         dampers=(ViscousDamper(c),) if c > 0 else (),
     )
 

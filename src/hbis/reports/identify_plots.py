@@ -29,7 +29,8 @@ import numpy as np
 from hbis.identify.datasets import ProcessedRecord, isolation_data, superstructure_data
 from hbis.identify.stage1 import IsolationFitness, fitness_profile, isolation_building
 from hbis.identify.stage2 import energies, relative_response
-from hbis.identify.synthesis import simulate_release
+from hbis.engine import Release, simulate_model
+from hbis.engine.batch import simulate_release
 from hbis.io.units import G
 from hbis.reports._figure import new_figure, save
 
@@ -83,6 +84,12 @@ def _hysteresis_energy(prefix: Path, res, title: str):
     return fig
 
 
+def _engine_run(building, d, ramp_s: float):
+    """The whole engine run of a release test (forces and energies for the hysteresis figure),
+    from the start of the release ramp over the record's length."""
+    return simulate_model(building, Release(d.u0, ramp_s), d.dt, (d.disp.shape[1] + 1) * d.dt + ramp_s)
+
+
 def _isolation(out_dir: Path, pr: ProcessedRecord, ident, ramp_s: float) -> list:
     """Stage-1 figures (response, hysteresis and energies, fitness profiles); saved, returned."""
     d = isolation_data(pr)
@@ -91,15 +98,15 @@ def _isolation(out_dir: Path, pr: ProcessedRecord, ident, ramp_s: float) -> list
     building = isolation_building(m, p.k0_m * m, p.k1_m * m, p.Q_m * m, p.muN_m * m, p.zeta,
                                   superstructure=ident.superstructure)
     n = d.disp.shape[1]
-    sim = simulate_release(building, p, d.u0, d.dt, n, ramp_s)
+    sim = simulate_release([building], Release(d.u0, ramp_s), d.dt, n)
     t = np.arange(n) * d.dt
     prefix = out_dir / f"{d.test_id}_isolation"
     figs = [_compare(
         Path(f"{prefix}_response.png"), t,
-        [("displacement", d.disp * 1e3, sim.disp * 1e3, "mm"), ("velocity", d.vel, sim.vel, "m/s"),
-         ("acceleration", d.acc / G, sim.acc / G, "g")],
+        [("displacement", d.disp * 1e3, sim.u[0] * 1e3, "mm"), ("velocity", d.vel, sim.v[0], "m/s"),
+         ("acceleration", d.acc / G, sim.a_abs[0] / G, "g")],
         _levels(d.channels), f"test {d.test_id}: {ident.model} stage-1 model vs records")]
-    figs.append(_hysteresis_energy(prefix, sim.result,
+    figs.append(_hysteresis_energy(prefix, _engine_run(building, d, ramp_s),
                                    f"test {d.test_id}: identified isolation system"
                                    + ("" if p.m is not None else " (per unit mass: m not identifiable)")))
     fitness = IsolationFitness(d.disp, d.vel, d.dt, d.u0, ramp_s, superstructure=ident.superstructure)
@@ -157,7 +164,7 @@ def _superstructure(out_dir: Path, pr: ProcessedRecord, ident) -> list:
     return [response, fig]
 
 
-def _synthesis(out_dir: Path, pr: ProcessedRecord, syn) -> list:
+def _synthesis(out_dir: Path, pr: ProcessedRecord, syn, ramp_s: float) -> list:
     """Figures of the synthesized full model (response, hysteresis and energies); saved, returned."""
     d = isolation_data(pr)
     r = syn.response
@@ -165,10 +172,11 @@ def _synthesis(out_dir: Path, pr: ProcessedRecord, syn) -> list:
     prefix = out_dir / f"{d.test_id}_synthesis"
     response = _compare(
         Path(f"{prefix}_response.png"), t,
-        [("displacement", d.disp * 1e3, r.disp * 1e3, "mm"), ("velocity", d.vel, r.vel, "m/s"),
-         ("acceleration", d.acc / G, r.acc / G, "g")],
+        [("displacement", d.disp * 1e3, r.u[0] * 1e3, "mm"), ("velocity", d.vel, r.v[0], "m/s"),
+         ("acceleration", d.acc / G, r.a_abs[0] / G, "g")],
         _levels(d.channels), f"test {d.test_id}: synthesized full model (λ = {syn.lam:.4f}) vs records")
-    return [response, _hysteresis_energy(prefix, r.result, f"test {d.test_id}: synthesized full model")]
+    return [response, _hysteresis_energy(prefix, _engine_run(syn.building, d, ramp_s),
+                                         f"test {d.test_id}: synthesized full model")]
 
 
 def _blocks(stage: str, out: dict) -> list[tuple[str, dict, dict]]:
@@ -283,6 +291,6 @@ def write_report(out_dir, stage: str, pr: ProcessedRecord, results: tuple, summa
         _superstructure(out, pr, results[0])
     if stage == "synthesis":
         _superstructure(out, pr, results[1])
-        _synthesis(out, pr, results[2])
+        _synthesis(out, pr, results[2], ramp_s)
     write_index(out, command)
     return out

@@ -50,16 +50,11 @@ import numpy as np
 from hbis.engine import Release
 from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import ParameterSpace, minimize
-from hbis.identify.datasets import IsolationData, isolation_data, load_processed, superstructure_data
+from hbis.identify.datasets import IsolationData, isolation_data, load_processed
 from hbis.identify.stage1 import IsolationParameters, identify_isolation
-from hbis.identify.stage2 import (
-    THESIS_TABLE_3_5,
-    ModalSuperstructure,
-    identify_superstructure,
-    parameter_names,
-    superstructure_space,
-)
-from hbis.identify.synthesis import full_building, synthesize
+from hbis.identify.pipeline import identify_building
+from hbis.identify.stage2 import ModalSuperstructure
+from hbis.identify.synthesis import full_building
 from hbis.loop.diagnose import SparseStructure, effective_samples, sparse_structure
 from hbis.loop.release.effects import (
     AppliedEffect,
@@ -674,9 +669,11 @@ def diagnose_release_data(
     )
 
 
-def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed: int = 1
+def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed: int = 1, scheduler=None
                   ) -> tuple[BaseModel, dict[str, IsolationParameters]]:
-    """Stage 1 on every record, stage 2 and the synthesis (λ) on the first one.
+    """The identified model the loop starts from: the identification pipeline
+    (:func:`hbis.identify.pipeline.identify_building`, without refinement) on the first record,
+    stage 1 on the others.
 
     Parameters
     ----------
@@ -685,36 +682,26 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
     runs : int
         IPOP-CMA-ES runs of stage 1 (only a warm start: the loop refits the isolation).
     superstructure_runs : int
-        IPOP-CMA-ES runs of stage 2. Measured on twin test 05: 1–2 runs leave the third mode on
-        its 50 Hz bound (floor accelerations 10–16 % NRMSE in the 2-s window), 4 runs find
-        19.9 Hz (3.7–10 %), 6 runs the same optimum. On the vfriction twin's test 05, 4 runs reach it
-        for 2 of 3 seeds (the third ends on the 50-Hz bound at twice the error), 6 runs for 3 of 3.
+        IPOP-CMA-ES runs of stage 2 (docs/loop_release.md: fewer runs can leave the third mode
+        on its bound).
+    scheduler
+        Dask scheduler of the searches (None: serial).
 
     Returns
     -------
     (BaseModel, {test id: IsolationParameters})
     """
-    start = {}
     for pr in records:
-        d = isolation_data(pr)
-        if d.push_force_kN is None:
+        if isolation_data(pr).push_force_kN is None:
             raise ConfigError(f"{pr.record.path}: the diagnosis needs the push force (mass scale) of every test")
+    first = identify_building(records[0], isolation_runs=runs, superstructure_runs=superstructure_runs, refine=False,
+                              seed=seed, scheduler=scheduler, progress=False)
+    start = {first.test_id: first.isolation.parameters}
+    for pr in records[1:]:
+        d = isolation_data(pr)
         start[d.test_id] = identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=runs,
-                                              seed=seed, scheduler=None, progress=False).parameters
-    first = records[0]
-    s = superstructure_data(first)
-    names = parameter_names(s.rel_vel.shape[0])
-    table = {k: {n: v for n, v in THESIS_TABLE_3_5[k].items() if n != "m_s"} for k in ("x0", "lower", "upper")}
-    if set(names) != set(table["x0"]):
-        raise ConfigError(f"{first.record.path}: the default superstructure search (Table 3.5) is for 3 floors")
-    space = superstructure_space(table["x0"], table["lower"], table["upper"])
-    total = sum(v for k, v in table["x0"].items() if k.startswith("m"))
-    ss = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total,
-                                 runs=superstructure_runs,
-                                 seed=seed, scheduler=None, progress=False).model
-    d = isolation_data(first)
-    syn = synthesize(start[d.test_id], ss, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0)
-    return BaseModel(ss, syn.lam), start
+                                              seed=seed, scheduler=scheduler, progress=False).parameters
+    return BaseModel(first.superstructure.model, first.synthesis.lam), start
 
 
 def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
