@@ -1,0 +1,383 @@
+"""The diagnosis core: one vocabulary and one round structure for release tests and device tests.
+
+Vocabulary
+----------
+* an **effect** is a physical mechanism the base model lacks, of one :data:`FAMILIES` entry, with
+  :class:`EffectParameter` s (unit, bounds, the *null* value at which the effect is the base
+  model) and a *signature* (which channels, frequencies and phases of a record it shows in);
+* a **fit** is a model (base + effects) fitted to the training records; its misfit is the sum of
+  the channel-normalised squared errors (``sse``);
+* a **probe** fits one candidate effect on top of the current fit, started from the current
+  optimum with the effect at its null value, so that it cannot end worse than the current fit:
+  its *score* is the fraction of the training misfit it removes, ``1 − sse_probe/sse_current``
+  (≥ 0; a negative score is an optimiser failure, reported and never ranked);
+* the **acceptance rule** (:class:`AcceptanceRule`) accepts a refitted candidate when the
+  held-out error falls by a clear margin and an information criterion (BIC) falls too;
+* a **candidate record** (:class:`CandidateRecord`) says what happened to a candidate in a round;
+* **ambiguity**: accepted candidates of different families whose held-out errors are within the
+  tie margin are reported together ("A or B", :class:`Ambiguity`) with what would separate them.
+
+Rounds (:func:`run_rounds`): probe every candidate → refit the ``top_k`` leaders → accept on the
+held-out error and the BIC → add the best, polish it → repeat until none is accepted. A problem
+(release tests, device tests) implements :class:`Problem`, the few operations the rounds need.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from hbis.errors import ConfigError
+
+__all__ = [
+    "FAMILIES",
+    "EffectParameter",
+    "CandidateRecord",
+    "AcceptanceRule",
+    "Ambiguity",
+    "Problem",
+    "Rounds",
+    "probe_score",
+    "run_rounds",
+    "separating_test",
+]
+
+#: Effect families: name → what the family is and where it shows (its signature).
+FAMILIES: dict[str, str] = {
+    "friction.velocity": "slider friction changing with slip speed: the force residual follows |v| within a "
+                         "sliding phase, largest at low speed, near the stops",
+    "friction.breakaway": "static friction above the sliding one: the slip starts late and the base stops early; "
+                          "residual at the slip onset and at the stops",
+    "friction.pressure": "friction changing with the contact pressure: the friction level differs between tests "
+                         "or directions of different vertical load",
+    "friction.backlash": "play in the linkage: no force over a dead zone after each reversal",
+    "friction.presliding": "distributed slip before gross sliding (one-state Dahl/LuGre/Bouc-Wen laws): a rounded "
+                           "force at reversals",
+    "rubber.smooth_hysteresis": "rubber hysteresis with a gradual yield (Bouc-Wen, parallel elasto-plastic "
+                                "groups): residual at the yield after each reversal, odd harmonics of the "
+                                "isolation frequency",
+    "rubber.viscoelastic": "rate-dependent rubber (Maxwell branches, creep and relaxation): a force in phase with "
+                           "the velocity at the isolation frequency, a slow drift after the stop",
+    "rubber.amplitude": "rubber stiffness changing with the amplitude or the history: the identified stiffness "
+                        "differs between tests of different push",
+    "rubber.stiffening": "stiffening of the rubber at large strain: residual at the largest displacements",
+    "structure.dof": "an additional structural DOF (slab, floor, roof appendage): a narrow-band residual in the "
+                     "accelerations of its level at its own frequency, ringing after the stop",
+    "structure.damping": "damping of the isolation or the structure not in the model (bearing viscosity): the "
+                         "decay of every cycle, a force in phase with the velocity",
+    "sensor.gain_lag": "a channel's gain and time lag: that channel alone, proportional to the response (gain) "
+                       "or to its derivative (lag)",
+    "sensor.offset": "a channel's offset: that channel alone, a constant over the whole record",
+    "input.measured": "a model that reads a measured input channel (reported apart: it reads the force it should "
+                      "predict)",
+}
+
+#: What separates two families in a test (keys sorted alphabetically).
+_SEPARATING: dict[tuple[str, str], str] = {
+    ("friction.breakaway", "friction.velocity"): "a test at another push amplitude: breakaway acts at the slip "
+                                                 "onset and the stops only, velocity friction over every sliding "
+                                                 "phase in proportion to the slip speed",
+    ("rubber.smooth_hysteresis", "rubber.viscoelastic"): "tests at two push amplitudes or speeds: hysteresis "
+                                                         "depends on the displacement, viscoelasticity on the rate",
+    ("structure.damping", "rubber.viscoelastic"): "a test of longer duration: Maxwell branches relax after the "
+                                                  "stop, linear damping does not",
+    ("friction.velocity", "structure.damping"): "a test with another peak velocity: viscous damping grows with "
+                                                "speed without bound, velocity friction saturates",
+}
+
+
+def separating_test(a: str, b: str) -> str:
+    """What test would separate families ``a`` and ``b`` (from their signatures)."""
+    key = tuple(sorted((a, b)))
+    if key in _SEPARATING:
+        return _SEPARATING[key]
+    sa, sb = FAMILIES.get(a, a), FAMILIES.get(b, b)
+    return f"a test where their signatures differ — {a}: {sa}; {b}: {sb}"
+
+
+@dataclass(frozen=True)
+class EffectParameter:
+    """One physical parameter of an effect.
+
+    Attributes
+    ----------
+    name, unit, meaning : str
+    lower, upper : float
+        Search bounds (physical units), from the literature on bearings and sliders.
+    null : float or None
+        The value at which the effect is the base model (the probe's start), or None when the
+        effect has no such value inside its bounds (e.g. an added DOF): the probe then starts at
+        ``lower`` for that parameter, the smallest effect.
+    log : bool
+        Search in log coordinates (ranges spanning decades).
+    """
+
+    name: str
+    unit: str
+    lower: float
+    upper: float
+    null: float | None
+    meaning: str
+    log: bool = False
+
+    def __post_init__(self):
+        if not (math.isfinite(self.lower) and math.isfinite(self.upper) and self.lower < self.upper):
+            raise ConfigError(f"effect parameter {self.name}: bounds [{self.lower}, {self.upper}] are not an interval")
+        if self.null is not None and not self.lower <= self.null <= self.upper:
+            raise ConfigError(f"effect parameter {self.name}: null value {self.null} outside "
+                              f"[{self.lower}, {self.upper}]")
+        if self.log and self.lower <= 0:
+            raise ConfigError(f"effect parameter {self.name}: log search needs lower > 0, got {self.lower}")
+
+    @property
+    def start(self) -> float:
+        """Start of a probe: the null value, or the smallest effect when there is none."""
+        return self.lower if self.null is None else self.null
+
+    def as_dict(self, value: float | None = None) -> dict[str, Any]:
+        out = {"unit": self.unit, "meaning": self.meaning, "lower": self.lower, "upper": self.upper,
+               "null": self.null}
+        if value is not None:
+            out = {"value": float(value), **out}
+        return out
+
+
+#: Statuses of a candidate record.
+STATUSES = ("accepted", "runner-up", "rejected", "not refitted", "optimiser failure")
+
+
+@dataclass(frozen=True)
+class CandidateRecord:
+    """What the rounds did with one candidate in one round.
+
+    Attributes
+    ----------
+    name, family : str
+    round : int
+    score : float or None
+        Probe score (fraction of the training misfit removed; None when not probed).
+    status : str
+        One of :data:`STATUSES`.
+    reason : str
+        One sentence with the numbers behind the status.
+    train_error, heldout_error : float or None
+        Errors of the full refit [%] (mean channel NRMSE).
+    delta_bic : float or None
+        BIC of the refit minus the current model's.
+    parameters : mapping
+        The effect's parameter values (physical units) of the last fit.
+    """
+
+    name: str
+    family: str
+    round: int
+    score: float | None
+    status: str
+    reason: str
+    train_error: float | None = None
+    heldout_error: float | None = None
+    delta_bic: float | None = None
+    parameters: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.status not in STATUSES:
+            raise ConfigError(f"candidate {self.name}: status {self.status!r} is not one of {STATUSES}")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "family": self.family, "round": self.round, "score": self.score,
+                "status": self.status, "decision": f"{self.status}: {self.reason}", "train_error": self.train_error,
+                "heldout_error": self.heldout_error, "delta_bic": self.delta_bic,
+                "parameters": {k: float(v) for k, v in self.parameters.items()}}
+
+
+@dataclass(frozen=True)
+class AcceptanceRule:
+    """When a refitted candidate is accepted.
+
+    The held-out error must fall by at least ``max(min_drop_pp, min_drop_rel · before)`` [pp] and
+    the BIC must fall (when there is no held-out data, the BIC alone decides). Accepted candidates
+    of another family within ``tie_rel · before`` [pp] of the best held-out error are a tie.
+    """
+
+    min_drop_pp: float = 0.2
+    min_drop_rel: float = 0.03
+    tie_rel: float = 0.01
+
+    def verdict(self, before: float | None, after: float | None, delta_bic: float) -> tuple[bool, str]:
+        """(accepted, reason) of a candidate."""
+        if before is None or after is None:
+            return delta_bic < 0, f"ΔBIC {delta_bic:.1f} (no held-out data)"
+        need = max(self.min_drop_pp, self.min_drop_rel * before)
+        ok = before - after >= need and delta_bic < 0
+        return ok, f"held-out {before:.2f} → {after:.2f} % (needs a drop of {need:.2f}), ΔBIC {delta_bic:.1f}"
+
+    def tie(self, before: float | None) -> float:
+        """Held-out margin [pp] within which two accepted candidates cannot be told apart."""
+        return self.tie_rel * (before or 0.0)
+
+
+@dataclass(frozen=True)
+class Ambiguity:
+    """Two families the data do not separate.
+
+    Attributes
+    ----------
+    names, families : tuple of str
+        The chosen candidate first, then the runner-up.
+    margin_pp : float
+        Their held-out errors' difference [pp].
+    tie_pp : float
+        The tie margin of the acceptance rule [pp].
+    separating_test : str
+    """
+
+    names: tuple[str, str]
+    families: tuple[str, str]
+    margin_pp: float
+    tie_pp: float
+    separating_test: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"names": list(self.names), "families": list(self.families), "margin_pp": self.margin_pp,
+                "tie_pp": self.tie_pp, "separating_test": self.separating_test,
+                "statement": f"{self.families[0]} or {self.families[1]}: held-out errors within "
+                             f"{self.margin_pp:.2f} pp (tie margin {self.tie_pp:.2f} pp)"}
+
+
+def probe_score(sse_current: float, sse_probe: float, tol: float = 1e-9) -> tuple[float, bool]:
+    """Score of a probe, ``1 − sse_probe/sse_current``, and whether the probe is sound.
+
+    A probe starts at the current optimum with the effect at its null value, so a sound optimiser
+    cannot end above ``sse_current``; a score below ``−tol`` is an optimiser failure.
+    """
+    if not (math.isfinite(sse_probe) and sse_current > 0):
+        return float("nan"), False
+    score = 1.0 - sse_probe / sse_current
+    return score, score >= -tol
+
+
+class Problem(Protocol):
+    """The operations :func:`run_rounds` needs of a diagnosis problem (release or device tests).
+
+    ``Fit`` is the problem's own fitted-model type; ``Effect`` its candidate type, with ``name``
+    and ``family``.
+    """
+
+    def candidates(self, current: Any) -> Sequence[Any]:
+        """Candidate effects not yet in ``current``."""
+
+    def probe(self, current: Any, effect: Any) -> tuple[float, Any, Mapping[str, float]]:
+        """(probe sse, probe fit or None, effect values) of ``effect`` on ``current`` (module notes)."""
+
+    def sse(self, fit: Any) -> float:
+        """Training misfit of a fit."""
+
+    def refit(self, current: Any, effect: Any, values: Mapping[str, float], probe: Any) -> Any:
+        """The full refit of ``current`` plus ``effect`` from the probe's values."""
+
+    def heldout(self, fit: Any) -> float | None:
+        """Mean held-out error of a fit [%], None without held-out data."""
+
+    def train_error(self, fit: Any) -> float:
+        """Mean training error of a fit [%]."""
+
+    def delta_bic(self, current: Any, fit: Any) -> float:
+        """BIC(fit) − BIC(current)."""
+
+    def polish(self, fit: Any) -> Any:
+        """The accepted model refitted once more (small steps, local polish)."""
+
+    def values(self, fit: Any) -> Mapping[str, float]:
+        """The last added effect's parameter values of a fit."""
+
+
+@dataclass(frozen=True)
+class Rounds:
+    """Result of :func:`run_rounds`.
+
+    Attributes
+    ----------
+    final : Any
+        The final fit.
+    heldout : float or None
+        Its held-out error [%].
+    added : tuple
+        The effects added, in order.
+    records : tuple of CandidateRecord
+    ambiguities : tuple of Ambiguity
+        One per round where the chosen candidate's runner-up of another family tied.
+    runner_up : tuple of (str, float) or ()
+        Per round, the best rejected or tied alternative and its held-out margin [pp].
+    """
+
+    final: Any
+    heldout: float | None
+    added: tuple
+    records: tuple[CandidateRecord, ...]
+    ambiguities: tuple[Ambiguity, ...]
+    runner_up: tuple
+
+
+def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = AcceptanceRule(), top_k: int = 2,
+               min_score: float = 0.02, max_rounds: int = 3,
+               progress: Callable[[str], None] | None = None) -> Rounds:
+    """The rounds of the module notes on ``problem``, from the fitted base model ``base``."""
+    say = progress or (lambda text: None)
+    current, held = base, problem.heldout(base)
+    records: list[CandidateRecord] = []
+    added, ambiguities, runners = [], [], []
+    for rnd in range(1, max_rounds + 1):
+        total = problem.sse(current)
+        probes = []
+        for e in problem.candidates(current):
+            say(f"round {rnd}: probe {e.name}")
+            sse, probe, values = problem.probe(current, e)
+            score, sound = probe_score(total, sse)
+            if not sound:
+                records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
+                                               f"the probe ended above the model it started from "
+                                               f"(score {score:.3g}): not ranked", parameters=values))
+                continue
+            probes.append((max(score, 0.0), e, values, probe))
+        probes.sort(key=lambda p: -p[0])
+        accepted = []
+        for rank, (score, e, values, probe) in enumerate(probes):
+            if rank >= top_k or score < min_score:
+                records.append(CandidateRecord(e.name, e.family, rnd, score, "not refitted",
+                                               f"probe score {score:.3f} (refits the {top_k} best above "
+                                               f"{min_score})", parameters=values))
+                continue
+            say(f"round {rnd}: refit {e.name}")
+            cand = problem.refit(current, e, values, probe)
+            dbic = problem.delta_bic(current, cand)
+            after = problem.heldout(cand)
+            ok, why = rule.verdict(held, after, dbic)
+            records.append(CandidateRecord(e.name, e.family, rnd, score, "accepted" if ok else "rejected", why,
+                                           problem.train_error(cand), after, dbic, problem.values(cand)))
+            if ok:
+                accepted.append((after if after is not None else dbic, cand, e, len(records) - 1))
+        if not accepted:
+            break
+        accepted.sort(key=lambda a: a[0])
+        key, chosen, effect, _ = accepted[0]
+        for other_key, _, other, idx in accepted[1:]:
+            rec = records[idx]
+            margin = float(other_key - key)
+            records[idx] = CandidateRecord(rec.name, rec.family, rec.round, rec.score, "runner-up",
+                                           f"accepted, {margin:.2f} pp behind {effect.name}: " + rec.reason,
+                                           rec.train_error, rec.heldout_error, rec.delta_bic, rec.parameters)
+        if len(accepted) > 1:
+            other_key, _, other, _ = accepted[1]
+            margin = float(other_key - key)
+            runners.append((other.name, margin))
+            tie = rule.tie(held)
+            if held is not None and other.family != effect.family and margin <= tie:
+                ambiguities.append(Ambiguity((effect.name, other.name), (effect.family, other.family), margin, tie,
+                                             separating_test(effect.family, other.family)))
+        say(f"round {rnd}: polish {effect.name}")
+        current = problem.polish(chosen)
+        held = problem.heldout(current)
+        added.append(effect)
+    return Rounds(current, held, tuple(added), tuple(records), tuple(ambiguities), tuple(runners))
