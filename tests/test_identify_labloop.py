@@ -183,7 +183,11 @@ def test_table_3_4_properties_of_test_9_by_hand():
     assert abs(p.D_y * 100 - 2.7) <= 0.05 and abs(p.k_eff - 998) <= 0.5
     assert abs(p.T_0 - 1.67) <= 0.005 and abs(p.T_eff - 2.44) <= 0.005 and abs(p.T_1 - 3.14) <= 0.005
     assert abs(p.W_D_rubber - 191.7) <= 0.1 + 0.05
-    assert 4 * 0.01125 * 13900 * 0.101 <= 63.6 <= 4 * 0.01135 * 13900 * 0.101
+    # W_D^SB: mu = 1.13 % stands for any mu in [1.125, 1.135) %; the printed 63.6 (+-0.05) must lie
+    # in what the function gives over that interval: [63.175, 63.737] kN m
+    lo, hi = (isolation_properties(m=2400, k0=2116, k1=600, Q=40.2, mu=mu, D=0.101) for mu in (0.01125, 0.01135))
+    assert lo.W_D_sliders - 0.05 <= 63.6 <= hi.W_D_sliders + 0.05
+    assert lo.zeta_sliders - 0.0005 <= 0.062 <= hi.zeta_sliders + 0.0005  # 6.2 %
     assert abs(100 * p.zeta_rubber - 18.7) <= 0.05 and abs(100 * p.zeta_eq - 24.9) <= 0.05
 
 
