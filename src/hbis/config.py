@@ -66,7 +66,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
-from hbis.engine.loads import GroundAcceleration, Release
+from hbis.model.loads import GroundAcceleration, Release
 from hbis.errors import ConfigError, HbisError
 from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 

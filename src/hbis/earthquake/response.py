@@ -25,7 +25,7 @@ import numpy as np
 
 from hbis.config import simulate
 from hbis.earthquake.scaling import ScalingResult
-from hbis.engine.loads import GroundAcceleration
+from hbis.model.loads import GroundAcceleration
 from hbis.errors import ConfigError
 from hbis.io.ground_motion import GroundMotionRecord
 from hbis.io.units import G

@@ -1,7 +1,8 @@
 """Time stepping of the mixed Lagrangian formulation (MLF) on interchangeable backends.
 
-The names below are imported when first read: the loads need numpy only, while the
-time loop and the backends compile numba kernels and import the QP solvers.
+The names below are imported when first read: the loads (model-layer descriptions, defined
+in :mod:`hbis.model.loads`) need numpy only, while the time loop and the backends compile
+numba kernels and import the QP solvers.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ _LAZY = {
     "available_backends": "hbis.engine.backends",
     "get_backend": "hbis.engine.backends",
     "EnergyTerms": "hbis.engine.energy",
-    "ForceHistory": "hbis.engine.loads",
-    "GroundAcceleration": "hbis.engine.loads",
-    "Release": "hbis.engine.loads",
+    "ForceHistory": "hbis.model.loads",
+    "GroundAcceleration": "hbis.model.loads",
+    "Release": "hbis.model.loads",
     "SimulationResult": "hbis.engine.simulate",
     "simulate_model": "hbis.engine.simulate",
 }

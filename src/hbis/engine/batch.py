@@ -30,7 +30,7 @@ import numba as nb
 import numpy as np
 
 from hbis.engine import kernel
-from hbis.engine.loads import GroundAcceleration, Release
+from hbis.model.loads import GroundAcceleration, Release
 from hbis.engine.simulate import _time_grid
 from hbis.errors import ConfigError, ModelError
 

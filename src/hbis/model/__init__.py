@@ -1,7 +1,8 @@
-"""Building description: superstructure, isolation devices and global assembly."""
+"""Building description: superstructure, isolation devices, global assembly and the loads."""
 
 from hbis.model.assembly import Assembly, Building, FrictionGroups, RubberGroups
 from hbis.model.devices import BilinearBearing, CoulombSliders, VelocityDependentSliders, ViscousDamper
+from hbis.model.loads import ForceHistory, GroundAcceleration, InitialState, Release
 from hbis.model.superstructure import Superstructure
 
 __all__ = [
@@ -9,7 +10,11 @@ __all__ = [
     "BilinearBearing",
     "Building",
     "CoulombSliders",
+    "ForceHistory",
     "FrictionGroups",
+    "GroundAcceleration",
+    "InitialState",
+    "Release",
     "RubberGroups",
     "Superstructure",
     "VelocityDependentSliders",

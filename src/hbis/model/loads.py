@@ -1,5 +1,6 @@
-"""Loads and initial states of a simulation.
+"""Loads and initial states of a simulation: model-layer descriptions (numpy only).
 
+The engine (:mod:`hbis.engine`) runs them; a config's ``[load]`` table gives one of them.
 A load says two things: the external force history P(t) on the DOFs (kN), and the
 state the building starts from.  Three kinds cover the method:
 
@@ -21,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hbis.errors import ConfigError, ModelError
-from hbis.model import Assembly, Building
+from hbis.model.assembly import Assembly, Building
 
 __all__ = ["Release", "GroundAcceleration", "ForceHistory", "InitialState"]
 
