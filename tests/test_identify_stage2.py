@@ -10,7 +10,7 @@ import scipy.linalg as sl
 from scipy import signal
 from scipy.optimize import minimize as scipy_minimize
 
-from hbis.errors import ConfigError, ModelError
+from hbis.errors import ConfigError, ModelError, RecordError
 from hbis.identify.fitness import nrmse
 from hbis.identify.stage2 import (
     THESIS_TABLE_3_5,
@@ -103,11 +103,26 @@ def test_test9_modes_against_eq_3_24():
     # mode 1 is the identified phi_1 of Table 3.6 (given to 3 decimals)
     np.testing.assert_allclose(modes[:, 0], PHI1_9, atol=5e-4)
     np.testing.assert_allclose(ref[:, 0], PHI1_9, atol=2e-3)
-    # modes 2, 3: Eq 3.17 does not determine them (a rotation is free) and the thesis does not
-    # state how fmincon chose; the node-pattern rule lands within 0.02 of the thesis' modes
-    # (measured: |diff| max 0.0200, at phi_13 0.652 vs 0.632)
-    np.testing.assert_allclose(modes[:, 1:], ref[:, 1:], atol=0.025)
+    # modes 2, 3: Eq 3.17 does not determine them (a rotation in their plane is free) and the
+    # thesis does not state how fmincon chose; the node-pattern rule lands within 0.02 of the
+    # thesis' modes (measured: |diff| max 0.0192, at phi_13 0.652 vs 0.632)
+    np.testing.assert_allclose(modes[:, 1:], ref[:, 1:], atol=0.02)
     np.testing.assert_array_equal(sign_changes(modes), [0, 1, 2])
+    # ... and the difference is that free rotation only: in M-orthonormal modes, Phi^T M Phi_thesis
+    # is [[1, 0, 0], [0, c, s], [0, -s, c]] up to the difference of the two first modes (the
+    # thesis' is an eigenvector of the rounded K_ss); Cauchy-Schwarz bounds each coupling to mode 1
+    # by |phi_1 - phi_1,thesis|_M = 8.3e-4 (measured couplings 8.2e-4 and 1.3e-4; the bound is
+    # nearly reached because the two first modes differ almost along mode 2)
+    W = np.diag(M9)
+    Phi = complete_modes(M9, PHI1_9)
+    _, V = sl.eigh(K324, W)
+    V = V * np.sign(V[-1])
+    G = Phi.T @ W @ V
+    d1 = Phi[:, 0] - V[:, 0]
+    coupling = np.sqrt(d1 @ W @ d1)
+    assert np.all(np.abs([G[0, 1], G[0, 2], G[1, 0], G[2, 0]]) <= coupling), (G, coupling)
+    assert G[1, 1] == pytest.approx(G[2, 2], abs=coupling) and G[1, 2] == pytest.approx(-G[2, 1], abs=coupling)
+    assert G[1, 1] ** 2 + G[1, 2] ** 2 == pytest.approx(1.0, abs=2 * coupling)
 
 
 def test_stiffness_and_damping_matrices_eq_3_24():
@@ -125,11 +140,26 @@ def test_stiffness_and_damping_matrices_eq_3_24():
     C, bC = rounding_bound(lambda q: build(q, "C"), p, delta, 0.005e3)
     assert np.all(np.abs(K - K324) <= bK), (K - K324) / 1e6
     assert np.all(np.abs(C - C324) <= bC), (C - C324) / 1e3
-    # with the modes completed here: C within the rounding bound, K within 0.05e6 kN/m
-    # (measured max 0.045e6 at k12, vs a rounding bound of 0.028e6 there: the completion rule)
+    # with the modes completed here: C within the rounding bound (measured at most 0.71 of it).
+    # K is not (measured |diff| 0.045e6 at k12 against a rounding bound of 0.028e6 there): modes
+    # 2, 3 here are the thesis' turned by theta = 0.0105 rad in their plane (the freedom Eq 3.17
+    # leaves, test above), and with a = M phi_2, b = M phi_3 (thesis' M-orthonormal modes) that turn
+    # changes K_ss = sum w_n^2 (M phi_n)(M phi_n)^T by, exactly,
+    #   dK = (w3^2 - w2^2) [s^2 (a a^T - b b^T) - s c (a b^T + b a^T)],  s, c = sin, cos theta.
+    # K324 + dK is what Eq 3.21 must give with these modes, within the rounding bound
+    # (measured at most 0.77 of it)
     s = modal_superstructure(M9, 1 / F9, Z9, PHI1_9).superstructure
     assert np.all(np.abs(s.C - C324) <= bC)
-    assert np.abs(s.K - K324).max() <= 0.05e6
+    W = np.diag(M9)
+    _, V = sl.eigh(K324, W)
+    V = V * np.sign(V[-1])
+    Phi = complete_modes(M9, PHI1_9)
+    sin, cos = Phi[:, 1] @ W @ V[:, 2], Phi[:, 1] @ W @ V[:, 1]
+    a, b = W @ V[:, 1], W @ V[:, 2]
+    w2, w3 = (2 * np.pi * F9[1:]) ** 2
+    dK = (w3 - w2) * (sin**2 * (np.outer(a, a) - np.outer(b, b)) - sin * cos * (np.outer(a, b) + np.outer(b, a)))
+    assert abs(np.arcsin(sin)) > 0.005  # the turn is real: without dK the rounding bound is exceeded
+    assert np.all(np.abs(s.K - (K324 + dK)) <= bK), (s.K - K324 - dK) / bK
 
 
 def model_n(n: int, seed: int = 0) -> ModalSuperstructure:
@@ -307,7 +337,7 @@ def test_fitness_and_validation():
         superstructure_space({"m1": 1, "T1": 1}, {"m1": 0}, {"m1": 2})
     with pytest.raises(ModelError, match="damping"):
         ModalSuperstructure([1.0], [1.0], [1.2], [[1.0]])
-    with pytest.raises(ConfigError, match="non-finite"):
+    with pytest.raises(RecordError, match="non-finite"):  # the signal check of the spectra too
         relative_response(true, np.array([0.0, np.nan, 1.0]), dt)
     # with m_s as a parameter (Table 3.5) the penalty uses it
     free = table35_space(free_total_mass=True)
