@@ -68,7 +68,7 @@ def test_lazy_names_resolve():
     from hbis.engine import Release, simulate_model
     from hbis.signal import process_test
 
-    assert hbis.simulate is hbis.config.simulate and hbis.HbisError is hbis.errors.HbisError
+    assert hbis.simulate is hbis.engine.simulate and hbis.HbisError is hbis.errors.HbisError
     assert callable(simulate_model) and Release(0.1).u0_m == 0.1 and callable(process_test)
     assert set(hbis.__all__) <= set(dir(hbis))
     with pytest.raises(AttributeError):

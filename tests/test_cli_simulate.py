@@ -48,7 +48,7 @@ GOOD = TEST9.read_text()
     (lambda s: s.replace("k1_kN_per_m = 600.0", "k1_kN_per_m = 3000.0"), "k1 must be < k0"),
     (lambda s: s.replace("Q_kN = 40.2", "Q_kN = -1"), "Q_kN must be >= 0"),
     (lambda s: s.replace("base_mass_t = 797.5", "base_mass_t = 797.5\nbase_mas = 1"), "unknown key"),
-    (lambda s: s.replace('name = "native"', 'name = "nosuch"'), "unknown or uninstalled solver 'nosuch'"),
+    (lambda s: s.replace('name = "native"', 'name = "nosuch"'), r"\[solver\] name: unknown or uninstalled solver 'nosuch'"),
     (lambda s: s.replace("dt_s = 0.001", 'dt_s = "fast"'), "dt_s must be a number"),
     (lambda s: s.replace("masses_t = [733.3, 589.5, 279.6]", "masses_t = [733.3, -589.5, 279.6]"), r"masses_t\[1\]"),
     (lambda s: s.replace('kind = "release"', 'kind = "quake"'), "kind must be"),
@@ -56,8 +56,8 @@ GOOD = TEST9.read_text()
 ])
 def test_config_errors_name_file_and_key(tmp_path, edit, message):
     path = _bad(tmp_path, edit(GOOD))
-    with pytest.raises(ConfigError, match=message) as info:
-        hbis.load_config(path)
+    with pytest.raises(ConfigError, match=message) as info:  # solver names: checked when simulated
+        hbis.simulate(hbis.load_config(path), duration=0.01)
     assert str(path) in str(info.value)
 
 

@@ -278,7 +278,7 @@ def test_non_finite_result_is_refused_before_writing():
     import dataclasses
 
     import hbis
-    from hbis.config import check_finite
+    from hbis.engine.timeloop import check_finite
     from hbis.errors import ConfigError
 
     res = hbis.simulate(hbis.load_config(EXAMPLE), duration=0.05)

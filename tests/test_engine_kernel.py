@@ -8,7 +8,7 @@ import pytest
 from engine_cases import augusta_config
 
 from hbis.engine import kernel
-from hbis.engine.simulate import step_data
+from hbis.engine.timeloop import step_data
 
 
 def _numpy_step(asm, h):

@@ -10,7 +10,8 @@ import pytest
 from engine_cases import augusta_config
 
 import hbis
-from hbis.engine import GroundAcceleration, simulate
+from hbis.engine import GroundAcceleration
+from hbis.engine import timeloop as simulate
 from hbis.engine.energy import energy_terms
 from hbis.model import BilinearBearing, Building, CoulombSliders
 

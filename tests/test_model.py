@@ -9,7 +9,7 @@ from engine_cases import augusta_config
 from hbis.errors import ModelError
 from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 from hbis.model.assembly import Assembly, FrictionGroups
-from hbis.engine.simulate import step_data
+from hbis.engine.timeloop import step_data
 
 # Eq 4.40 as printed (C in 1e3 kN s/m, K in 1e6 kN/m)
 C_440 = np.array([[4.25, -3.84, -0.92, 0.50], [-3.84, 6.19, -0.83, -1.52],

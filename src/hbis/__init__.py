@@ -20,7 +20,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "Config": "hbis.config",
     "load_config": "hbis.config",
-    "simulate": "hbis.config",
+    "simulate": "hbis.engine.timeloop",
     "available_backends": "hbis.engine.backends",
     "HbisError": "hbis.errors",
 }

@@ -1,4 +1,9 @@
-"""TOML configuration → frozen model, load, time and solver descriptions.
+"""TOML configuration → frozen model, load, time and solver descriptions; and back to TOML.
+
+This module parses (:func:`load_config`, :func:`parse_config`) and writes (:func:`config_toml`),
+nothing more: it imports neither the engine nor a solver, and runs nothing.  The ``[load]``
+table gives a model-layer load (:mod:`hbis.model.loads`); :func:`hbis.simulate` runs a
+:class:`Config`.
 
 Schema (units in the key names; every key not listed here is an error)::
 
@@ -52,7 +57,10 @@ Schema (units in the key names; every key not listed here is an error)::
 Every number is checked where it is read (:func:`parse_config`): a TOML number, finite, inside
 its range in :data:`RANGES`; the products the engine forms from them stay below
 :data:`MAX_DERIVED`, and ``duration_s / dt_s`` below :data:`MAX_STEPS` steps and the memory
-available.  :func:`simulate` refuses a result holding NaN or inf.
+available.  The solver names are checked when the config is simulated
+(:func:`hbis.engine.simulate`: an unknown or uninstalled backend is a :class:`ConfigError` naming
+the file and the key), so that reading a config imports no backend; the simulation also refuses
+a result holding NaN or inf.
 """
 
 from __future__ import annotations
@@ -60,9 +68,9 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -70,11 +78,7 @@ from hbis.model.loads import GroundAcceleration, Release
 from hbis.errors import ConfigError, HbisError
 from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 
-if TYPE_CHECKING:  # the engine's time loop compiles numba kernels: imported when a simulation runs
-    from hbis.engine.simulate import SimulationResult
-
-__all__ = ["Config", "MAX_STEPS", "RANGES", "check_finite", "check_steps", "config_toml", "load_config",
-           "parse_config", "simulate"]
+__all__ = ["Config", "MAX_STEPS", "RANGES", "check_steps", "config_toml", "load_config", "parse_config"]
 
 #: Accepted range (low, high) of every numeric key, in the key's unit, both ends included
 #: except where the key must be > 0 (a ``0.0`` low end marked by :data:`_POSITIVE`).  The ranges
@@ -124,13 +128,15 @@ class Config:
     ----------
     building : Building
     load : Release or GroundAcceleration
+        The ``[load]`` table as a model-layer load (:mod:`hbis.model.loads`).
     dt : float
         Time step, s.
     duration : float
         Simulated time, s.
     solver : str
-        Backend name.
+        Backend name (checked when simulated).
     fallback : tuple of str
+        Backends tried when a step fails (checked when simulated).
     options : mapping
         Per-backend option overrides.
     story_heights_m : tuple of float
@@ -363,8 +369,8 @@ def check_steps(dt: float, duration: float, building: Building | None = None, *,
 
 
 def _solver(st: Mapping) -> tuple[str, tuple[str, ...], dict]:
-    from hbis.engine.backends import get_backend
-
+    """The ``[solver]`` table: names and option values checked for type here, the names against
+    the installed backends when the config is simulated (:func:`hbis.engine.simulate`)."""
     where = "[solver]"
     _keys(st, {"name", "fallback", "options"}, where)
     name = st.get("name", "native")
@@ -383,8 +389,6 @@ def _solver(st: Mapping) -> tuple[str, tuple[str, ...], dict]:
             if not isinstance(value, (bool, int, float, str)):
                 raise ConfigError(f"[solver.options.{backend}] {key} must be a number, a string or a boolean, "
                                   f"got {value!r}")
-    for n in (name, *fallback, *options):
-        get_backend(n)
     return name, tuple(fallback), options
 
 
@@ -435,60 +439,6 @@ def load_config(path) -> Config:
         return parse_config(data, path)
     except (HbisError, ValueError, TypeError, ArithmeticError) as exc:
         raise ConfigError(f"{path}: {exc}") from None
-
-
-def simulate(config: Config, solver: str | None = None, dt: float | None = None,
-             duration: float | None = None, load=None) -> SimulationResult:
-    """Simulate a configuration; keyword overrides win over the file.
-
-    Parameters
-    ----------
-    config : Config
-    solver : str, optional
-        Backend name.
-    dt : float, optional
-        Time step, s.
-    duration : float, optional
-        Simulated time, s.
-    load : optional
-        A load replacing the configured one (e.g. a ground motion).
-    """
-    from hbis.engine.simulate import simulate_model
-
-    cfg = replace(config, **{k: v for k, v in
-                             (("solver", solver), ("dt", dt), ("duration", duration), ("load", load))
-                             if v is not None})
-    origin = f"{config.path}: " if config.path is not None else ""
-    try:
-        check_steps(cfg.dt, cfg.duration, cfg.building,
-                    dt_name="dt" if dt is not None else "[time] dt_s",
-                    duration_name="duration" if duration is not None else "[time] duration_s")
-    except ConfigError as exc:
-        raise ConfigError(f"{origin}{exc}") from None
-    res = simulate_model(cfg.building, cfg.load, cfg.dt, cfg.duration, cfg.solver, cfg.options, cfg.fallback)
-    check_finite(res, origin)
-    return res
-
-
-def check_finite(res: SimulationResult, origin: str = "") -> None:
-    """Raise :class:`ConfigError` if a history of ``res`` holds NaN or inf.
-
-    Checked: every history a result file holds (displacements, velocities, accelerations,
-    device forces and the energy terms).  The message names the first non-finite sample, so
-    that a config whose magnitudes overflow the time loop gives an error, never a result file
-    with NaN/inf.
-    """
-    e = res.energy
-    histories = [(name, getattr(res, name)) for name in ("u", "v", "a", "a_abs", "F_e", "F_h", "F_p", "u_p", "F_f")]
-    histories += [(f"energy ({name})", np.asarray(getattr(e, name)).reshape(res.time.size, -1))
-                  for name in ("kinetic", "strain_superstructure", "strain_rubber", "viscous", "plastic_rubber",
-                               "friction", "input")]
-    for name, x in histories:
-        bad = np.flatnonzero(~np.isfinite(x).all(axis=1)) if x.size else ()
-        if len(bad):
-            raise ConfigError(f"{origin}the simulation gave a non-finite {name} from t = {res.time[bad[0]]:.6g} s "
-                              "on: the config's magnitudes (masses, stiffnesses, loads, time step) overflow the "
-                              "time step; check them")
 
 
 def _toml_value(x) -> str:

@@ -29,7 +29,8 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the simulation and print a summary (text, or one JSON object with
     ``--json``, which then lists the files written under ``"wrote"``)."""
-    from hbis.config import load_config, simulate
+    from hbis.config import load_config
+    from hbis.engine import simulate
 
     cfg = load_config(args.config)
     res = simulate(cfg, solver=args.solver, dt=args.dt, duration=args.duration)

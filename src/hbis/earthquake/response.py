@@ -23,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from hbis.config import simulate
+from hbis import engine
 from hbis.earthquake.scaling import ScalingResult
 from hbis.model.loads import GroundAcceleration
 from hbis.errors import ConfigError
@@ -312,7 +312,7 @@ def run_record(
     if not (np.isfinite(tail_s) and tail_s >= 0):
         raise ConfigError(f"tail_s must be >= 0 s, got {tail_s!r}")
     load = GroundAcceleration(record.dt, record.acc, scale=float(scale))
-    return simulate(config, solver=solver, dt=dt, load=load, duration=record.duration + tail_s)
+    return engine.simulate(config, load, solver=solver, dt=dt, duration=record.duration + tail_s)
 
 
 def run_study(

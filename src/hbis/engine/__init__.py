@@ -3,6 +3,10 @@
 The names below are imported when first read: the loads (model-layer descriptions, defined
 in :mod:`hbis.model.loads`) need numpy only, while the time loop and the backends compile
 numba kernels and import the QP solvers.
+
+:func:`simulate` (``hbis.simulate``) is the one entry point: a building with its load, time
+step and duration, or a parsed config; :func:`simulate_model` is the time loop it runs.
+The time loop lives in :mod:`hbis.engine.timeloop` (not ``simulate``, the function's name).
 """
 
 from __future__ import annotations
@@ -17,8 +21,9 @@ _LAZY = {
     "ForceHistory": "hbis.model.loads",
     "GroundAcceleration": "hbis.model.loads",
     "Release": "hbis.model.loads",
-    "SimulationResult": "hbis.engine.simulate",
-    "simulate_model": "hbis.engine.simulate",
+    "SimulationResult": "hbis.engine.timeloop",
+    "simulate": "hbis.engine.timeloop",
+    "simulate_model": "hbis.engine.timeloop",
 }
 
 __all__ = [
@@ -29,6 +34,7 @@ __all__ = [
     "SimulationResult",
     "available_backends",
     "get_backend",
+    "simulate",
     "simulate_model",
 ]
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from hbis.engine import kernel
 from hbis.model.loads import GroundAcceleration, Release
-from hbis.engine.simulate import _time_grid
+from hbis.engine.timeloop import _time_grid
 from hbis.errors import ConfigError, ModelError
 
 __all__ = ["BatchModel", "BatchResult", "ReleaseResponse", "simulate_batch", "simulate_release"]

@@ -1,4 +1,12 @@
-"""Time loop of the mixed Lagrangian formulation and the simulation result.
+"""Time loop of the mixed Lagrangian formulation, the one :func:`simulate`, and the simulation result.
+
+:func:`simulate` is the entry point (``hbis.simulate`` and ``hbis.engine.simulate``): it takes a
+:class:`~hbis.model.Building` with a load, a time step and a duration, or a parsed
+:class:`~hbis.config.Config` that carries all of them (keyword arguments override the file),
+checks the step count, the backend names and the result, and returns the
+:class:`SimulationResult`.  :func:`simulate_model` is its Building-level implementation, the
+time loop itself, for callers that have checked their input (identification, the loops).
+This module is not called ``simulate`` so that ``hbis.engine.simulate`` stays the function.
 
 :func:`simulate_model` runs a :class:`~hbis.model.Building` under a load.  The whole
 loop runs compiled (:func:`hbis.engine.kernel.run`); with ``solver="native"`` it
@@ -26,13 +34,13 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from hbis.errors import ConfigError, ModelError, StepError
+from hbis.errors import ConfigError, ModelError, SolverNotFound, StepError
 from hbis.engine import kernel
 from hbis.engine.backends import get_backend
 from hbis.engine.energy import EnergyTerms, energy_terms
 from hbis.model import Assembly, Building
 
-__all__ = ["SimulationResult", "simulate_model", "step_data", "check_positive_definite"]
+__all__ = ["SimulationResult", "check_finite", "check_positive_definite", "simulate", "simulate_model", "step_data"]
 
 
 class _Run(NamedTuple):
@@ -319,3 +327,129 @@ def simulate_model(
         solver=names[0] if len(names) == 1 else "+".join(names), solver_steps=counts,
         max_kkt_residual=float(kkt.max()), wall_s=wall, _run=run, _F_cap=Fcap,
     )
+
+
+def simulate(
+    model,
+    load=None,
+    *,
+    dt: float | None = None,
+    duration: float | None = None,
+    solver: str | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    fallback: Sequence[str] | None = None,
+) -> SimulationResult:
+    """Simulate a building under a load, or a parsed configuration; the one entry point.
+
+    ``simulate(building, Release(0.1011), dt=0.001, duration=6.0)`` and
+    ``simulate(load_config("examples/augusta_test9.toml"))`` run the same time loop
+    (:func:`simulate_model`); with a config every argument given overrides the file's value.
+
+    Parameters
+    ----------
+    model : Building or Config
+        The building to run, or a :class:`~hbis.config.Config` (which carries the building, the
+        load, the time step, the duration and the solver settings).
+    load : Release, GroundAcceleration or ForceHistory
+        The load (:mod:`hbis.model.loads`); needed with a building, replaces a config's.
+    dt : float
+        Time step h, s; needed with a building.
+    duration : float
+        Simulated time, s; with a building, default the load's own duration (the length of a
+        ground-motion record) where it has one.  With a config the file's ``duration_s`` stays
+        unless given, also when ``load`` is replaced.
+    solver : str
+        Backend name (see :func:`hbis.engine.backends.available_backends`); default
+        ``"native"`` or the config's.
+    options : mapping, optional
+        Per-backend options overriding hbis's defaults, ``{"osqp": {"eps_abs": 1e-8}}``; replaces
+        a config's ``[solver.options]`` as a whole.
+    fallback : sequence of str, optional
+        Backends tried in order for a step the main solver fails on; replaces a config's.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ConfigError
+        A time step or duration that cannot be run (:func:`hbis.config.check_steps`; the message
+        names the config key or the keyword), a backend named in the config file that is not
+        installed here (the message names the file and the key), or a result holding NaN or inf
+        (:func:`check_finite`).
+    SolverNotFound
+        A backend given as an argument that is not installed here.
+    ModelError, StepError
+        As :func:`simulate_model`.
+    TypeError
+        ``model`` is neither a Building nor a Config, or a building comes without its load or
+        time step.
+    """
+    from hbis.config import Config, check_steps  # parsing and step checks only; no cycle
+
+    if isinstance(model, Config):
+        origin = f"{model.path}: " if model.path is not None else ""
+        named = [] if solver is not None else [("[solver] name", model.solver)]
+        named += [] if fallback is not None else [("[solver] fallback", n) for n in model.fallback]
+        named += [] if options is not None else [(f"[solver.options.{n}]", n) for n in model.options]
+        for key, name in named:  # the config's names, checked here: parsing imports no backend
+            try:
+                get_backend(name)
+            except SolverNotFound as exc:
+                raise ConfigError(f"{origin}{key}: {exc}") from None
+        building = model.building
+        load = model.load if load is None else load
+        dt_name = "dt" if dt is not None else "[time] dt_s"
+        duration_name = "duration" if duration is not None else "[time] duration_s"
+        dt = model.dt if dt is None else dt
+        duration = model.duration if duration is None else duration
+        solver = model.solver if solver is None else solver
+        options = model.options if options is None else options
+        fallback = model.fallback if fallback is None else fallback
+        error = ConfigError
+    elif isinstance(model, Building):
+        if load is None:
+            raise TypeError("simulate(building, load, dt=..., duration=...): a building needs its load "
+                            "(Release, GroundAcceleration or ForceHistory)")
+        if dt is None:
+            raise TypeError("simulate(building, load, dt=...): a building needs the time step dt, s")
+        if duration is None:
+            duration = getattr(load, "duration", None)
+            if duration is None:
+                raise TypeError(f"simulate(building, load, dt=..., duration=...): a {type(load).__name__} "
+                                "has no duration of its own; give duration, s")
+        building, origin, dt_name, duration_name, error = model, "", "dt", "duration", ModelError
+        solver = "native" if solver is None else solver
+        fallback = () if fallback is None else fallback
+    else:
+        raise TypeError(f"simulate: model must be a Building or a Config, got {type(model).__name__}")
+    try:
+        check_steps(dt, duration, building, dt_name=dt_name, duration_name=duration_name)
+    except ConfigError as exc:
+        raise ConfigError(f"{origin}{exc}") from None
+    res = simulate_model(building, load, dt, duration, solver, options, tuple(fallback))
+    check_finite(res, origin, error)
+    return res
+
+
+def check_finite(res: SimulationResult, origin: str = "", error: type[Exception] = ConfigError) -> None:
+    """Raise ``error`` (:class:`ConfigError`; :func:`simulate` gives a building's
+    :class:`ModelError`) if a history of ``res`` holds NaN or inf.
+
+    Checked: every history a result file holds (displacements, velocities, accelerations,
+    device forces and the energy terms).  The message, prefixed with ``origin`` (the config
+    file), names the first non-finite sample, so that magnitudes that overflow the time loop
+    give an error, never a result file with NaN/inf.
+    """
+    e = res.energy
+    histories = [(name, getattr(res, name)) for name in ("u", "v", "a", "a_abs", "F_e", "F_h", "F_p", "u_p", "F_f")]
+    histories += [(f"energy ({name})", np.asarray(getattr(e, name)).reshape(res.time.size, -1))
+                  for name in ("kinetic", "strain_superstructure", "strain_rubber", "viscous", "plastic_rubber",
+                               "friction", "input")]
+    for name, x in histories:
+        bad = np.flatnonzero(~np.isfinite(x).all(axis=1)) if x.size else ()
+        if len(bad):
+            raise error(f"{origin}the simulation gave a non-finite {name} from t = {res.time[bad[0]]:.6g} s "
+                        "on: the magnitudes (masses, stiffnesses, loads, time step) overflow the time step; "
+                        "check them")
