@@ -30,23 +30,23 @@ What the data can and cannot fix
 
 Response. Exact for a base acceleration linear between samples (first-order hold): per mode the
 state is advanced by the closed-form transition matrix and the exact load terms of a linearly
-varying load, vectorised over candidates and modes (a compiled loop over time).
+varying load, vectorised over candidates and modes (a compiled loop over time): the recurrence
+of :mod:`hbis.signal.sdof`, shared with the response spectra.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
 
 from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
 from hbis.identify.fitness import nrmse, superstructure_fitness
 from hbis.model.superstructure import Superstructure
+from hbis.signal.sdof import check_signal, sdof_histories
 
 __all__ = [
     "node_reference_shapes",
@@ -267,76 +267,10 @@ def modal_superstructure(
 # response
 
 
-def _foh_coefficients(omega: np.ndarray, zeta: np.ndarray, h: float):
-    """Exact one-step matrices of ``q̈ + 2ζω q̇ + ω² q = p`` with p linear over the step.
-
-    ``x_{k+1} = A x_k + (G0 − G1) p_k + G1 p_{k+1}``, x = (q, q̇); returns A (..., 2, 2),
-    B0 = G0 − G1 and B1 = G1 (..., 2). Underdamped (ζ < 1), ω > 0.
-    """
-    wd = omega * np.sqrt(1 - zeta**2)
-    e = np.exp(-zeta * omega * h)
-    c, s = np.cos(wd * h), np.sin(wd * h)
-    zw = zeta * omega
-    A = np.empty(omega.shape + (2, 2))
-    A[..., 0, 0] = e * (c + zw * s / wd)
-    A[..., 0, 1] = e * s / wd
-    A[..., 1, 0] = -e * omega**2 * s / wd
-    A[..., 1, 1] = e * (c - zw * s / wd)
-    w2 = omega**2
-    # G0 = F^-1 (A - I) b, G1 = F^-1 (G0/h - b), b = (0, 1), F^-1 = [[-2ζ/ω, -1/ω²], [1, 0]]
-    g0q = (-2 * zw * A[..., 0, 1] - (A[..., 1, 1] - 1)) / w2
-    g0v = A[..., 0, 1]
-    g1q = (-2 * zw * g0q / h - (g0v / h - 1)) / w2
-    g1v = g0q / h
-    B1 = np.stack([g1q, g1v], axis=-1)
-    B0 = np.stack([g0q - g1q, g0v - g1v], axis=-1)
-    return A, B0, B1
-
-
-@numba.njit(cache=True)
-def _recurrence(A, B0, B1, p, q, v):  # pragma: no cover - compiled
-    n_series, n_t = q.shape
-    for s in range(n_series):
-        a00, a01, a10, a11 = A[s, 0, 0], A[s, 0, 1], A[s, 1, 0], A[s, 1, 1]
-        b0q, b0v, b1q, b1v = B0[s, 0], B0[s, 1], B1[s, 0], B1[s, 1]
-        qk = 0.0
-        vk = 0.0
-        q[s, 0] = 0.0
-        v[s, 0] = 0.0
-        for k in range(n_t - 1):
-            qn = a00 * qk + a01 * vk + b0q * p[k] + b1q * p[k + 1]
-            vn = a10 * qk + a11 * vk + b0v * p[k] + b1v * p[k + 1]
-            q[s, k + 1] = qn
-            v[s, k + 1] = vn
-            qk = qn
-            vk = vn
-
-
-def _unit_modal_response(omega: np.ndarray, zeta: np.ndarray, base_acc: np.ndarray, dt: float):
-    """Response (q, q̇, q̈) of ``q̈ + 2ζωq̇ + ω²q = −a_b`` from rest, shape omega.shape + (n_t,)."""
-    A, B0, B1 = _foh_coefficients(omega, zeta, dt)
-    shape = omega.shape
-    n_t = base_acc.size
-    S = int(np.prod(shape))
-    q = np.empty((S, n_t))
-    v = np.empty((S, n_t))
-    p = -np.ascontiguousarray(base_acc, dtype=float)
-    _recurrence(A.reshape(S, 2, 2), B0.reshape(S, 2), B1.reshape(S, 2), p, q, v)
-    q = q.reshape(shape + (n_t,))
-    v = v.reshape(shape + (n_t,))
-    a = p - 2 * (zeta * omega)[..., None] * v - (omega**2)[..., None] * q
-    return q, v, a
-
-
 def _check_signal(base_acc: np.ndarray, dt: float) -> np.ndarray:
-    a = np.asarray(base_acc, dtype=float)
-    if a.ndim != 1 or a.size < 2:
-        raise ConfigError(f"base acceleration must be a 1-D array of >= 2 samples, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ConfigError("base acceleration contains non-finite samples")
-    if not (math.isfinite(dt) and dt > 0):
-        raise ConfigError(f"time step dt = {dt} s must be finite and > 0")
-    return a
+    """The base acceleration as an array; RecordError if it or dt is malformed (one check
+    with the response spectra, :func:`hbis.signal.sdof.check_signal`)."""
+    return check_signal(base_acc, dt, "base acceleration")
 
 
 @dataclass(frozen=True)
@@ -362,7 +296,7 @@ class RelativeResponse:
 
 def _batched_response(masses, omegas, zetas, modes, base_acc, dt):
     """Relative (u, v, a) of floors for batched models; arrays (..., N) and modes (..., N, N)."""
-    q, qd, qdd = _unit_modal_response(omegas, zetas, base_acc, dt)
+    q, qd, qdd = sdof_histories(omegas, zetas, base_acc, dt)
     Mn = np.einsum("...in,...i,...in->...n", modes, masses, modes)
     gamma = np.einsum("...in,...i->...n", modes, masses) / Mn
     W = modes * gamma[..., None, :]

@@ -1,7 +1,10 @@
 """Signal processing of release-test records (thesis Ch 2): windows, baseline fitting,
-relative response, filters, spectra.  Pure functions on arrays; never imports the engine.
+relative response, filters, spectra, and the exact response of linear SDOF oscillators
+(``sdof``: the recurrence of the response spectra and of the stage-2 identification).
+Pure functions on arrays; never imports the engine.
 
-The names below are imported when first read (they need scipy.signal and scipy.integrate).
+The names below are imported when first read (they need scipy.signal and scipy.integrate;
+``sdof`` needs numba), so importing the package loads none of these.
 """
 
 from __future__ import annotations
@@ -28,6 +31,10 @@ _LAZY = {
     "fourier_amplitude": "hbis.signal.spectra",
     "log_decrement": "hbis.signal.spectra",
     "spectral_peaks": "hbis.signal.spectra",
+    "check_signal": "hbis.signal.sdof",
+    "foh_matrices": "hbis.signal.sdof",
+    "sdof_histories": "hbis.signal.sdof",
+    "sdof_peaks": "hbis.signal.sdof",
     "StrongMotionWindow": "hbis.signal.window",
     "csa_normalised": "hbis.signal.window",
     "csa_rate": "hbis.signal.window",
@@ -40,6 +47,7 @@ _LAZY = {
 __all__ = [
     "AUGUSTA_STORY_HEIGHTS_M",
     "baseline_fit",
+    "check_signal",
     "csa_normalised",
     "csa_rate",
     "detect_end",
@@ -48,6 +56,7 @@ __all__ = [
     "e2_percent",
     "end_conditions",
     "filtered_refit",
+    "foh_matrices",
     "fourier_amplitude",
     "integrate",
     "log_decrement",
@@ -57,6 +66,8 @@ __all__ = [
     "peak_abs",
     "process_test",
     "relative_to_base",
+    "sdof_histories",
+    "sdof_peaks",
     "spectral_peaks",
     "EndConditions",
     "LogDecrement",
