@@ -300,3 +300,67 @@ def test_runs_equal_pycmas_own_bounded_runs_to_the_last_bit():
     assert got.runs[0].iterations == es.result.iterations
     assert got.best_f == es.result.fbest
     np.testing.assert_array_equal(got.best_x, space.from_unit(np.asarray(es.result.xbest)))
+
+
+def test_importing_the_identification_loads_neither_pycma_nor_pyplot():
+    # pycma's cma.s imports matplotlib.pyplot; the driver imports pycma when a search starts
+    import subprocess
+    import sys
+
+    code = ("import sys, hbis.identify.cmaes, hbis.identify.stage1; "
+            "print([m for m in ('cma', 'matplotlib.pyplot') if m in sys.modules])")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
+def test_batches_are_chunked_per_dask_thread():
+    # one worker with two threads: a batch goes out as two chunks (it was one per worker), and
+    # the runs do not change
+    distributed = pytest.importorskip("dask.distributed")
+    ref = minimize(sphere, sphere_space(), runs=2, seed=4, scheduler=None)
+    sizes = []
+
+    def recording(X):
+        sizes.append(len(X))
+        return sphere(X)
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None,
+                                  scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster, \
+            distributed.Client(cluster) as client:
+        res = minimize(recording, sphere_space(), runs=2, seed=4, scheduler=client)
+    assert res.runs == ref.runs
+    first = default_popsize(3) + 2 * default_popsize(3)  # both runs' first generation
+    assert sorted(sizes[:2]) == [first // 2, first - first // 2]
+
+
+def test_local_scheduler_uses_dasks_thread_count():
+    import dask
+
+    from hbis.identify.cmaes import _Evaluator
+
+    with dask.config.set(num_workers=3), _Evaluator(sphere, "local") as evaluator:
+        assert evaluator.n_threads == 3
+    with _Evaluator(sphere, None) as evaluator:
+        assert evaluator.n_threads == 1
+
+
+def test_processes_scheduler_takes_no_fixed_port(monkeypatch):
+    # distributed's scheduler always serves HTTP; asked for no dashboard, it would still bind
+    # port 8787 on every interface (distributed 2026.11), so the driver puts it on an ephemeral
+    # loopback port
+    distributed = pytest.importorskip("dask.distributed")
+    made = []
+    real = distributed.LocalCluster
+
+    def spy(*args, **kwargs):
+        kwargs["n_workers"] = 1  # one worker process is enough to see the ports
+        made.append(real(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(distributed, "LocalCluster", spy)
+    ref = minimize(sphere, sphere_space(), runs=1, seed=4, scheduler=None)
+    assert minimize(sphere, sphere_space(), runs=1, seed=4, scheduler="processes").runs == ref.runs
+    (cluster,) = made
+    http = cluster.scheduler.http_server
+    assert http.address == "127.0.0.1" and http.port != 8787

@@ -44,6 +44,12 @@ Design choices
   exactly the result of an uninterrupted run; with different arguments it refuses.
 * pycma is always given its generator (above), ``verbose=-9``, ``verb_log=0`` and ``verb_disp=0``: it writes
   nothing to the working directory and prints nothing.
+* **pycma is imported when a search starts**, not with this module: ``import cma`` imports
+  ``matplotlib.pyplot`` (through ``cma.s``), with its global figure state and import time;
+  importing the identification (its spaces, results, reports, the CLI) must not bring it in.
+* **Dask chunks.** A batch is split into one chunk per Dask *thread* (the threaded scheduler's
+  thread count, or the sum of the cluster's ``nthreads``), so a worker with several threads
+  evaluates several chunks at once; the split changes nothing in the result.
 """
 
 from __future__ import annotations
@@ -59,13 +65,15 @@ import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cma
 import numpy as np
 
 from hbis.errors import ConfigError, HbisError
 from hbis.identify.stats import Repeatability, repeatability
+
+if TYPE_CHECKING:  # pycma is imported by the functions that run a search (it imports pyplot)
+    import cma
 
 __all__ = [
     "ParameterSpace",
@@ -344,6 +352,8 @@ def _signature(space: ParameterSpace, runs: int, seed: int, popsize: int, option
 
 
 def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping) -> _Run:
+    import cma
+
     sig = np.broadcast_to(np.asarray(space.sigma0, dtype=float), (space.n,))
     opts = {
         **options,
@@ -409,9 +419,18 @@ def _apply(fn: Evaluate, X: np.ndarray) -> np.ndarray:
     return np.asarray(fn(X), dtype=float)
 
 
+def _local_threads() -> int:
+    """Threads of Dask's threaded scheduler: the ``num_workers`` of the Dask config, else
+    Dask's CPU count (which honours the CPU affinity and cgroup quota of this process)."""
+    import dask
+    from dask.system import CPU_COUNT
+
+    return max(1, int(dask.config.get("num_workers", None) or CPU_COUNT))
+
+
 class _Evaluator:
-    """Evaluate a batch in-process, on Dask's threaded scheduler, or on a Dask cluster, chunked
-    over the workers."""
+    """Evaluate a batch in-process, on Dask's threaded scheduler, or on a Dask cluster, in one
+    chunk per Dask thread."""
 
     def __init__(self, evaluate: Evaluate, scheduler: Any):
         self._evaluate = evaluate
@@ -419,21 +438,27 @@ class _Evaluator:
         self._client = None
         self._own: list = []
         self._remote = None
-        self._n_workers = 1
+        self._n_threads = 1
 
     def __enter__(self) -> _Evaluator:
         sched = self._scheduler
         if sched is None or sched == "sync":
             return self
         if sched == "local":
-            self._n_workers = os.cpu_count() or 1
+            self._n_threads = _local_threads()
             return self
         from dask.distributed import Client, LocalCluster
 
         if isinstance(sched, Client):
             self._client = sched
         elif sched == "processes":
-            cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
+            # No dashboard, and the HTTP endpoint that distributed's scheduler serves regardless
+            # on an ephemeral loopback port: by default (dashboard_address=None included) it binds
+            # 8787 on every interface, a port another identification, a notebook or another
+            # user's cluster may hold (then it warns and moves), and nobody looks at it here.
+            cluster = LocalCluster(n_workers=_local_threads(), threads_per_worker=1, processes=True,
+                                   dashboard_address=None,
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             self._client = Client(cluster)
             self._own = [self._client, cluster]
         elif isinstance(sched, str):
@@ -446,7 +471,7 @@ class _Evaluator:
             raise ConfigError(
                 f"scheduler must be 'local', 'processes', 'sync', None, an address or a dask Client; got {sched!r}"
             )
-        self._n_workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+        self._n_threads = max(1, sum(self._client.nthreads().values()))
         self._remote = self._client.scatter(self._evaluate, broadcast=True)
         return self
 
@@ -454,15 +479,20 @@ class _Evaluator:
         for obj in self._own:
             obj.close()
 
+    @property
+    def n_threads(self) -> int:
+        """Number of chunks a batch is split into (Dask threads; 1 when serial)."""
+        return self._n_threads
+
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        if self._n_workers == 1 and self._client is None:
+        if self._n_threads == 1 and self._client is None:
             return _apply(self._evaluate, X)
-        chunks = [c for c in np.array_split(X, min(self._n_workers, len(X))) if len(c)]
+        chunks = [c for c in np.array_split(X, min(self._n_threads, len(X))) if len(c)]
         if self._client is None:
             import dask
 
             parts = dask.compute(*[dask.delayed(_apply)(self._evaluate, c) for c in chunks],
-                                 scheduler="threads", num_workers=self._n_workers)
+                                 scheduler="threads", num_workers=self._n_threads)
             return np.concatenate(parts)
         futures = self._client.map(_apply, [self._remote] * len(chunks), chunks, pure=False)
         return np.concatenate(self._client.gather(futures))
@@ -493,6 +523,8 @@ def _progress_bar(enabled: bool | None):
 def _box_transform(size: int) -> cma.BoundTransform:
     """pycma's transform of the unit box, set up for vectors of ``size`` (its set-up is a Python
     loop over the coordinates, so it is kept per batch size)."""
+    import cma
+
     tf = cma.BoundTransform([0.0, 1.0])
     tf.repair(np.full(size, 0.5))
     return tf
@@ -554,13 +586,16 @@ def minimize(
         Further pycma options (``maxiter``, ``maxfevals``, ``tolfun``, ``tolx``, ...), passed through
         unchanged. The driver's own (bounds, seed, popsize, verbosity, CMA_stds) are refused.
     scheduler : {"local", "processes", "sync", None} or str or dask.distributed.Client
-        ``"local"`` (default): Dask's threaded scheduler, one chunk of the batch per core, in this
-        process — no start-up, about 1.6 ms per generation (a LocalCluster costs 3 s to start
-        and 11–15 ms per generation, measured), parallel when ``evaluate`` releases the GIL as
-        the compiled simulators do; ``"processes"`` starts a :class:`dask.distributed.LocalCluster`
-        with one worker process per core for the duration of the call (for an ``evaluate`` that
-        holds the GIL); an address string connects to an existing scheduler; a Client is used as
-        is; ``None`` or ``"sync"`` evaluates in this process, serially.
+        ``"local"`` (default): Dask's threaded scheduler, one chunk of the batch per thread
+        (Dask's ``num_workers`` setting, else the usable cores), in this process — no start-up,
+        about 1.6 ms per generation (a LocalCluster costs 3 s to start and 11–15 ms per
+        generation, measured), parallel when ``evaluate`` releases the GIL as the compiled
+        simulators do; ``"processes"`` starts a :class:`dask.distributed.LocalCluster` with one
+        single-threaded worker process per core, without a dashboard (its scheduler's HTTP
+        endpoint on an ephemeral loopback port, not 8787), for the duration of the call (for an
+        ``evaluate`` that holds the GIL); an address string connects to an existing scheduler;
+        a Client is used as is — on a cluster the batch is split into one chunk per worker
+        thread; ``None`` or ``"sync"`` evaluates in this process, serially.
     checkpoint : path, optional
         Pickle the state here after every generation and resume from it when it exists.
     progress : bool, optional
@@ -589,6 +624,8 @@ def minimize(
     if int(popsize) != popsize or popsize < 2:
         raise ConfigError(f"popsize must be an integer >= 2, got {popsize}")
     popsize = int(popsize)
+    import cma
+
     options = dict(options or {})
     reserved = sorted(_RESERVED_OPTIONS & set(options))
     if reserved:
