@@ -237,21 +237,15 @@ def _python(code: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("module", REPORT_MODULES)
 def test_importing_a_report_module_imports_no_matplotlib(module):
-    if module == "identify_plots":
-        base = _python("import sys, hbis.identify.stage1; print('matplotlib.pyplot' in sys.modules)")
-        if base.stdout.strip() == "True":
-            pytest.skip("hbis.identify imports matplotlib.pyplot itself (pycma's cma.s does, at import); "
-                        "identify_plots cannot be lighter than the modules it draws")
+    # identify_plots too: the identification imports pycma (which imports pyplot) only when a
+    # search starts
     run = _python(f"""
         import sys
         import hbis, hbis.reports.{module}
         print(sorted(m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")))
     """)
     assert run.returncode == 0, run.stderr
-    if module == "identify_plots":
-        assert "matplotlib.pyplot" not in run.stdout, run.stdout
-    else:
-        assert run.stdout.strip() == "[]"
+    assert run.stdout.strip() == "[]"
 
 
 def test_writing_a_report_keeps_the_users_backend_and_never_imports_pyplot(tmp_path):
