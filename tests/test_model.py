@@ -53,15 +53,40 @@ def test_superstructure_and_building_validation():
         ViscousDamper(-1.0)
 
 
+#: Table 4.3 as configured (examples/augusta_test9.toml): base mass, floor masses [t], frequencies
+#: [Hz], damping ratios, floors 1-2 of the mode shapes (roof = 1), and half a printed unit of each
+TABLE_4_3 = np.array([797.5, 733.3, 589.5, 279.6, 4.1, 12.8, 19.9, 0.0352, 0.0697, 0.0280,
+                      0.452, -0.713, 0.638, 0.812, -0.090, -1.026])
+HALF_UNIT = np.array([0.05] * 4 + [0.05] * 3 + [0.00005] * 3 + [0.0005] * 6)
+
+
+def _assembled(p):
+    modes = np.vstack([p[10:16].reshape(2, 3), np.ones(3)])
+    b = augusta_config().building
+    ss = Superstructure.from_modal(p[1:4], p[4:7], p[7:10], modes)
+    return Building(p[0], ss, b.bearings, b.sliders, b.dampers).assemble()
+
+
 def test_global_matrices_match_eq_4_40():
     asm = augusta_config().building.assemble()
     assert np.allclose(np.diag(asm.M), [797.5, 733.3, 589.5, 279.6])
-    # the printed matrices are rounded to 0.01 of their unit (and K is printed
-    # slightly asymmetric: 0.33 vs 0.35); compare relative to the largest entry
-    for ours, printed in ((asm.C, C_440), (asm.K, K_440)):
-        dev = np.abs(ours - printed) / np.abs(printed).max()
-        print("largest deviation / largest entry:", dev.max(), "at", np.unravel_index(dev.argmax(), dev.shape))
-        assert dev.max() <= 0.02
+    # the printed matrices are rounded to 0.01 of their unit (and K is printed slightly
+    # asymmetric: 0.33 vs 0.35), and they were computed from unrounded inputs: each entry must lie
+    # within half a printed unit plus the linearised effect of rounding every input of Table 4.3
+    # to its printed digits (measured: at most 0.63 of that bound for K, 0.25 for C)
+    base = _assembled(TABLE_4_3)
+    bound = {"K": np.full((4, 4), 0.005e6), "C": np.full((4, 4), 0.005e3)}
+    for i in range(TABLE_4_3.size):
+        dp = np.zeros_like(TABLE_4_3)
+        dp[i] = 1e-3 * HALF_UNIT[i]
+        moved = _assembled(TABLE_4_3 + dp)
+        bound["K"] += np.abs(moved.K - base.K) / 1e-3
+        bound["C"] += np.abs(moved.C - base.C) / 1e-3
+    np.testing.assert_allclose(base.K, asm.K, rtol=1e-12)
+    for name, ours, printed in (("C", asm.C, C_440), ("K", asm.K, K_440)):
+        ratio = np.abs(ours - printed) / bound[name]
+        print(name, "largest deviation / rounding bound:", ratio.max(), "at", np.unravel_index(ratio.argmax(), ratio.shape))
+        assert np.all(ratio <= 1.0), (name, ratio)
     # rigid-body motion is free: K·1 = C·1 = 0 (Eq 4.7b)
     assert np.allclose(asm.K @ np.ones(4), 0, atol=1e-6 * np.abs(asm.K).max())
     assert np.allclose(asm.C @ np.ones(4), 0, atol=1e-9 * np.abs(asm.C).max())
@@ -70,10 +95,20 @@ def test_global_matrices_match_eq_4_40():
 def test_modal_construction_reproduces_frequencies():
     ss = augusta_config().building.superstructure
     w2 = np.sort(np.linalg.eigvals(np.linalg.solve(np.diag(ss.masses), ss.K)).real)
-    f = np.sqrt(w2) / (2 * np.pi)
-    # the printed modes are rounded (not exactly M-orthogonal), so the
-    # frequencies of M(Σ ω² φφᵀ/M_n)M move by the rounding only
-    assert f == pytest.approx([4.1, 12.8, 19.9], rel=0.02)
+    # the printed modes are rounded (not exactly M-orthogonal). With Ψ the printed modes scaled to
+    # unit modal mass, G = ΨᵀMΨ = I + E (E off-diagonal, at most 5.2e-4 here), K = MΨΩ²ΨᵀM gives
+    # K x = λ M x  <=>  Ω² G y = λ y (x = Ψy): the eigenvalues of the 3x3 matrix Ω(I + E)Ω
+    M = np.diag(TABLE_4_3[1:4])
+    modes = np.vstack([TABLE_4_3[10:16].reshape(2, 3), np.ones(3)])
+    psi = modes / np.sqrt(np.diag(modes.T @ M @ modes))
+    E = psi.T @ M @ psi - np.eye(3)
+    w = 2 * np.pi * TABLE_4_3[4:7]
+    assert w2 == pytest.approx(np.linalg.eigvalsh(np.diag(w) @ (np.eye(3) + E) @ np.diag(w)), rel=1e-12)
+    # so the frequencies move by the rounding at second order only (E has no diagonal):
+    # λ_i/ω_i² − 1 = Σ_j ω_j² E_ij² / (ω_i² − ω_j²) + O(E³) (measured -8.1e-8, -4.5e-7, 1.9e-7, the
+    # estimate within 0.02 % of it; the next term is O(max E) = 5e-4 of it)
+    est = [sum(w[j] ** 2 * E[i, j] ** 2 / (w[i] ** 2 - w[j] ** 2) for j in range(3) if j != i) for i in range(3)]
+    np.testing.assert_allclose(w2 / w**2 - 1, est, rtol=1e-2)
 
 
 def test_sliders_on_one_dof_are_lumped_and_bearings_too():
