@@ -43,8 +43,9 @@ class RecordResponse:
     Attributes
     ----------
     name : str
+        Record name.
     scale : float
-        Factor applied to the record.
+        Factor applied to the record (dimensionless).
     pga_g : float
         Peak ground acceleration of the applied (scaled) record, g.
     peak_base_displacement_m : float
@@ -54,11 +55,11 @@ class RecordResponse:
     peak_drift : tuple of float
         max |u_k − u_{k−1}|/h_k of stories 1 … N (fraction; 0.0033 = 0.33 %).
     gamma_max : float
-        Bearing shear strain peak_base_displacement / t_r.
+        Bearing shear strain peak_base_displacement / t_r (dimensionless; 1.0 = 100 %).
     residual_m : float
         Base displacement at the end of the run, m.
     energy_balance_error : float
-        Relative energy balance error of the run (Eq 4.37).
+        Relative energy balance error of the run (Eq 4.37; fraction of the input energy).
     solver : str
         Backend that solved the steps.
     """
@@ -86,7 +87,9 @@ class RecordHistories:
     Attributes
     ----------
     name : str
+        Record name.
     time : ndarray (nt,)
+        Time from the start of the record, s.
     ground_acc : ndarray (nt,)
         Applied ground acceleration, m/s².
     a_abs, u : ndarray (nt, N+1)
@@ -124,17 +127,22 @@ class StudyResult:
     Attributes
     ----------
     records : tuple of RecordResponse
+        Peak demands of each record (units in their field docs).
     mean : mapping
-        Mean over the records of peak_base_displacement_m, peak_floor_acceleration_g,
-        peak_drift, gamma_max and |residual_m|.
+        Mean over the records of peak_base_displacement_m (m), peak_floor_acceleration_g (g),
+        peak_drift (fraction), gamma_max (dimensionless) and |residual_m| (m).
     code_demand_m : float or None
         Code displacement demand d(T_is, ζ) (Eq 4.41), if a code spectrum was given.
     T_is, zeta_is : float or None
         Isolation period (s) and damping (fraction) of the demand.
     story_heights_m : tuple of float
+        Story heights h_1 … h_N of the drifts, m.
     drift_limit : float
+        Drift limit shown and reported (fraction; 0.0033 = 0.33 %).
     rubber_thickness_m : float
+        Total rubber thickness t_r of a bearing, m.
     scaling : ScalingResult or None
+        The scaling check of the records (factors dimensionless, periods s).
     histories : tuple of RecordHistories
         Histories of every run, if they were kept (for the figures).
     """

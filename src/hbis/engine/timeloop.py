@@ -81,10 +81,12 @@ class SimulationResult:
     stick : ndarray (nt, F) of bool
         The group is stuck at the sample (computed when first read).
     energy : EnergyTerms
-        Computed when first read.
+        Energy histories, kN·m (computed when first read).
     solver : str
         Backend that solved the steps (``solver_steps`` says how many each, if
         a fallback was used).
+    solver_steps : mapping str -> int
+        Number of steps each backend solved.
     max_kkt_residual : float
         Largest KKT residual of the per-step answers (fraction of capacity).
     wall_s : float

@@ -67,7 +67,11 @@ class BuildingIdentification:
 
     Attributes
     ----------
+    The stage results (isolation, superstructure, synthesis, one stage) give their parameters'
+    units in their own docs: masses t, stiffnesses kN/m, forces kN, periods s, ratios as fractions.
+
     test_id : str
+        Test identifier.
     isolation : IsolationIdentification
         Stage 1 on the rigid superstructure.
     superstructure : SuperstructureIdentification
@@ -81,6 +85,7 @@ class BuildingIdentification:
     one_stage : FullIdentification or None
         The joint fit from the two-stage result, when asked for.
     findings : tuple of Finding
+        What the stages pinned to a bound or refused (text; the numbers carry their units).
     """
 
     test_id: str

@@ -69,6 +69,7 @@ class ProcessedTest:
     Attributes
     ----------
     test_id : str
+        Test identifier.
     dt : float
         Time step (s).
     time : numpy.ndarray
@@ -80,7 +81,7 @@ class ProcessedTest:
     channels : tuple of str
         Acceleration channel of each level.
     windows, windows_rel : dict[str, StrongMotionWindow]
-        Window of each absolute signal, and of each raw relative signal (floors).
+        Window of each absolute signal, and of each raw relative signal (floors); times in s.
     u0, u_res : float
         Boundary displacements (m).
     raw_acc : numpy.ndarray
@@ -89,18 +90,20 @@ class ProcessedTest:
         Adjusted absolute acceleration (m/s²), velocity (m/s), displacement (m,
         relative to the fixed ground).
     rel_acc, rel_vel, rel_disp : numpy.ndarray
-        Relative to the base from the adjusted absolute response (Eq 2.11).
+        Acceleration (m/s²), velocity (m/s) and displacement (m) relative to the base, from the
+        adjusted absolute response (Eq 2.11).
     rel_acc_b, rel_vel_b, rel_disp_b : numpy.ndarray
-        Relative to the base from fitting the raw relative signals (Sec 2.6.2).
+        The same (m/s², m/s, m) from fitting the raw relative signals (Sec 2.6.2).
     rel_disp_filtered, rel_disp_b_filtered : numpy.ndarray
-        Relative displacements after the low-cut filter and refitting.
+        Relative displacements after the low-cut filter and refitting (m).
     drift, drift_b, drift_filtered : numpy.ndarray
-        Inter-story drift ratios from rel_disp, rel_disp_b, rel_disp_filtered.
+        Inter-story drift ratios (dimensionless, Δu/h) from rel_disp, rel_disp_b, rel_disp_filtered.
     base_disp_measured : numpy.ndarray or None
         Measured base displacement channel cut to the grid (m).
     e2 : float or None
         e² (%) of the adjusted vs measured base displacement over the base window (Eq 2.10).
     options : ProcessOptions
+        The options the chain ran with (units in their field docs).
     """
 
     test_id: str
