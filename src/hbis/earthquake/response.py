@@ -339,6 +339,7 @@ def run_study(
     dt: float | None = None,
     tail_s: float = 10.0,
     keep_histories: bool = False,
+    progress: bool | None = False,
 ):
     """Run every record and collect the peak demands and their mean.
 
@@ -362,6 +363,9 @@ def run_study(
         As in :func:`run_record`.
     keep_histories : bool
         Keep the histories of every run in ``StudyResult.histories`` (for the figures).
+    progress : bool or None
+        Progress bar over the records on stderr (tqdm), shown once the study has run 2 s;
+        None: only when stderr is a terminal; False (default): never.
 
     Returns
     -------
@@ -377,8 +381,11 @@ def run_study(
         story_heights_m = config.story_heights_m
     if not story_heights_m:
         raise ConfigError("story heights are needed for the drifts: give them or set [model] story_heights_m")
+    from tqdm.auto import tqdm
+
     responses, kept = [], []
-    for record, scale in zip(records, scales):
+    for record, scale in tqdm(list(zip(records, scales)), desc="earthquake", unit="record", leave=False, delay=2.0,
+                              disable=None if progress is None else not progress):
         result = run_record(config, record, scale=scale, solver=solver, dt=dt, tail_s=tail_s)
         responses.append(summarise(result, record, scale, story_heights_m, rubber_thickness_m))
         if keep_histories:
