@@ -6,6 +6,9 @@ of thesis §4.8 and the set mean; with a code spectrum (``--ag-g`` …) also the
 displacement demand d(T_is, ζ) of Eq 4.41, and with ``--scale-to-code`` the records are
 first scaled to the NTC08 rule (mean spectrum ≥ 90 % of the code spectrum on
 0.15 s – 1.2·T_is).  Without ``--scale-to-code`` every record runs as recorded (scale 1).
+
+A progress bar over the records goes to stderr when stderr is a terminal and the study runs
+longer than 2 s, with ``--json`` too (the JSON is on stdout); redirected, stderr gets none.
 """
 
 from __future__ import annotations
@@ -103,7 +106,7 @@ def run(args) -> int:
         config, records, scaling=scaling, story_heights_m=args.story_heights,
         rubber_thickness_m=args.rubber_thickness, drift_limit=args.drift_limit, code_demand_m=demand,
         T_is=args.T_is, zeta_is=args.zeta_is, solver=args.solver, dt=args.dt, tail_s=args.tail,
-        keep_histories=args.report is not None,
+        keep_histories=args.report is not None, progress=None,
     )
     out = study.to_dict()
     if spectrum is not None:
