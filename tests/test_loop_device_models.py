@@ -161,10 +161,74 @@ def test_device_force_terms_add_up():
 def test_device_force_rejects_mixed_cores_and_unknown_parameters():
     inp = DeviceInput(np.linspace(0, 1e-3, 10), DT)
     with pytest.raises(ConfigError, match="several cores"):
-        device_force({"F_pos_kN": 1, "F_neg_kN": 1, "gap_m": 0.001, "bw_uy_m": 0.01, "bw_n": 1, "bw_beta": 0.5}, inp)
+        device_force({"F_pos_kN": 1, "F_neg_kN": 1, "transition_m": 0.001, "bw_uy_m": 0.01, "bw_n": 1,
+                      "bw_beta": 0.5}, inp)
     with pytest.raises(ConfigError, match="unknown parameter"):
         device_force({"F_pos_kN": 1, "F_neg_kN": 1, "mu": 0.1}, inp)
     with pytest.raises(ConfigError, match="required"):
         device_force({"F_pos_kN": 1}, inp)
     with pytest.raises(ConfigError, match="measured input"):
         device_force({"F_pos_kN": 1, "F_neg_kN": 1, "gain_b": 1.0}, inp)
+
+
+SMOOTH_WITH_GAP = {
+    "dahl": lambda u, **kw: dahl_force(u, 3.0, 4.0, 3000.0, 0.7, **kw),
+    "bouc_wen": lambda u, **kw: bouc_wen_force(u, 3.0, 4.0, 0.002, 1.5, 0.5, **kw),
+    "lugre": lambda u, **kw: lugre_force(u, 0.01, 3.0, 4.0, 3000.0, 0.0, 1.0, 0.1, **kw),
+}
+
+
+@pytest.mark.parametrize("core", sorted(SMOOTH_WITH_GAP))
+def test_smooth_core_behind_a_backlash_is_the_core_shifted_by_the_dead_zone(core):
+    """Independent reference: the core without backlash driven by the stroke minus the dead zone
+    crossed so far (loading from the gap's centre: u − g; after a reversal at u_r, the force
+    reaches 0 at some u_0, stays 0 down to u_0 − 2g, then follows the unloaded core from there)."""
+    law = SMOOTH_WITH_GAP[core]
+    g = 0.002
+    up = np.linspace(0.0, 0.02, 2001)  # steps of 10 µm
+    F = law(up, gap_m=g)[0]
+    ref = law(np.maximum(up - g, 0.0))[0]
+    np.testing.assert_allclose(F, ref, atol=1e-12)  # first loading: exact shift
+    down = 0.02 - np.linspace(0.0, 0.04, 4001)[1:]
+    F2 = law(np.concatenate([up, down]), gap_m=g)[0][up.size:]
+    i0 = int(np.flatnonzero(F2 <= 0.0)[0])  # the core has unloaded
+    flat = np.flatnonzero(np.abs(F2) < 1e-12)
+    inside = flat[(flat >= i0)]
+    width = down[inside[0]] - down[inside[-1]]
+    assert width == pytest.approx(2 * g, abs=2e-5)  # the dead zone, to two samples of 10 µm
+    assert np.all(np.abs(F2[i0:inside[-1] + 1]) < 1e-12)  # nothing transmitted in the gap
+    # after the gap: the core loaded from 0, to within one step's stiffness change (10 µm · k)
+    j = inside[-1] + 1
+    seg = down[j - 1:]
+    ref2 = law(seg[0] - seg)[0]  # the unloaded core pushed the other way (sign mirrored below)
+    assert np.all(F2[j:] < 0)
+    assert np.max(np.abs(-F2[j:] / 4.0 - ref2[1:] / 3.0)) < 0.02  # normalised branch, one step of slack
+
+
+def test_backlash_state_spans_every_consistent_initial_state():
+    from hbis.loop.device_models import backlash_state
+
+    assert backlash_state(0.5, 0.002) == (0.001, 0.0)
+    assert backlash_state(1.5, 0.002) == (0.002, 0.5)
+    assert backlash_state(-2.0, 0.002) == (-0.002, -1.0)
+    # the kernel starts from it: s0 = 1.5 gives z = 0.5 at once, F = 0.5 F_pos
+    F = dahl_force(np.zeros(5), 3.0, 4.0, 3000.0, 1.0, gap_m=0.002, s0=1.5)[0]
+    np.testing.assert_allclose(F, 1.5)
+
+
+def test_backlash_composes_with_every_core_through_device_force():
+    u = triangle([0.01, -0.01, 0.01])
+    inp = DeviceInput(u, DT)
+    base = {"F_pos_kN": 3.0, "F_neg_kN": 4.0}
+    for extra in ({}, {"transition_m": 0.002}, {"bw_uy_m": 0.001, "bw_n": 1.0, "bw_beta": 0.5},
+                  {"dahl_sigma_kN_per_m": 3000.0, "dahl_alpha": 1.0},
+                  {"lugre_sigma0_kN_per_m": 3000.0, "lugre_sigma1_kNs_per_m": 0.0, "lugre_fs_ratio": 1.0,
+                   "lugre_vs_m_per_s": 0.1}):
+        F0 = device_force({**base, **extra}, inp)[0]
+        Fg = device_force({**base, **extra, "gap_m": 0.0}, inp)[0]
+        # null value: the model unchanged (Bouc–Wen: its RK4 sub-steps restart where z crosses 0,
+        # so to its stated accuracy, 1e-6 of the force)
+        tol = 1e-6 * np.max(np.abs(F0)) if "bw_uy_m" in extra else 1e-9
+        np.testing.assert_allclose(Fg, F0, atol=tol, err_msg=str(extra))
+        F = device_force({**base, **extra, "gap_m": 0.001}, inp)[0]
+        assert np.sum(np.abs(F) < 1e-12) > np.sum(np.abs(F0) < 1e-12) + 100, extra  # a dead zone appears

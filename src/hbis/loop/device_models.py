@@ -51,6 +51,9 @@ __all__ = [
     "device_force",
     "CORE_PARAMETERS",
     "SMOOTH_STATE",
+    "BACKLASH_STATE",
+    "backlash_state",
+    "core_of",
 ]
 
 #: Elements of the distributed (Iwan) core.
@@ -300,7 +303,120 @@ def _bw_rate(z, h, uy, nn, beta):  # pragma: no cover - compiled
     return h / uy * (1.0 - abs(z) ** nn * (beta * s + 1.0 - beta))
 
 
-def bouc_wen_force(u, F_pos, F_neg, uy_m, n_exp, beta, z0=0.0) -> np.ndarray:
+@numba.njit(cache=True)
+def _bw_steps(z, du, uy, nn, beta, stop_at_zero):  # pragma: no cover - compiled
+    """Advance z over the stroke increment du (RK4 sub-steps); with ``stop_at_zero`` stop where an
+    unloading z reaches 0 (linear interpolation inside the sub-step): returns (z, stroke left)."""
+    m = 1 + int(abs(du) / (BW_MAX_SUBSTEP * uy))
+    h = du / m
+    for i in range(m):
+        k1 = _bw_rate(z, h, uy, nn, beta)
+        k2 = _bw_rate(z + 0.5 * k1, h, uy, nn, beta)
+        k3 = _bw_rate(z + 0.5 * k2, h, uy, nn, beta)
+        k4 = _bw_rate(z + k3, h, uy, nn, beta)
+        zn = z + (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
+        if stop_at_zero and z * h < 0 and zn * z <= 0:
+            frac = z / (z - zn)
+            return 0.0, du - (i + frac) * h
+        z = zn
+    return z, 0.0
+
+
+@numba.njit(cache=True)
+def _dahl_to_zero(y, s, rate, alpha):  # pragma: no cover - compiled
+    """Stroke |du| after which an unloading Dahl state y (moving in direction s, s·y < 0) reaches 0."""
+    w0 = 1.0 + abs(y)
+    if alpha == 1.0:
+        d = np.log(w0)
+    else:
+        d = (w0 ** (1.0 - alpha) - 1.0) / (1.0 - alpha)
+    return d / rate
+
+
+@numba.njit(cache=True)
+def _dahl_step(y, du, rate, alpha):  # pragma: no cover - compiled
+    s = 1.0 if du > 0 else -1.0
+    w = max(1.0 - s * y, 0.0)
+    d = abs(du) * rate
+    if alpha == 1.0:
+        w = w * np.exp(-d)
+    elif alpha < 1.0:
+        w = max(w ** (1.0 - alpha) - (1.0 - alpha) * d, 0.0) ** (1.0 / (1.0 - alpha))
+    elif w > 0.0:
+        w = (w ** (1.0 - alpha) + (alpha - 1.0) * d) ** (1.0 / (1.0 - alpha))
+    return s * (1.0 - w)
+
+
+@numba.njit(cache=True)
+def _gapped(u, law, p1, p2, p3, gap, s0, out):  # pragma: no cover - compiled
+    """One-state law (law 0: Bouc–Wen p1 = u_y, p2 = n, p3 = β; law 1: Dahl p1 = σ/F_a, p2 = α) in
+    series with a backlash of half-width g: the stroke increment first closes the backlash while
+    the law is unloaded (state 0), the state then follows the law; an unloading state stops at 0
+    and the rest of the increment opens the backlash. Initial state from s0 (see backlash_state)."""
+    n_c, n_t = out.shape
+    for c in range(n_c):
+        g = gap[c]
+        s = s0[c]
+        if s > 1.0:
+            xg, z = g, min(s - 1.0, 1.0)
+        elif s < -1.0:
+            xg, z = -g, max(s + 1.0, -1.0)
+        else:
+            xg, z = s * g, 0.0
+        out[c, 0] = z
+        for t in range(1, n_t):
+            rem = u[t] - u[t - 1]
+            for _ in range(4):
+                if rem == 0.0:
+                    break
+                if z == 0.0:
+                    xn = xg + rem
+                    if xn > g:
+                        rem, xg = xn - g, g
+                    elif xn < -g:
+                        rem, xg = xn + g, -g
+                    else:
+                        xg = xn
+                        break
+                    if law == 0:
+                        z, rem = _bw_steps(z, rem, p1[c], p2[c], p3[c], False)
+                    else:
+                        z = _dahl_step(z, rem, p1[c], p2[c])
+                        rem = 0.0
+                elif z * rem > 0:
+                    if law == 0:
+                        z, rem = _bw_steps(z, rem, p1[c], p2[c], p3[c], False)
+                    else:
+                        z = _dahl_step(z, rem, p1[c], p2[c])
+                        rem = 0.0
+                elif law == 0:
+                    z, rem = _bw_steps(z, rem, p1[c], p2[c], p3[c], True)
+                else:
+                    d0 = _dahl_to_zero(z, 1.0 if rem > 0 else -1.0, p1[c], p2[c])
+                    if abs(rem) < d0 * (1.0 - 1e-9):
+                        z = _dahl_step(z, rem, p1[c], p2[c])
+                        rem = 0.0
+                    else:
+                        z = 0.0
+                        rem -= d0 if rem > 0 else -d0
+            out[c, t] = z
+
+
+def backlash_state(s0: float, gap: float) -> tuple[float, float]:
+    """(backlash position [m], normalised state z) of the engagement coordinate ``s0`` ∈ [−2, 2].
+
+    ``|s0| ≤ 1``: unloaded (z = 0), the linkage at ``s0·g`` in its backlash; ``s0 > 1``: the
+    backlash closed at +g and ``z = s0 − 1`` (``s0 < −1`` likewise). One scalar spans every
+    consistent initial state of a one-state law behind a backlash (z ≠ 0 only with it closed).
+    """
+    if s0 > 1:
+        return gap, min(s0 - 1, 1.0)
+    if s0 < -1:
+        return -gap, max(s0 + 1, -1.0)
+    return s0 * gap, 0.0
+
+
+def bouc_wen_force(u, F_pos, F_neg, uy_m, n_exp, beta, z0=0.0, gap_m=None, s0=0.0) -> np.ndarray:
     """Bouc–Wen hysteresis, ``F = F_pos z`` for z > 0 and ``F_neg z`` for z < 0, shape (n_c, n).
 
     ``dz/du = [1 − |z|^n (β sgn(du·z) + 1 − β)] / u_y`` (A = 1, β + γ = 1, so |z| → 1 in slip);
@@ -310,13 +426,21 @@ def bouc_wen_force(u, F_pos, F_neg, uy_m, n_exp, beta, z0=0.0) -> np.ndarray:
     Parameters
     ----------
     uy_m : yield displacement u_y [m], > 0;  n_exp : sharpness n [-], > 0;  beta : β in [0, 1];
-    z0 : initial z in [−1, 1] (0: unloaded).
+    z0 : initial z in [−1, 1] (0: unloaded);
+    gap_m : backlash half-width g [m] in series (None: no backlash; the state is then ``s0`` of
+    :func:`backlash_state` instead of ``z0``).
     """
     u = np.ascontiguousarray(u, dtype=float)
     fp, fn, uy, nn, be, z0 = _rows(F_pos, F_neg, uy_m, n_exp, beta, z0)
     _check_positive(F_pos=fp, F_neg=fn, uy_m=uy, n_exp=nn)
     z = np.empty((fp.size, u.size))
-    _bouc_wen(u, uy, nn, be, z0, z)
+    if gap_m is None:
+        _bouc_wen(u, uy, nn, be, z0, z)
+    else:
+        g, s0 = (np.ascontiguousarray(np.broadcast_to(a, fp.shape)) for a in _rows(gap_m, s0))
+        if np.any(g < 0):
+            raise ConfigError(f"bouc_wen_force: gap_m must be >= 0, got {g}")
+        _gapped(u, 0, uy, nn, be, g, s0, z)
     return _asymmetric(z, fp, fn)
 
 
@@ -340,7 +464,60 @@ def _lugre(u, dt, sigma0, sigma1, fa, ratio, vs, z0, out):  # pragma: no cover -
             out[c, t] = sigma0[c] * z + sigma1[c] * zdot
 
 
-def lugre_force(u, dt, F_pos, F_neg, sigma0, sigma1, fs_ratio, vs, z0=0.0) -> np.ndarray:
+@numba.njit(cache=True)
+def _lugre_gapped(u, dt, sigma0, sigma1, fa, ratio, vs, gap, s0, out):  # pragma: no cover - compiled
+    """LuGre behind a backlash of half-width g: while the bristles are unloaded (z = 0) the stroke
+    first crosses the backlash; an unloading z stops at 0 (the time it takes is exact for the
+    step's constant velocity) and the rest of the step opens the backlash."""
+    n_c, n_t = out.shape
+    for c in range(n_c):
+        g = gap[c]
+        zmax = fa[c] / sigma0[c]
+        s = s0[c]
+        if s > 1.0:
+            xg, z = g, min(s - 1.0, 1.0) * zmax
+        elif s < -1.0:
+            xg, z = -g, max(s + 1.0, -1.0) * zmax
+        else:
+            xg, z = s * g, 0.0
+        out[c, 0] = sigma0[c] * z
+        for t in range(1, n_t):
+            v = (u[t] - u[t - 1]) / dt
+            z_start = z
+            tau = dt  # time left in the step
+            if v != 0.0:
+                gv = fa[c] * (1.0 + (ratio[c] - 1.0) * np.exp(-(v / vs[c]) ** 2))
+                a = sigma0[c] * abs(v) / gv
+                zss = v / a
+                for _ in range(3):
+                    if tau <= 0.0:
+                        break
+                    if z == 0.0:
+                        xn = xg + v * tau
+                        if xn > g:
+                            tau, xg = (xn - g) / v, g
+                        elif xn < -g:
+                            tau, xg = (xn + g) / v, -g
+                        else:
+                            xg, tau = xn, 0.0
+                            break
+                        z = zss * (1.0 - np.exp(-a * tau))  # loading from 0: no crossing
+                        tau = 0.0
+                    elif z * v > 0:
+                        z = zss + (z - zss) * np.exp(-a * tau)
+                        tau = 0.0
+                    else:
+                        t0 = np.log((z - zss) / (-zss)) / a  # time for z to reach 0
+                        if t0 >= tau:
+                            z = zss + (z - zss) * np.exp(-a * tau)
+                            tau = 0.0
+                        else:
+                            z = 0.0
+                            tau -= t0
+            out[c, t] = sigma0[c] * z + sigma1[c] * (z - z_start) / dt
+
+
+def lugre_force(u, dt, F_pos, F_neg, sigma0, sigma1, fs_ratio, vs, z0=0.0, gap_m=None, s0=0.0) -> np.ndarray:
     """LuGre friction, shape (n_c, n).
 
     ``dz/dt = v − σ0 |v| z / g(v)``, ``g(v) = F_a [1 + (r − 1) exp(−(v/v_s)²)]``,
@@ -353,14 +530,21 @@ def lugre_force(u, dt, F_pos, F_neg, sigma0, sigma1, fs_ratio, vs, z0=0.0) -> np
     ----------
     sigma0 : bristle stiffness [kN/m];  sigma1 : bristle damping [kN s/m];
     fs_ratio : static/Coulomb ratio r >= 1;  vs : Stribeck velocity [m/s];
-    z0 : initial bristle deflection in units of F_a/σ0, in [−1, 1] (0: unloaded).
+    z0 : initial bristle deflection in units of F_a/σ0, in [−1, 1] (0: unloaded);
+    gap_m, s0 : backlash in series and its initial state, as for :func:`bouc_wen_force`.
     """
     u = np.ascontiguousarray(u, dtype=float)
-    fp, fn, s0, s1, r, v_s, z0 = _rows(F_pos, F_neg, sigma0, sigma1, fs_ratio, vs, z0)
-    _check_positive(F_pos=fp, F_neg=fn, sigma0=s0, vs=v_s)
+    fp, fn, sg0, s1, r, v_s, z0 = _rows(F_pos, F_neg, sigma0, sigma1, fs_ratio, vs, z0)
+    _check_positive(F_pos=fp, F_neg=fn, sigma0=sg0, vs=v_s)
     out = np.empty((fp.size, u.size))
     fa = 0.5 * (fp + fn)
-    _lugre(u, float(dt), s0, s1, fa, r, v_s, z0, out)
+    if gap_m is None:
+        _lugre(u, float(dt), sg0, s1, fa, r, v_s, z0, out)
+    else:
+        g, st = (np.ascontiguousarray(np.broadcast_to(a, fp.shape)) for a in _rows(gap_m, s0))
+        if np.any(g < 0):
+            raise ConfigError(f"lugre_force: gap_m must be >= 0, got {g}")
+        _lugre_gapped(u, float(dt), sg0, s1, fa, r, v_s, g, st, out)
     return _asymmetric(out / fa[:, None], fp, fn)
 
 
@@ -386,7 +570,7 @@ def _dahl(u, rate, alpha, y0, out):  # pragma: no cover - compiled
             out[c, t] = y
 
 
-def dahl_force(u, F_pos, F_neg, sigma, alpha, z0=0.0) -> np.ndarray:
+def dahl_force(u, F_pos, F_neg, sigma, alpha, z0=0.0, gap_m=None, s0=0.0) -> np.ndarray:
     """Dahl friction, ``dy/du = (σ/F_a)(1 − y sgn du)^α``, ``F = F_pos y`` (y > 0) or ``F_neg y``.
 
     ``F_a = (F_pos + F_neg)/2``; shape (n_c, n).
@@ -396,18 +580,27 @@ def dahl_force(u, F_pos, F_neg, sigma, alpha, z0=0.0) -> np.ndarray:
     Parameters
     ----------
     sigma : initial stiffness σ [kN/m], > 0;  alpha : exponent α [-], > 0;
-    z0 : initial y in [−1, 1] (0: unloaded).
+    z0 : initial y in [−1, 1] (0: unloaded);
+    gap_m, s0 : backlash in series and its initial state, as for :func:`bouc_wen_force`.
     """
     u = np.ascontiguousarray(u, dtype=float)
     fp, fn, sg, al, y0 = _rows(F_pos, F_neg, sigma, alpha, z0)
     _check_positive(F_pos=fp, F_neg=fn, sigma=sg, alpha=al)
     fa = 0.5 * (fp + fn)
     y = np.empty((fp.size, u.size))
-    _dahl(u, np.ascontiguousarray(sg / fa), al, y0, y)
+    if gap_m is None:
+        _dahl(u, np.ascontiguousarray(sg / fa), al, y0, y)
+    else:
+        g, s0 = (np.ascontiguousarray(np.broadcast_to(a, fp.shape)) for a in _rows(gap_m, s0))
+        if np.any(g < 0):
+            raise ConfigError(f"dahl_force: gap_m must be >= 0, got {g}")
+        _gapped(u, 1, np.ascontiguousarray(sg / fa), al, al, g, s0, y)
     return _asymmetric(y, fp, fn)
 
 
-#: Parameters that choose the hysteretic core of :func:`device_force`, by core.
+#: Parameters that choose the hysteretic core of :func:`device_force`, by core. ``gap_m`` (the
+#: backlash) belongs to the element core unless a Bouc–Wen, LuGre or Dahl core is chosen, which it
+#: then sits in series with (state ``s0`` of :func:`backlash_state`).
 CORE_PARAMETERS = {
     "bouc_wen": ("bw_uy_m", "bw_n", "bw_beta"),
     "lugre": ("lugre_sigma0_kN_per_m", "lugre_sigma1_kNs_per_m", "lugre_fs_ratio", "lugre_vs_m_per_s"),
@@ -417,25 +610,37 @@ CORE_PARAMETERS = {
 #: Initial state of the smooth cores (Bouc–Wen z, LuGre normalised bristle deflection, Dahl y),
 #: in [−1, 1]; 0 (unloaded) if absent. The element core's is ``p0_m``.
 SMOOTH_STATE = "z0"
+#: Initial state of a smooth core behind a backlash (:func:`backlash_state`), in [−2, 2].
+BACKLASH_STATE = "s0"
+_SHARED = ("gap_m",)
+
+
+def core_of(names) -> str:
+    """Name of the core ('coulomb', 'elements', 'bouc_wen', 'lugre', 'dahl') a parameter set chooses."""
+    names = set(names)
+    present = [c for c, ps in CORE_PARAMETERS.items() if any(n in names and n not in _SHARED for n in ps)]
+    if len(present) > 1:
+        raise ConfigError(f"device_force: parameters of several cores {present} given together")
+    if present:
+        return present[0]
+    return "elements" if "gap_m" in names else "coulomb"
 
 
 def _core(x: Mapping[str, np.ndarray], inp: DeviceInput) -> np.ndarray:
     u = inp.u
     fp, fn = x["F_pos_kN"], x["F_neg_kN"]
-    present = [c for c, names in CORE_PARAMETERS.items() if any(n in x for n in names)]
-    if len(present) > 1:
-        raise ConfigError(f"device_force: parameters of several cores {present} given together")
-    core = present[0] if present else "coulomb"
+    core = core_of(x)
     z0 = x.get(SMOOTH_STATE, 0.0)
+    gap, s0 = x.get("gap_m"), x.get(BACKLASH_STATE, 0.0)
     if core == "coulomb":
         return coulomb_force(u, fp, fn)
     if core == "bouc_wen":
-        return bouc_wen_force(u, fp, fn, x["bw_uy_m"], x["bw_n"], x["bw_beta"], z0)
+        return bouc_wen_force(u, fp, fn, x["bw_uy_m"], x["bw_n"], x["bw_beta"], z0, gap, s0)
     if core == "lugre":
         return lugre_force(u, inp.dt, fp, fn, x["lugre_sigma0_kN_per_m"], x["lugre_sigma1_kNs_per_m"],
-                           x["lugre_fs_ratio"], x["lugre_vs_m_per_s"], z0)
+                           x["lugre_fs_ratio"], x["lugre_vs_m_per_s"], z0, gap, s0)
     if core == "dahl":
-        return dahl_force(u, fp, fn, x["dahl_sigma_kN_per_m"], x["dahl_alpha"], z0)
+        return dahl_force(u, fp, fn, x["dahl_sigma_kN_per_m"], x["dahl_alpha"], z0, gap, s0)
     delta = x.get("transition_m", RIGID_TRANSITION_M)
     k, f_pos, f_neg = iwan_elements(fp, fn, delta, x.get("shape_q"))
     return element_force(u, k, f_pos, f_neg, x.get("gap_m", 0.0), x.get("breakaway_ratio", 1.0),
@@ -476,7 +681,7 @@ def device_force(params: Mapping[str, np.ndarray | float], inp: DeviceInput) -> 
         if name not in x:
             raise ConfigError(f"device_force: parameter {name!r} is required, got {sorted(x)}")
     known = {"F_pos_kN", "F_neg_kN", "c_kNs_per_m", "stribeck_dF_kN", "stribeck_vs_m_per_s",
-             "k_par_kN_per_m", "offset_kN", "lag_s", SMOOTH_STATE}.union(*CORE_PARAMETERS.values())
+             "k_par_kN_per_m", "offset_kN", "lag_s", SMOOTH_STATE, BACKLASH_STATE}.union(*CORE_PARAMETERS.values())
     unknown = [k for k in x if k not in known and not k.startswith("gain_")]
     if unknown:
         raise ConfigError(f"device_force: unknown parameter(s) {unknown}")
