@@ -17,7 +17,6 @@ import argparse
 import statistics
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -62,11 +61,16 @@ def _per_step_solve(name, cfg):
     b = get_backend(name)
     timed = []
 
-    def setup(*args):
-        timed.append(_Timed(b.setup(*args)))
-        return timed[-1]
+    class TimedBackend(b):
+        """The backend with every session wrapped in a :class:`_Timed` (the registry holds
+        backend classes, whose ``setup`` classmethod makes the sessions)."""
 
-    BACKENDS[b.name] = replace(b, setup=setup)
+        @classmethod
+        def setup(cls, *args):
+            timed.append(_Timed(b.setup(*args)))
+            return timed[-1]
+
+    BACKENDS[b.name] = TimedBackend
     try:
         hbis.simulate(cfg, solver=name)
     finally:
