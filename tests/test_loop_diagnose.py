@@ -4,14 +4,18 @@ The data are generated with :func:`hbis.loop.device_models.device_force` (an asy
 slider plus one effect), with white force noise of 3 % of the force RMS; two training strokes
 (an amplitude-ramped sine and a band-limited random stroke) and one validation stroke. The loop
 must name the injected effect and no other, land its parameters near the truth (tolerances below),
-and bring the held-out error down to the noise; without an effect it must add nothing.
+and bring the held-out error down to the noise; without an effect it must add nothing. Every
+probe starts from the effect's null value, so no probe may end above the model it started from,
+and the validation record never enters a decision.
 """
 
 import numpy as np
 import pytest
 
 from hbis.loop.device_models import DeviceInput, device_force
-from hbis.loop.diagnose import DeviceCase, diagnose_device, holdout_mask
+from hbis.loop.core import FAMILIES
+from hbis.loop.diagnose import DeviceCase, diagnose_device, fit_device_model, holdout_mask, probe_effect
+from hbis.loop.effects import DEVICE_EFFECTS, DataScales, DeviceModel
 
 DT = 1 / 256
 NOISE = 0.03
@@ -44,7 +48,7 @@ def synthetic(truth: dict, seed: int = 0):
 
 INJECTED = {
     "viscous": {"c_kNs_per_m": 40.0},
-    "backlash": {"transition_m": 0.003, "gap_m": 0.002},
+    "backlash": {"gap_m": 0.002},
     "parallel_spring": {"k_par_kN_per_m": 100.0},
     "stribeck": {"stribeck_dF_kN": 1.0, "stribeck_vs_m_per_s": 0.01},
 }
@@ -61,7 +65,12 @@ def test_loop_names_the_injected_effect_and_no_other(effect):
     # held-out error down to the noise level (3 %) within 0.3 percentage point
     assert d.heldout_error_after < 100 * NOISE + 0.3
     assert d.heldout_error_before > 2 * d.heldout_error_after
-    assert any(c.name == effect and c.decision.startswith("accepted") for c in d.candidates)
+    assert any(c.name == effect and c.status == "accepted" for c in d.candidates)
+    assert all(c.family in FAMILIES for c in d.candidates)
+    # probes start at the current optimum with the effect at its null value: never negative
+    # (Bouc–Wen excepted: its stiffest yield stroke, 0.3 % of the peak stroke, is not a rigid slider)
+    assert all(c.score >= 0 for c in d.candidates if c.score is not None and c.name != "bouc_wen")
+    assert all(c.status != "optimiser failure" for c in d.candidates if c.name != "bouc_wen")
 
 
 def test_loop_adds_nothing_to_data_without_an_extra_effect():
@@ -69,5 +78,37 @@ def test_loop_adds_nothing_to_data_without_an_extra_effect():
     d = diagnose_device(train, validate, runs=1, max_evaluations=600, top_k=3)
     assert d.effects == ()
     assert d.heldout_error_after == d.heldout_error_before
-    assert all(not c.decision.startswith("accepted") for c in d.candidates)
+    assert all(c.status != "accepted" for c in d.candidates)
     assert d.final.params["F_pos_kN"] == pytest.approx(3.0, rel=0.01)
+
+
+def test_every_probe_starts_at_the_current_fit_and_cannot_end_above_it():
+    train, _ = synthetic({**BASE, **INJECTED["viscous"]})
+    scales = DataScales.of([c.inp for c in train], [c.force for c in train])
+    fit = fit_device_model(DeviceModel(), train, scales, runs=1, max_evaluations=400)
+    scores = {}
+    for e in DEVICE_EFFECTS:
+        if e.name == "bouc_wen":  # not nested in a rigid slider (effects._BW_STIFF)
+            continue
+        sse, values = probe_effect(fit, e, train, scales)
+        assert sse <= fit.sse_fit * (1 + 1e-9), e.name
+        scores[e.name] = 1 - sse / fit.sse_fit
+    # the injected effect removes a clear share of the misfit (measured 0.34: the slip levels stay
+    # at the Coulomb fit's, which absorbed part of the viscous force), effects absent from the
+    # data next to nothing
+    assert scores["viscous"] > 0.3
+    assert scores["force_offset"] < 0.01 and scores["sensor_lag"] < 0.05
+
+
+def test_the_validation_record_never_enters_a_decision():
+    """Same selection, same parameters, same candidate records whether the validation record holds
+    the measured force or noise: only its reported error changes."""
+    train, validate = synthetic({**BASE, **INJECTED["backlash"]})
+    noise = [DeviceCase(c.name, c.inp, np.random.default_rng(9).normal(size=c.force.size), c.fit_mask)
+             for c in validate]
+    a = diagnose_device(train, validate, runs=1, max_evaluations=600, top_k=2)
+    b = diagnose_device(train, noise, runs=1, max_evaluations=600, top_k=2)
+    assert a.final.model.label() == b.final.model.label()
+    assert a.final.params == b.final.params
+    assert a.candidates == b.candidates
+    assert a.heldout_error_after < 5.0 < 50.0 < b.heldout_error_after

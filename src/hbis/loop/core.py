@@ -29,7 +29,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from hbis.errors import ConfigError
+from hbis.errors import ConfigError, HbisError
 
 __all__ = [
     "FAMILIES",
@@ -72,6 +72,8 @@ FAMILIES: dict[str, str] = {
     "sensor.offset": "a channel's offset: that channel alone, a constant over the whole record",
     "input.measured": "a model that reads a measured input channel (reported apart: it reads the force it should "
                       "predict)",
+    "device.stiffness": "a spring in parallel with a device (centring or self-energising term): the force residual "
+                        "is linear in the stroke, the same in both directions of motion",
 }
 
 #: What separates two families in a test (keys sorted alphabetically).
@@ -85,6 +87,11 @@ _SEPARATING: dict[tuple[str, str], str] = {
                                                   "stop, linear damping does not",
     ("friction.velocity", "structure.damping"): "a test with another peak velocity: viscous damping grows with "
                                                 "speed without bound, velocity friction saturates",
+    ("friction.backlash", "friction.presliding"): "a stroke with small reversals (smaller than the transition): "
+                                                  "backlash keeps the force at zero over 2g after each one, "
+                                                  "presliding rounds it from the first millimetre",
+    ("friction.presliding", "friction.velocity"): "the same stroke at two rates: presliding depends on the distance "
+                                                  "since reversal, velocity friction on the speed",
 }
 
 
@@ -107,9 +114,10 @@ class EffectParameter:
     lower, upper : float
         Search bounds (physical units), from the literature on bearings and sliders.
     null : float or None
-        The value at which the effect is the base model (the probe's start), or None when the
-        effect has no such value inside its bounds (e.g. an added DOF): the probe then starts at
-        ``lower`` for that parameter, the smallest effect.
+        The value at which the effect is the base model (the probe's start), or None for a
+        parameter that does not matter there (e.g. the transition speed of a friction law whose
+        two levels are equal): the probe then starts it at the middle of its box (geometric
+        middle for ``log``) and the probe's scan explores it.
     log : bool
         Search in log coordinates (ranges spanning decades).
     """
@@ -133,8 +141,10 @@ class EffectParameter:
 
     @property
     def start(self) -> float:
-        """Start of a probe: the null value, or the smallest effect when there is none."""
-        return self.lower if self.null is None else self.null
+        """Start of a probe: the null value, else the middle of the box."""
+        if self.null is not None:
+            return self.null
+        return math.sqrt(self.lower * self.upper) if self.log else 0.5 * (self.lower + self.upper)
 
     def as_dict(self, value: float | None = None) -> dict[str, Any]:
         out = {"unit": self.unit, "meaning": self.meaning, "lower": self.lower, "upper": self.upper,
@@ -333,7 +343,12 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
         probes = []
         for e in problem.candidates(current):
             say(f"round {rnd}: probe {e.name}")
-            sse, probe, values = problem.probe(current, e)
+            try:
+                sse, probe, values = problem.probe(current, e)
+            except HbisError as exc:
+                records.append(CandidateRecord(e.name, e.family, rnd, None, "optimiser failure",
+                                               f"the probe could not be evaluated: {exc}"))
+                continue
             score, sound = probe_score(total, sse)
             if not sound:
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
@@ -350,7 +365,12 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                                                f"{min_score})", parameters=values))
                 continue
             say(f"round {rnd}: refit {e.name}")
-            cand = problem.refit(current, e, values, probe)
+            try:
+                cand = problem.refit(current, e, values, probe)
+            except HbisError as exc:
+                records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
+                                               f"the refit could not be evaluated: {exc}", parameters=values))
+                continue
             dbic = problem.delta_bic(current, cand)
             after = problem.heldout(cand)
             ok, why = rule.verdict(held, after, dbic)

@@ -59,8 +59,8 @@ __all__ = [
 #: Elements of the distributed (Iwan) core.
 N_ELEMENTS = 12
 #: Transition length [m] used when an effect needs an element core but no stiffness was identified
-#: (rigid-plastic within 1 µm, below the 1.5 µm resolution of the measured strokes).
-RIGID_TRANSITION_M = 1e-6
+#: (rigid-plastic within 1 nm, far below the 1.5 µm resolution of the measured strokes).
+RIGID_TRANSITION_M = 1e-9
 #: Largest Bouc–Wen RK4 sub-step, as a fraction of the yield stroke u_y.
 BW_MAX_SUBSTEP = 0.05
 
@@ -136,7 +136,7 @@ def _coulomb(u, fp, fn, out):  # pragma: no cover - compiled
     for c in range(n_c):
         f = 0.0
         for k in range(n_t):
-            du = u[k] - u[k - 1] if k > 0 else 0.0
+            du = u[k] - (u[k - 1] if k > 0 else 0.0)  # unloaded at u = 0, as the other cores
             if du > 0:
                 f = fp[c]
             elif du < 0:
@@ -150,7 +150,8 @@ def coulomb_force(u: np.ndarray, F_pos, F_neg) -> np.ndarray:
     Parameters
     ----------
     u : ndarray, shape (n,)
-        Stroke [m]; the slider starts unloaded (force 0 until the stroke first moves).
+        Stroke [m]; the slider starts unloaded at u = 0 (force 0 until the stroke first moves;
+        a record starting at u[0] ≠ 0 has moved there, as for the element core).
     F_pos, F_neg : float or ndarray, shape (n_c,)
         Slip force [kN] in the positive / negative direction, both > 0.
     """
@@ -283,9 +284,8 @@ def _bouc_wen(u, uy, nn, beta, z0, out):  # pragma: no cover - compiled
     n_c, n_t = out.shape
     for c in range(n_c):
         z = z0[c]
-        out[c, 0] = z
-        for t in range(1, n_t):
-            du = u[t] - u[t - 1]
+        for t in range(n_t):
+            du = u[t] - (u[t - 1] if t > 0 else 0.0)  # z0 refers to u = 0, as the other cores
             m = 1 + int(abs(du) / (BW_MAX_SUBSTEP * uy[c]))
             h = du / m
             for _ in range(m):
@@ -352,7 +352,8 @@ def _gapped(u, law, p1, p2, p3, gap, s0, out):  # pragma: no cover - compiled
     """One-state law (law 0: Bouc–Wen p1 = u_y, p2 = n, p3 = β; law 1: Dahl p1 = σ/F_a, p2 = α) in
     series with a backlash of half-width g: the stroke increment first closes the backlash while
     the law is unloaded (state 0), the state then follows the law; an unloading state stops at 0
-    and the rest of the increment opens the backlash. Initial state from s0 (see backlash_state)."""
+    and the rest of the increment opens the backlash. Initial state from s0 (see backlash_state),
+    at u = 0: the first sample moves the stroke from 0 to u[0]."""
     n_c, n_t = out.shape
     for c in range(n_c):
         g = gap[c]
@@ -363,9 +364,8 @@ def _gapped(u, law, p1, p2, p3, gap, s0, out):  # pragma: no cover - compiled
             xg, z = -g, max(s + 1.0, -1.0)
         else:
             xg, z = s * g, 0.0
-        out[c, 0] = z
-        for t in range(1, n_t):
-            rem = u[t] - u[t - 1]
+        for t in range(n_t):
+            rem = u[t] - (u[t - 1] if t > 0 else 0.0)  # the state refers to u = 0 (as p0 of the elements)
             for _ in range(4):
                 if rem == 0.0:
                     break
@@ -449,9 +449,8 @@ def _lugre(u, dt, sigma0, sigma1, fa, ratio, vs, z0, out):  # pragma: no cover -
     n_c, n_t = out.shape
     for c in range(n_c):
         z = z0[c] * fa[c] / sigma0[c]
-        out[c, 0] = sigma0[c] * z
-        for t in range(1, n_t):
-            v = (u[t] - u[t - 1]) / dt
+        for t in range(n_t):
+            v = (u[t] - (u[t - 1] if t > 0 else 0.0)) / dt  # the state refers to u = 0
             if v == 0.0:
                 zdot = 0.0
             else:
@@ -480,9 +479,8 @@ def _lugre_gapped(u, dt, sigma0, sigma1, fa, ratio, vs, gap, s0, out):  # pragma
             xg, z = -g, max(s + 1.0, -1.0) * zmax
         else:
             xg, z = s * g, 0.0
-        out[c, 0] = sigma0[c] * z
-        for t in range(1, n_t):
-            v = (u[t] - u[t - 1]) / dt
+        for t in range(n_t):
+            v = (u[t] - (u[t - 1] if t > 0 else 0.0)) / dt  # the state refers to u = 0
             z_start = z
             tau = dt  # time left in the step
             if v != 0.0:
@@ -553,9 +551,8 @@ def _dahl(u, rate, alpha, y0, out):  # pragma: no cover - compiled
     n_c, n_t = out.shape
     for c in range(n_c):
         y = y0[c]
-        out[c, 0] = y
-        for t in range(1, n_t):
-            du = u[t] - u[t - 1]
+        for t in range(n_t):
+            du = u[t] - (u[t - 1] if t > 0 else 0.0)  # y0 refers to u = 0
             if du != 0.0:
                 s = 1.0 if du > 0 else -1.0
                 w = max(1.0 - s * y, 0.0)

@@ -1,41 +1,46 @@
-"""The loop: residual → candidate ranking → augmented model → held-out error, repeated.
+"""The loop on device tests (stroke imposed, force measured), through the rounds of :mod:`hbis.loop.core`.
 
-Device-test datasets (stroke imposed, force measured). One round:
+:class:`DeviceProblem` is the device implementation of :class:`hbis.loop.core.Problem`:
 
-1. **Residual** of the current model on the fitted windows of the training records.
-2. **Ranking.** Every candidate effect of the library not yet in the model is probed: the model
-   with the effect at ``n_probes`` points of its parameter box (a Sobol sample plus its start
-   value), the other parameters at their current values. The *feature* of a probe is the change
-   of the model force it causes; the candidate's score is the largest fraction of the residual
-   variance a regression of the residual on one feature explains (the squared correlation).
-3. **Fit** of the ``top_k`` leading candidates: CMA-ES (:func:`hbis.identify.cmaes.minimize`)
-   warm-started at the current parameters and the best probe.
-4. **Decision.** A candidate is accepted only if the error on held-out data — time windows of
-   the training records that the fit never saw — drops by more than ``margin`` (relative) *and*
-   the BIC, computed with the effective number of independent samples of the residual, drops
-   too; of several such candidates the one with the lowest held-out error wins (a wrong family
-   can lower the error a little too). The loop repeats until no candidate is accepted.
+* **fit**: IPOP-CMA-ES (:func:`hbis.identify.cmaes.minimize`) of the pooled normalised squared
+  force error over the fitted samples of the training records;
+* **probe** of a candidate effect: the current fit with the effect at its *null* value (the
+  model unchanged), then the effect's new parameters searched with the others fixed — two
+  stages of 32 Sobol points (the box, then a box a quarter as wide around the best), the null
+  start among them, so that a probe cannot end above the current fit; its score is the fraction
+  of the training misfit it removes (:func:`hbis.loop.core.probe_score`);
+* **refit** of a leader: the full CMA-ES fit warm-started at the current parameters and the
+  probe's, then its **leave-one-record-out cross-validation** (:func:`loo_cv`): each training
+  record in turn is left out, the model refitted on the others (Levenberg–Marquardt from the full
+  fit, :func:`local_refit`), the left-out record's initial state estimated from its first
+  :data:`STATE_WINDOW_FRACTION` (:func:`estimate_initial_state`) and its NRMSE taken over the
+  whole record. The mean is the held-out error the acceptance rule compares; the BIC is counted
+  with the effective number of independent residual samples (:func:`effective_samples`).
 
-The validation records (another test) are never used in these decisions: they give
-``heldout_error_before`` / ``heldout_error_after``. Finally the residual left is regressed
-sparsely (STLSQ) on generic state features (:func:`hbis.loop.residuals.generic_features`), to
-point at structure no candidate explains, and correlated with the measured auxiliary inputs.
+Cores are chosen in the round that replaces the Coulomb slider (each core at its null value is
+the slider to within the stroke resolution); later rounds probe only effects nested in the
+chosen model (:meth:`hbis.loop.effects.DeviceModel.accepts`), so every probe starts at the
+current optimum exactly. After the rounds, the first round's accepted runners-up of another core
+are re-tried with the later effects in place (:func:`_rechoose_core`), cross-validated and
+accepted by the same rule: the core and the backlash interact, and the greedy order must not
+decide between them. The validation records (other tests) never enter a decision; they give
+``heldout_error_before`` / ``heldout_error_after``.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.stats import qmc
 
 from hbis.errors import ConfigError
 from hbis.identify.cmaes import ParameterSpace, minimize
+from hbis.loop import core as loop_core
 from hbis.loop.device_models import DeviceInput, device_input
 from hbis.loop.effects import DataScales, DeviceModel, Effect, device_library
-from hbis.loop.residuals import aux_correlation, generic_features, reversal_state
 
 __all__ = [
     "DeviceCase",
@@ -43,20 +48,20 @@ __all__ = [
     "holdout_mask",
     "Fit",
     "fit_device_model",
+    "local_refit",
     "case_errors",
     "force_residual",
     "STATE_WINDOW_FRACTION",
     "estimate_initial_state",
+    "loo_cv",
     "Validation",
     "validate_fit",
-    "baselines",
-    "CandidateScore",
-    "score_candidates",
+    "probe_effect",
+    "DeviceProblem",
     "information_criteria",
     "effective_samples",
     "SparseStructure",
     "sparse_structure",
-    "CandidateRecord",
     "Diagnosis",
     "diagnose_device",
 ]
@@ -101,8 +106,9 @@ def holdout_mask(n: int, n_blocks: int = 6, held: Sequence[int] = (1, 4)) -> np.
     return ~np.isin(block, list(held))
 
 
-def device_case(record, aux_channels: Sequence[str] = (), *, hold_out: bool = True) -> DeviceCase:
-    """DeviceCase of a :class:`hbis.io.records.DeviceTestRecord`; windows held out if ``hold_out``."""
+def device_case(record, aux_channels: Sequence[str] = (), *, hold_out: bool = False) -> DeviceCase:
+    """DeviceCase of a :class:`hbis.io.records.DeviceTestRecord`; windows held out if ``hold_out``
+    (the loop cross-validates over records and fits whole records by default)."""
     inp = device_input(record, tuple(aux_channels))
     mask = holdout_mask(inp.n) if hold_out else np.ones(inp.n, dtype=bool)
     return DeviceCase(record.test_id, inp, record.force_kN, mask)
@@ -149,6 +155,9 @@ class Fit:
     n_fit : int
         Number of fitted samples.
     evaluations : int
+    cv_errors, cv_states : dict or None
+        Leave-one-record-out NRMSE [%] of each training record and the initial state estimated
+        for it (:func:`loo_cv`); None until computed.
     """
 
     model: DeviceModel
@@ -158,6 +167,13 @@ class Fit:
     sse_fit: float
     n_fit: int
     evaluations: int
+    cv_errors: dict[str, float] | None = None
+    cv_states: dict[str, dict[str, float]] | None = None
+
+    @property
+    def cv_error(self) -> float | None:
+        """Mean leave-one-record-out NRMSE [%], None without cross-validation."""
+        return None if not self.cv_errors else float(np.mean(list(self.cv_errors.values())))
 
     @property
     def k(self) -> int:
@@ -165,15 +181,27 @@ class Fit:
 
 
 class _Objective:
-    """Pooled normalised squared error on the fitted windows (picklable for a Dask scheduler)."""
+    """Pooled normalised squared error on the fitted windows, ``fixed`` parameters held (picklable)."""
 
-    def __init__(self, model: DeviceModel, cases: Sequence[DeviceCase]):
-        self.model, self.cases = model, tuple(cases)
-        self.energy = _sse(model, {n: np.array([p.start]) for n, p in
-                                   zip(model.names, model.parameters)}, self.cases, "fit")[1]
+    def __init__(self, model: DeviceModel, cases: Sequence[DeviceCase], names: Sequence[str],
+                 fixed: Mapping[str, float] | None = None):
+        self.model, self.cases, self.names = model, tuple(cases), tuple(names)
+        self.fixed = dict(fixed or {})
+        self.energy = sum(float(np.sum(c.force[c.fit_mask] ** 2)) for c in self.cases)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        return _sse(self.model, _rows(self.model.names, X), self.cases, "fit")[0] / self.energy
+        x = _rows(self.names, X)
+        x.update({n: np.full(len(X), v) for n, v in self.fixed.items()})
+        return _sse(self.model, x, self.cases, "fit")[0] / self.energy
+
+
+def _finish(model: DeviceModel, params: dict[str, float], cases: Sequence[DeviceCase], evaluations: int) -> Fit:
+    x = {n: np.array([v]) for n, v in params.items()}
+    sse_fit, e_fit = _sse(model, x, cases, "fit")
+    sse_held, e_held = _sse(model, x, cases, "held")
+    n_fit = int(sum(c.fit_mask.sum() for c in cases))
+    held = 100 * float(np.sqrt(sse_held[0] / e_held)) if e_held > 0 else float("nan")
+    return Fit(model, params, 100 * float(np.sqrt(sse_fit[0] / e_fit)), held, float(sse_fit[0]), n_fit, evaluations)
 
 
 def fit_device_model(model: DeviceModel, cases: Sequence[DeviceCase], scales: DataScales, *,
@@ -191,17 +219,81 @@ def fit_device_model(model: DeviceModel, cases: Sequence[DeviceCase], scales: Da
     if not cases:
         raise ConfigError("fit_device_model: no training case")
     space = _space(model, scales, start, sigma0)
-    objective = _Objective(model, cases)
+    objective = _Objective(model, cases, space.names)
     res = minimize(objective, space, runs=runs, seed=seed, scheduler=None, progress=False,
                    options={"maxfevals": max_evaluations, "tolfun": 1e-9, "tolx": 1e-6})
     params = dict(zip(space.names, (float(v) for v in res.best_x)))
-    x = {n: np.array([v]) for n, v in params.items()}
-    sse_fit, e_fit = _sse(model, x, cases, "fit")
-    sse_held, e_held = _sse(model, x, cases, "held")
-    n_fit = int(sum(c.fit_mask.sum() for c in cases))
-    held = 100 * float(np.sqrt(sse_held[0] / e_held)) if e_held > 0 else float("nan")
-    return Fit(model, params, 100 * float(np.sqrt(sse_fit[0] / e_fit)), held, float(sse_fit[0]), n_fit,
-               res.evaluations)
+    if start is not None and set(start) >= set(model.names):  # never end above the warm start
+        x0 = {n: float(np.clip(start[n], *model_bounds(model, scales)[n])) for n in model.names}
+        if objective(np.array([[x0[n] for n in space.names]]))[0] < objective(
+                np.array([[params[n] for n in space.names]]))[0]:
+            params = x0
+    return _finish(model, params, cases, res.evaluations)
+
+
+def model_bounds(model: DeviceModel, scales: DataScales) -> dict[str, tuple[float, float]]:
+    """(lower, upper) of every parameter of ``model`` [its unit]."""
+    return {p.name: p.bounds(scales)[:2] for p in model.parameters}
+
+
+def _to_unit(p, v, lo, hi):
+    return (np.log(v / lo) / np.log(hi / lo)) if p.log else (v - lo) / (hi - lo)
+
+
+def _from_unit(p, y, lo, hi):
+    y = np.clip(y, 0.0, 1.0)
+    return lo * np.exp(y * np.log(hi / lo)) if p.log else lo + y * (hi - lo)
+
+
+def local_refit(fit: Fit, cases: Sequence[DeviceCase], scales: DataScales, *, iterations: int = 4,
+                step: float = 1e-3) -> Fit:
+    """``fit`` refitted to ``cases`` by a few Levenberg–Marquardt steps from its parameters.
+
+    Coordinates: each parameter mapped to [0, 1] of its bounds (log for log-scaled ones);
+    Jacobian by forward differences of ``step``; per iteration one batch of k + 1 simulations for
+    the Jacobian and one of four damping values (λ = 10⁻³…1 times the diagonal), the best kept if
+    it lowers the error. Used for the leave-one-record-out refits, whose optimum lies near the full
+    fit's: a cheap, deterministic replacement of a CMA-ES run per left-out record.
+    """
+    model = fit.model
+    ps = model.parameters
+    lohi = [p.bounds(scales)[:2] for p in ps]
+    y = np.array([_to_unit(p, fit.params[p.name], lo, hi) for p, (lo, hi) in zip(ps, lohi)], dtype=float)
+    y = np.clip(y, 0.0, 1.0)
+    energy = sum(float(np.sum(c.force[c.fit_mask] ** 2)) for c in cases)
+
+    def residuals(Y: np.ndarray) -> np.ndarray:
+        x = {p.name: _from_unit(p, Y[:, j], lo, hi) for j, (p, (lo, hi)) in enumerate(zip(ps, lohi))}
+        return np.concatenate([(model.simulate(x, c.inp) - c.force)[:, c.fit_mask] for c in cases], axis=1) \
+            / np.sqrt(energy)
+
+    r0 = residuals(y[None, :])[0]
+    f0 = float(r0 @ r0)
+    k = y.size
+    for _ in range(iterations):
+        h = np.where(y + step <= 1.0, step, -step)
+        Y = np.vstack([y + np.diag(h)])
+        J = (residuals(Y) - r0) / h[:, None]
+        A = J @ J.T
+        g = J @ r0
+        d = np.diag(A).copy()
+        d[d <= 0] = 1.0
+        trials = []
+        for lam in (1e-3, 1e-2, 1e-1, 1.0):
+            try:
+                trials.append(np.clip(y - np.linalg.solve(A + lam * np.diag(d), g), 0.0, 1.0))
+            except np.linalg.LinAlgError:
+                continue
+        if not trials:
+            break
+        R = residuals(np.array(trials))
+        f = np.einsum("ij,ij->i", R, R)
+        best = int(np.argmin(f))
+        if not f[best] < f0 * (1 - 1e-9):
+            break
+        y, r0, f0 = trials[best], R[best], float(f[best])
+    params = {p.name: float(_from_unit(p, y[j], lo, hi)) for j, (p, (lo, hi)) in enumerate(zip(ps, lohi))}
+    return _finish(model, params, cases, fit.evaluations)
 
 
 def case_errors(model: DeviceModel, params: Mapping[str, float], cases: Sequence[DeviceCase],
@@ -235,7 +327,8 @@ def estimate_initial_state(model: DeviceModel, params: Mapping[str, float], case
     For the element core (backlash, elasto-plastic elements) the state is the initial slider
     position ``p0_m``: where in its backlash and how loaded the device sits when the record
     starts, searched over ±``half_range_m``; for Bouc–Wen, LuGre and Dahl it is the normalised
-    hysteretic variable ``z0`` in [−1, 1]. It is found by a grid search (401 points, then 201
+    hysteretic variable ``z0`` in [−1, 1], and behind a backlash the engagement coordinate ``s0``
+    in [−2, 2] (:func:`hbis.loop.device_models.backlash_state`). It is found by a grid search (401 points, then 201
     around the best) minimising the force error over the window only, the device parameters
     fixed. The Coulomb slider has no such state and returns ``{}``.
     """
@@ -244,7 +337,7 @@ def estimate_initial_state(model: DeviceModel, params: Mapping[str, float], case
         return {}
     n_w = _state_window(case, window_fraction)
     inp = DeviceInput(case.inp.u[:n_w], case.inp.dt, {k: v[:n_w] for k, v in case.inp.aux.items()})
-    span = half_range_m if name == "p0_m" else 1.0
+    span = half_range_m if name == "p0_m" else 2.0 if name == "s0" else 1.0
     grid = np.linspace(-span, span, 401)
     for _ in range(2):
         x = {n: np.full(grid.size, v) for n, v in params.items()}
@@ -294,62 +387,6 @@ def force_residual(model: DeviceModel, params: Mapping[str, float], case: Device
     """Measured minus model force [kN] over the whole case."""
     x = {n: np.array([params[n]]) for n in model.names}
     return case.force - model.simulate(x, case.inp)[0]
-
-
-@dataclass(frozen=True)
-class CandidateScore:
-    """How much of the residual a candidate can explain.
-
-    Attributes
-    ----------
-    effect : Effect
-    score : float
-        Largest squared correlation of the residual with the force change of one probe, in [0, 1].
-    probe : dict[str, float]
-        The new parameters of that probe (warm start of the fit).
-    """
-
-    effect: Effect
-    score: float
-    probe: dict[str, float]
-
-
-def score_candidates(model: DeviceModel, params: Mapping[str, float], cases: Sequence[DeviceCase],
-                     scales: DataScales, library: Sequence[Effect], *, n_probes: int = 16, seed: int = 0
-                     ) -> list[CandidateScore]:
-    """Score every candidate of ``library`` not already in ``model``, best first (see module doc)."""
-    r = np.concatenate([force_residual(model, params, c)[c.fit_mask] for c in cases])
-    base = np.concatenate([c.force[c.fit_mask] for c in cases]) - r
-    rr = float(r @ r)
-    out = []
-    for effect in library:
-        if model.has(effect):
-            continue
-        aug = model.with_effect(effect)
-        new = [p for p in aug.parameters if p.name not in params]
-        if not new:
-            continue
-        unit = qmc.Sobol(len(new), scramble=True, seed=seed).random(n_probes)
-        probes = np.empty((n_probes + 1, len(new)))
-        for j, p in enumerate(new):
-            lo, hi, st = p.bounds(scales)
-            probes[0, j] = st
-            probes[1:, j] = (np.exp(np.log(lo) + unit[:, j] * np.log(hi / lo)) if p.log
-                             else lo + unit[:, j] * (hi - lo))
-        x = {n: np.full(len(probes), v) for n, v in params.items() if n in aug.names}
-        x.update({p.name: probes[:, j] for j, p in enumerate(new)})
-        for p in aug.parameters:  # parameters of the model that the new core does not reuse
-            x.setdefault(p.name, np.full(len(probes), p.bounds(scales)[2]))
-        Fa = np.concatenate([aug.simulate(x, c.inp)[:, c.fit_mask] for c in cases], axis=1)
-        feat = Fa - base[None, :]
-        ff = np.einsum("ij,ij->i", feat, feat)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r2 = np.where(ff > 0, (feat @ r) ** 2 / (ff * rr), 0.0)
-            r2 = np.where(feat @ r > 0, r2, 0.0)  # the effect must move the force toward the data
-        best = int(np.argmax(r2))
-        out.append(CandidateScore(effect, float(r2[best]), {p.name: float(probes[best, j])
-                                                             for j, p in enumerate(new)}))
-    return sorted(out, key=lambda s: -s.score)
 
 
 def effective_samples(residual: np.ndarray) -> float:
@@ -420,30 +457,139 @@ def sparse_structure(names: Sequence[str], Theta: np.ndarray, residual: np.ndarr
     return SparseStructure(terms, float(1 - (left @ left) / (r @ r)) if r @ r > 0 else 0.0)
 
 
-@dataclass(frozen=True)
-class CandidateRecord:
-    """What the loop did with one candidate in one round.
 
-    Attributes
+
+def loo_cv(fit: Fit, cases: Sequence[DeviceCase], scales: DataScales) -> Fit:
+    """``fit`` with its leave-one-record-out errors: each case left out in turn, the model refitted
+    on the others (:func:`local_refit` from ``fit``), the left-out case's initial state estimated
+    from its first :data:`STATE_WINDOW_FRACTION` and its NRMSE [%] taken over the whole record.
+
+    The left-out record's force enters only its own state estimate and its score, never the
+    parameters it is scored with. With a single case there is nothing to leave out: None.
+    """
+    if len(cases) < 2:
+        return replace(fit, cv_errors=None, cv_states=None)
+    errors, states = {}, {}
+    for c in cases:
+        others = [o for o in cases if o is not c]
+        f = local_refit(fit, others, scales)
+        st = estimate_initial_state(f.model, f.params, c, scales.stroke_m)
+        errors[c.name] = case_errors(f.model, f.params, [c], states={c.name: st})[c.name]
+        states[c.name] = st
+    return replace(fit, cv_errors=errors, cv_states=states)
+
+
+@dataclass(frozen=True)
+class _Probe:
+    values: dict[str, float]
+    sse: float
+
+
+def probe_effect(fit: Fit, effect: Effect, cases: Sequence[DeviceCase], scales: DataScales, *,
+                 n_points: int = 32, seed: int = 0) -> tuple[float, dict[str, float]]:
+    """(sse [kN²] over the fitted samples, new parameter values) of ``effect`` probed on ``fit``.
+
+    The new parameters start at their null values (the model unchanged when the effect nests) and
+    are searched with every other parameter fixed at ``fit``: ``n_points`` Sobol points over
+    their box, then as many over a box a quarter as wide around the best; the start is kept if
+    nothing beats it.
+    """
+    aug = fit.model.with_effect(effect)
+    new = [p for p in aug.parameters if p.name not in fit.params]
+    fixed = {n: v for n, v in fit.params.items() if n in aug.names}
+    obj = _Objective(aug, cases, [p.name for p in new], fixed)
+    obj.energy = 1.0  # sse in kN², comparable with Fit.sse_fit
+    if not new:
+        return float(obj(np.zeros((1, 0)))[0]), {}
+    lohi = [p.bounds(scales)[:2] for p in new]
+    y0 = np.array([_to_unit(p, p.probe_start(scales), lo, hi) for p, (lo, hi) in zip(new, lohi)])
+    sobol = qmc.Sobol(len(new), scramble=True, seed=seed)
+    best_y, best_f = y0, None
+    width = 1.0
+    for stage in range(2):
+        U = sobol.random(n_points)
+        Y = np.clip(best_y + (U - 0.5) * width, 0.0, 1.0) if stage else U
+        Y = np.vstack([best_y[None, :], Y])
+        X = np.column_stack([_from_unit(p, Y[:, j], lo, hi) for j, (p, (lo, hi)) in enumerate(zip(new, lohi))])
+        f = obj(X)
+        i = int(np.argmin(f))
+        if best_f is None or f[i] < best_f:
+            best_y, best_f = Y[i], float(f[i])
+        width = 0.25
+    return best_f, {p.name: float(_from_unit(p, best_y[j], lo, hi)) for j, (p, (lo, hi)) in enumerate(zip(new, lohi))}
+
+
+class DeviceProblem:
+    """The device tests as a :class:`hbis.loop.core.Problem` (module notes).
+
+    Parameters
     ----------
-    name : str
-    round : int
-    score : float
-    decision : str
-        'accepted', 'rejected: ...' (with the numbers), or 'not fitted: ...'.
-    held_error : float or None
-        Held-out-window NRMSE [%] of the model with the candidate, if fitted.
-    delta_bic : float or None
-    params : dict[str, float]
+    train : sequence of DeviceCase
+    scales : DataScales
+    library : sequence of Effect
+    seed, runs, max_evaluations :
+        CMA-ES settings of the refits.
     """
 
-    name: str
-    round: int
-    score: float
-    decision: str
-    held_error: float | None = None
-    delta_bic: float | None = None
-    params: dict[str, float] = field(default_factory=dict)
+    def __init__(self, train: Sequence[DeviceCase], scales: DataScales, library: Sequence[Effect], *,
+                 seed: int = 1, runs: int = 1, max_evaluations: int = 1500):
+        self.train, self.scales, self.library = tuple(train), scales, tuple(library)
+        self.seed, self.runs, self.max_evaluations = seed, runs, max_evaluations
+        self._round = 0
+        self.accepted: list[Fit] = []
+
+    def base(self, model: DeviceModel | None = None) -> Fit:
+        """The fitted base (Coulomb slider unless ``model``), cross-validated."""
+        fit = fit_device_model((model or DeviceModel()).for_scales(self.scales), self.train, self.scales,
+                               seed=self.seed, runs=self.runs,
+                               max_evaluations=self.max_evaluations)
+        return loo_cv(fit, self.train, self.scales)
+
+    def candidates(self, current: Fit) -> list[Effect]:
+        self._round += 1
+        return [e for e in self.library if current.model.accepts(e)]
+
+    def probe(self, current: Fit, effect: Effect):
+        sse, values = probe_effect(current, effect, self.train, self.scales, seed=self.seed + self._round)
+        return sse, None, values
+
+    def sse(self, fit: Fit) -> float:
+        return fit.sse_fit
+
+    def refit(self, current: Fit, effect: Effect, values: Mapping[str, float], probe) -> Fit:
+        model = current.model.with_effect(effect)
+        start = {n: v for n, v in {**current.params, **values}.items() if n in model.names}
+        fit = fit_device_model(model, self.train, self.scales, start=start, seed=self.seed + self._round,
+                               runs=self.runs, max_evaluations=self.max_evaluations, sigma0=0.1)
+        return loo_cv(fit, self.train, self.scales)
+
+    def heldout(self, fit: Fit) -> float | None:
+        return fit.cv_error
+
+    def train_error(self, fit: Fit) -> float:
+        return float(np.mean(list(case_errors(fit.model, fit.params, self.train, "fit").values())))
+
+    def n_eff(self, fit: Fit) -> float:
+        """Independent residual samples: per record n over the residual's correlation length (records
+        are independent, so theirs add), times its fitted fraction."""
+        return sum(effective_samples(force_residual(fit.model, fit.params, c)) * c.fit_mask.mean()
+                   for c in self.train)
+
+    def delta_bic(self, current: Fit, fit: Fit) -> float:
+        n_eff = self.n_eff(current)
+        _, b0 = information_criteria(current.sse_fit, current.n_fit, current.k, n_eff)
+        _, b1 = information_criteria(fit.sse_fit, fit.n_fit, fit.k, n_eff)
+        return b1 - b0
+
+    def polish(self, fit: Fit) -> Fit:
+        """The refit is already a warm-started full fit: kept as it is (its CV stays valid); the
+        accepted fits are remembered in ``accepted``."""
+        self.accepted.append(fit)
+        return fit
+
+    def values(self, fit: Fit) -> dict[str, float]:
+        last = fit.model.effects[-1] if fit.model.effects else fit.model.base
+        return {n: fit.params[n] for n in last.parameter_names if n in fit.params}
 
 
 @dataclass(frozen=True)
@@ -453,38 +599,37 @@ class Diagnosis:
     Attributes
     ----------
     base, final : Fit
+        Both with their leave-one-record-out errors (``cv_errors``).
     history : tuple of Fit
         The accepted models in order (base first).
-    candidates : tuple of CandidateRecord
+    candidates : tuple of hbis.loop.core.CandidateRecord
+    ambiguities : tuple of hbis.loop.core.Ambiguity
     error_before, error_after : float
         Mean NRMSE [%] of the force over the whole training records, base and final model.
+    cv_error_before, cv_error_after : float or None
+        Mean leave-one-record-out NRMSE [%] over the training records (the decisions' held-out error).
     heldout_error_before, heldout_error_after : float or None
         Mean NRMSE [%] over the whole validation records (None without validation records), each
         record started from the initial state :func:`estimate_initial_state` finds in its first
         :data:`STATE_WINDOW_FRACTION` (models without an internal state start unloaded).
     train_errors, validate_errors : dict[str, dict[str, float]]
         Per model label, per record (validation: initial state estimated as above).
-    validate_errors_unloaded : dict[str, dict[str, float]]
-        The same with every record started unloaded (p0 = 0, z0 = 0).
-    validate_errors_after_window : dict[str, dict[str, float]]
-        The same from the estimated state, over the samples after the window that fixed it.
-    validate_states : dict[str, dict[str, dict[str, float]]]
-        Per model label, per validation record, the estimated initial state.
-    sparse : SparseStructure
-        Structure left in the final training residual.
-    aux_correlation : dict[str, dict[str, float]]
-        Correlation of the base and of the final residual with each measured input.
+    validate_errors_unloaded, validate_errors_after_window, validate_states :
+        The same started unloaded; from the estimated state over the samples after the window that
+        fixed it; the estimated states.
     scales : DataScales
-        Scales of the training data (the effects' bounds).
     wall_time_s : float
     """
 
     base: Fit
     final: Fit
     history: tuple[Fit, ...]
-    candidates: tuple[CandidateRecord, ...]
+    candidates: tuple[loop_core.CandidateRecord, ...]
+    ambiguities: tuple[loop_core.Ambiguity, ...]
     error_before: float
     error_after: float
+    cv_error_before: float | None
+    cv_error_after: float | None
     heldout_error_before: float | None
     heldout_error_after: float | None
     train_errors: dict[str, dict[str, float]]
@@ -492,8 +637,6 @@ class Diagnosis:
     validate_errors_unloaded: dict[str, dict[str, float]]
     validate_errors_after_window: dict[str, dict[str, float]]
     validate_states: dict[str, dict[str, dict[str, float]]]
-    sparse: SparseStructure
-    aux_correlation: dict[str, dict[str, float]]
     scales: DataScales
     wall_time_s: float
 
@@ -502,122 +645,93 @@ class Diagnosis:
         return self.final.model.effects
 
 
-def baselines(train: Sequence[DeviceCase], validate: Sequence[DeviceCase], scales: DataScales,
-              effects: Sequence[Sequence[Effect]], *, seed: int = 1, runs: int = 2,
-              max_evaluations: int = 3000) -> list[tuple[Fit, Validation]]:
-    """Fit the models a user tries first (base + each effect tuple) and validate each one."""
-    out = []
-    for effs in effects:
-        f = fit_device_model(DeviceModel(tuple(effs)), train, scales, seed=seed, runs=runs,
-                             max_evaluations=max_evaluations)
-        out.append((f, validate_fit(f, validate, scales)))
-    return out
-
-
 def _mean(d: Mapping[str, float]) -> float:
     return float(np.mean(list(d.values())))
 
 
-def _residual_all(fit: Fit, cases: Sequence[DeviceCase]) -> np.ndarray:
-    return np.concatenate([force_residual(fit.model, fit.params, c) for c in cases])
+def _rechoose_core(problem: DeviceProblem, fit: Fit, records: list, history: list, rule: loop_core.AcceptanceRule,
+                   say: Callable[[str], None]) -> Fit:
+    """The core chosen in the first round, re-tried against that round's accepted runners-up with the
+    later effects in place (the core and e.g. a backlash interact: the greedy order must not decide).
 
-
-def _decide(current: Fit, cand: Fit, n_eff: float, margin: float) -> tuple[bool, float, str]:
-    _, bic0 = information_criteria(current.sse_fit, current.n_fit, current.k, n_eff)
-    _, bic1 = information_criteria(cand.sse_fit, cand.n_fit, cand.k, n_eff)
-    dbic = bic1 - bic0
-    drop = 1 - cand.held_error / current.held_error
-    if drop <= margin:
-        return False, dbic, (f"rejected: held-out {current.held_error:.2f} -> {cand.held_error:.2f} % "
-                             f"({100 * drop:.1f} % drop <= {100 * margin:.0f} % margin)")
-    if dbic >= 0:
-        return False, dbic, f"rejected: BIC rises by {dbic:.1f}"
-    return True, dbic, (f"accepted: held-out {current.held_error:.2f} -> {cand.held_error:.2f} %, "
-                        f"BIC {dbic:+.1f}")
+    Each runner-up core replaces the final model's core, keeping its other effects; the model is
+    refitted (warm start: the shared parameters) and cross-validated like any candidate, and
+    accepted by the same rule. The records get one more round.
+    """
+    core = fit.model.core
+    if core is None or not records:
+        return fit
+    rnd = max(r.round for r in records) + 1
+    by_name = {e.name: e for e in problem.library}
+    rivals = [r for r in records if r.round == 1 and r.status == "runner-up" and r.name in by_name
+              and by_name[r.name].core not in (None, core)]
+    best = fit
+    for r in rivals:
+        e = by_name[r.name]
+        say(f"round {rnd}: core {e.name} with {', '.join(x.name for x in fit.model.effects if x.core is None) or 'no other effect'}")
+        model = DeviceModel(tuple(x for x in fit.model.effects if x.core is None) + (e,), fit.model.base,
+                            fit.model.simulate_fn, fit.model.rigid_transition_m)
+        start = {n: v for n, v in {**r.parameters, **fit.params}.items() if n in model.names}
+        cand = fit_device_model(model, problem.train, problem.scales, start=start, seed=problem.seed + rnd,
+                                runs=problem.runs, max_evaluations=problem.max_evaluations, sigma0=0.1)
+        cand = loo_cv(cand, problem.train, problem.scales)
+        dbic = problem.delta_bic(best, cand)
+        ok, why = rule.verdict(best.cv_error, cand.cv_error, dbic)
+        records.append(loop_core.CandidateRecord(
+            e.name, e.family, rnd, None, "accepted" if ok else "rejected",
+            f"replaces the core {', '.join(x.name for x in best.model.effects if x.core)}: " + why,
+            problem.train_error(cand), cand.cv_error, dbic, problem.values(cand)))
+        if ok:
+            best = cand
+            history.append(cand)
+    return best
 
 
 def diagnose_device(train: Sequence[DeviceCase], validate: Sequence[DeviceCase] = (), *,
-                    library: Sequence[Effect] | None = None, top_k: int = 4, margin: float = 0.05,
-                    max_rounds: int = 6, seed: int = 1, max_evaluations: int = 3000, runs: int = 2
-                    ) -> Diagnosis:
-    """Run the loop on device records (see the module docstring).
+                    library: Sequence[Effect] | None = None, top_k: int = 3, max_rounds: int = 4,
+                    rule: loop_core.AcceptanceRule = loop_core.AcceptanceRule(), min_score: float = 0.02,
+                    seed: int = 1, max_evaluations: int = 1500, runs: int = 1,
+                    progress: Callable[[str], None] | None = None) -> Diagnosis:
+    """Run the rounds of :func:`hbis.loop.core.run_rounds` on device records (module notes).
 
     Parameters
     ----------
     train : sequence of DeviceCase
-        Fitted on their ``fit_mask`` samples; decisions on the other samples.
+        Fitted on their ``fit_mask`` samples; the decisions use their leave-one-record-out errors.
     validate : sequence of DeviceCase
         Other tests, used only for the reported held-out errors.
     library : sequence of Effect, optional
         Candidates; :func:`hbis.loop.effects.device_library` (stroke only) by default.
-    top_k : int
-        Leading candidates fitted per round.
-    margin : float
-        Relative drop of the held-out-window error a candidate must exceed.
+    top_k, max_rounds, rule, min_score :
+        As for :func:`hbis.loop.core.run_rounds`.
     """
     t0 = time.perf_counter()
     if not train:
         raise ConfigError("diagnose_device: no training record")
     library = tuple(device_library() if library is None else library)
     scales = DataScales.of([c.inp for c in train], [c.force for c in train])
-    fit = fit_device_model(DeviceModel(), train, scales, seed=seed, runs=runs, max_evaluations=max_evaluations)
-    base, history, records = fit, [fit], []
-    for rnd in range(1, max_rounds + 1):
-        # records are independent: their effective samples add (a concatenated residual would
-        # correlate across record boundaries); each counts its fitted fraction
-        n_eff = sum(effective_samples(force_residual(fit.model, fit.params, c)) * c.fit_mask.mean()
-                    for c in train)
-        ranked = score_candidates(fit.model, fit.params, train, scales, library, seed=seed + rnd)
-        tried = []
-        for i, cs in enumerate(ranked):
-            if i >= top_k or cs.score <= 0:
-                records.append(CandidateRecord(cs.effect.name, rnd, cs.score,
-                                               f"not fitted: rank {i + 1} (top {top_k} fitted)"
-                                               if cs.score > 0 else "not fitted: explains nothing"))
-                continue
-            aug = fit.model.with_effect(cs.effect)
-            cand = fit_device_model(aug, train, scales, start={**fit.params, **cs.probe}, seed=seed + rnd,
-                                    runs=runs, max_evaluations=max_evaluations)
-            ok, dbic, why = _decide(fit, cand, n_eff, margin)
-            dropped = [e.name for e in fit.model.effects if e not in aug.effects]
-            if dropped:
-                why += f" (replaces the core {', '.join(dropped)})"
-            tried.append((ok, cand, cs, dbic, why))
-        accepted = [t for t in tried if t[0]]
-        winner = min(accepted, key=lambda t: t[1].held_error) if accepted else None
-        for ok, cand, cs, dbic, why in tried:
-            if ok and cand is not winner[1]:
-                why = f"rejected: held-out {cand.held_error:.2f} % > {winner[1].held_error:.2f} % of {winner[2].effect.name}"
-            records.append(CandidateRecord(cs.effect.name, rnd, cs.score, why, cand.held_error, dbic, cand.params))
-        if winner is None:
-            break
-        fit = winner[1]
-        history.append(fit)
+    problem = DeviceProblem(train, scales, library, seed=seed, runs=runs, max_evaluations=max_evaluations)
+    say = progress or (lambda text: None)
+    say("fit the base model")
+    base = problem.base()
+    rounds = loop_core.run_rounds(problem, base, rule=rule, top_k=top_k, min_score=min_score,
+                                  max_rounds=max_rounds, progress=progress)
+    fit = rounds.final
+    history = [base, *problem.accepted]
+    records = list(rounds.records)
+    fit = _rechoose_core(problem, fit, records, history, rule, say)
+    say("validate")
     train_errors = {f.model.label(): case_errors(f.model, f.params, train) for f in history}
-    checks = {f.model.label(): validate_fit(f, validate, scales) for f in history}
-    validate_errors = {k: v.errors for k, v in checks.items()} if validate else {}
-    unloaded = {k: v.errors_unloaded for k, v in checks.items()} if validate else {}
-    after_window = {k: v.errors_after_window for k, v in checks.items()} if validate else {}
-    states = {k: v.states for k, v in checks.items()} if validate else {}
-    r_final = _residual_all(fit, train)
-    state = [reversal_state(c.inp.u, c.inp.dt) for c in train]
-    names, Theta = generic_features(state[0])
-    Theta = np.concatenate([generic_features(s)[1] for s in state])
-    aux_names = sorted(set().union(*(c.inp.aux for c in train)))
-    aux_corr = {}
-    for label, f in (("base", base), ("final", fit)):
-        r = _residual_all(f, train)
-        aux = {a: np.concatenate([c.inp.aux[a] for c in train]) for a in aux_names
-               if all(a in c.inp.aux for c in train)}
-        aux_corr[label] = aux_correlation(r, aux)
+    checks = {f.model.label(): validate_fit(f, validate, scales) for f in history} if validate else {}
     return Diagnosis(
-        base=base, final=fit, history=tuple(history), candidates=tuple(records),
+        base=base, final=fit, history=tuple(history), candidates=tuple(records), ambiguities=rounds.ambiguities,
         error_before=_mean(train_errors[base.model.label()]), error_after=_mean(train_errors[fit.model.label()]),
-        heldout_error_before=_mean(validate_errors[base.model.label()]) if validate else None,
-        heldout_error_after=_mean(validate_errors[fit.model.label()]) if validate else None,
-        train_errors=train_errors, validate_errors=validate_errors, validate_errors_unloaded=unloaded,
-        validate_errors_after_window=after_window,
-        validate_states=states,
-        sparse=sparse_structure(names, Theta, r_final), aux_correlation=aux_corr, scales=scales,
-        wall_time_s=time.perf_counter() - t0,
+        cv_error_before=base.cv_error, cv_error_after=fit.cv_error,
+        heldout_error_before=_mean(checks[base.model.label()].errors) if validate else None,
+        heldout_error_after=_mean(checks[fit.model.label()].errors) if validate else None,
+        train_errors=train_errors, validate_errors={k: v.errors for k, v in checks.items()},
+        validate_errors_unloaded={k: v.errors_unloaded for k, v in checks.items()},
+        validate_errors_after_window={k: v.errors_after_window for k, v in checks.items()},
+        validate_states={k: v.states for k, v in checks.items()},
+        scales=scales, wall_time_s=time.perf_counter() - t0,
     )
