@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import shared_path
+from conftest import shared_path, twin09_path
 from engine_cases import order, augusta_config
 
 import hbis
@@ -77,7 +77,7 @@ def test_energy_balance_closes_and_falls_as_h2():
 
 
 def test_dissipated_energies_match_truth(res1ms):
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())
+    truth = json.loads(twin09_path("truth.json").read_text())
     final = truth["tests"]["09"]["true_response"]["energy_final_kNm"]
     e = res1ms.energy
     assert e.plastic_rubber[-1] == pytest.approx(final["E_hyst"], rel=5e-3)

@@ -14,7 +14,7 @@ from hbis.engine import Release
 from hbis.cli import main
 from hbis.identify.datasets import isolation_data, load_processed
 from hbis.identify.fitness import nrmse
-from conftest import shared_path
+from conftest import shared_path, twin09_path
 
 TABLE_3_4 = {"D_y", "k_eff", "T_0", "T_eff", "T_1", "f_0", "f_eff", "f_1", "W_D_rubber", "W_D_sliders",
              "zeta_rubber", "zeta_sliders", "zeta_eq"}
@@ -27,8 +27,8 @@ def run_cli(capsys, *argv):
 
 
 def test_isolation_json_and_report(capsys, tmp_path):
-    twin = shared_path("augusta-twin")
-    truth = json.loads((twin / "truth.json").read_text())["tests"]["09"]["params"]
+    twin = twin09_path()
+    truth = json.loads(twin09_path("truth.json").read_text())["tests"]["09"]["params"]
     code, out, err = run_cli(capsys, str(twin), "--test", "09", "--stage", "isolation", "--runs", "1",
                              "--scheduler", "sync", "--json", "--report", str(tmp_path))
     assert code == 0, err
@@ -64,9 +64,9 @@ def test_superstructure_json_array_for_several_tests(capsys):
 
 
 def test_text_output(capsys):
-    code, out, _ = run_cli(capsys, str(shared_path("augusta-twin")), "--test", "10", "--stage", "superstructure",
+    code, out, _ = run_cli(capsys, str(twin09_path()), "--test", "09", "--stage", "superstructure",
                            "--runs", "1", "--scheduler", "sync")
-    assert code == 0 and "test 10 — superstructure" in out and "Hz" in out
+    assert code == 0 and "test 09 — superstructure" in out and "Hz" in out
 
 
 @pytest.mark.parametrize(
@@ -85,7 +85,7 @@ def test_text_output(capsys):
     ],
 )
 def test_bad_input_exits_1_with_one_message(capsys, extra, message):
-    code, out, err = run_cli(capsys, str(shared_path("augusta-twin")), "--stage", "isolation", "--runs", "1",
+    code, out, err = run_cli(capsys, str(twin09_path()), "--stage", "isolation", "--runs", "1",
                              "--scheduler", "sync", *extra)
     assert code == 1
     assert message in err and "Traceback" not in err
@@ -94,7 +94,7 @@ def test_bad_input_exits_1_with_one_message(capsys, extra, message):
 
 def test_records_without_floor_channels_and_missing_dataset(capsys, tmp_path):
     # a copy of test 09 with the base channels only: stage 2 has nothing to fit
-    src = shared_path("augusta-twin")
+    src = twin09_path()
     meta = json.loads((src / "09.json").read_text())
     keep = ["GFL-25X", "X1-25"]
     meta["channels"] = {k: v for k, v in meta["channels"].items() if k in keep}
@@ -115,7 +115,7 @@ def test_records_without_floor_channels_and_missing_dataset(capsys, tmp_path):
 
 @pytest.mark.slow
 def test_synthesis_json(capsys, tmp_path):
-    code, out, err = run_cli(capsys, str(shared_path("augusta-twin")), "--test", "09", "--stage", "synthesis",
+    code, out, err = run_cli(capsys, str(twin09_path()), "--test", "09", "--stage", "synthesis",
                              "--runs", "1", "--scheduler", "sync", "--json", "--report", str(tmp_path))
     assert code == 0, err
     d = json.loads(out)
@@ -132,7 +132,7 @@ def test_synthesis_json(capsys, tmp_path):
     assert cfg.building.base_mass == pytest.approx(d["parameters"]["base_mass"], rel=1e-12)
     assert cfg.building.superstructure.masses.tolist() == pytest.approx(d["parameters"]["floor_masses"], rel=1e-12)
     res = hbis.simulate(cfg)
-    data = isolation_data(load_processed(shared_path("augusta-twin"), ["09"])[0])
+    data = isolation_data(load_processed(twin09_path(), ["09"])[0])
     p = d["parameters"]["isolation"]
     m = p["m"]
     delay = Release(data.u0, 0.02).slip_delay(cfg.building)

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import shared_path
+from conftest import twin09_path
 from oracles.sdof_piecewise import (
     PiecewiseLinearLoad,
     SdofState,
@@ -302,7 +302,7 @@ def test_low_friction_case_reverses_without_rest():
 def test_release_breakaway_matches_truth():
     """While the base is stuck the undeformed superstructure stays at rest, so the first slip of
     the flexible twin happens when 2 F_f0 of the push load are gone, as in the rigid model."""
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())["tests"]["09"]
+    truth = json.loads(twin09_path("truth.json").read_text())["tests"]["09"]
     first = truth["true_response"]["events"][0]
     case = augusta_rigid_case(u0=truth["params"]["u0"], t_ramp=truth["scenario"]["release_ramp_s"])
     sol = simulate(case.system, case.initial, case.load, t_end=0.1, dt=1e-3)

@@ -17,7 +17,7 @@ import textwrap
 
 import pytest
 
-from conftest import DATA, ROOT, shared_path
+from conftest import DATA, ROOT, twin09_path
 from hbis.cli import main
 
 CONFIG = ROOT / "examples" / "augusta_test9.toml"
@@ -224,7 +224,7 @@ def test_processed_figures_are_returned():
     from hbis.reports.signal_plots import processed_figures
     from hbis.signal.process import process_test
 
-    record = load_test(shared_path("augusta-twin", "01.json"))
+    record = load_test(twin09_path("09.json"))  # any release record
     figs = processed_figures(record, process_test(record))
     assert list(figs) == ["acceleration", "velocity", "displacement", "csa", "relative"]
     assert all(isinstance(f, Figure) and f.axes for f in figs.values())

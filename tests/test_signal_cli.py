@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import hbis.cli as cli
-from conftest import shared_path
+from conftest import shared_path, twin09_path
 
 
 @pytest.fixture
@@ -59,7 +59,7 @@ def test_bad_input_gives_one_message_and_exit_1(main, tmp_path, capsys, argv, fr
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"test_id": "x", "kind": "release", "channels": {}}))
     (tmp_path / "bad.csv.gz").write_bytes(gzip.compress(b"time,A\n0,1\n"))
-    rec = shared_path("augusta-twin", "01.json")
+    rec = twin09_path("09.json")  # any valid record
     argv = [a.format(bad=bad, rec=rec) for a in argv]
     assert main(argv) == 1
     err = capsys.readouterr().err

@@ -24,16 +24,24 @@ IDS = ["01", "04", "05", "06", "09", "10"]
 
 @pytest.fixture(scope="module")
 def twin():
-    from conftest import shared_path
+    """Records, processed records and truth of the twin tests: all six from ../shared, or test 09
+    alone from the bundled copy (the tests of another test then skip, :func:`need`)."""
+    from conftest import twin09_path
 
-    folder = shared_path("augusta-twin")
-    truth = json.loads((folder / "truth.json").read_text())["tests"]
-    records = {r.test_id: r for r in load_dataset(folder)}
+    truth = json.loads(twin09_path("truth.json").read_text())["tests"]
+    records = {r.test_id: r for r in load_dataset(twin09_path())}
     return records, {tid: process_test(r) for tid, r in records.items()}, truth
+
+
+def need(twin, tid):
+    """Skip unless twin test ``tid`` is available (without ../shared only 09 is)."""
+    if tid not in twin[0]:
+        pytest.skip(f"shared dataset not available: augusta-twin test {tid}")
 
 
 @pytest.mark.parametrize("tid", IDS)
 def test_base_displacement_matches_measured_channel(twin, tid):
+    need(twin, tid)
     _, processed, _ = twin
     p = processed[tid]
     assert p.e2 is not None and p.e2 <= 0.02, f"e2 = {p.e2:.4f} %"
@@ -41,6 +49,7 @@ def test_base_displacement_matches_measured_channel(twin, tid):
 
 @pytest.mark.parametrize("tid", IDS)
 def test_boundary_conditions_and_residual(twin, tid):
+    need(twin, tid)
     records, processed, truth = twin
     p, r = processed[tid], records[tid]
     for lev, name in enumerate(p.channels):
@@ -55,6 +64,7 @@ def test_boundary_conditions_and_residual(twin, tid):
 
 @pytest.mark.parametrize("tid", IDS)
 def test_peak_base_velocity_within_one_percent(twin, tid):
+    need(twin, tid)
     _, processed, truth = twin
     peak = processed[tid].peaks()["GFL-25X"]["vel_mps"]
     assert peak == pytest.approx(truth[tid]["true_response"]["peak_base_velocity_mps"], rel=0.01)
@@ -63,6 +73,7 @@ def test_peak_base_velocity_within_one_percent(twin, tid):
 @pytest.mark.parametrize("tid", IDS)
 def test_peak_accelerations_within_the_noise(twin, tid):
     """Peaks of a noisy record cannot beat its noise: |error| ≤ 4σ of the channel."""
+    need(twin, tid)
     _, processed, truth = twin
     p = processed[tid]
     true = truth[tid]["true_response"]["peak_abs_acc_g"]
@@ -73,6 +84,7 @@ def test_peak_accelerations_within_the_noise(twin, tid):
 
 @pytest.mark.parametrize("tid", IDS)
 def test_automatic_window_lands_on_the_true_motion(twin, tid):
+    need(twin, tid)
     _, processed, truth = twin
     p = processed[tid]
     t_rel = truth[tid]["scenario"]["t_release_s"]
@@ -90,6 +102,7 @@ def test_automatic_window_lands_on_the_true_motion(twin, tid):
 
 @pytest.mark.parametrize("tid", IDS)
 def test_two_relative_routes_agree(twin, tid):
+    need(twin, tid)
     _, processed, _ = twin
     for name, row in list(processed[tid].peaks().items())[1:]:
         assert row["rel_acc_g_b"] == pytest.approx(row["rel_acc_g"], rel=0.02), name
@@ -120,7 +133,7 @@ def test_single_sample_end_conditions_are_what_fails(twin):
     """The literal recipe (end levels from single samples) is far worse than the robust one."""
     records, processed, _ = twin
     worst = 0.0
-    for tid in IDS:
+    for tid in records:  # all six tests with ../shared, 09 alone without
         r, p = records[tid], processed[tid]
         i1 = round((p.t1 - r.time[0]) / r.dt)
         i2 = round((p.t2_base - r.time[0]) / r.dt)
@@ -186,9 +199,10 @@ def test_relative_displacement_peaks_match_the_floor_equilibrium(twin, tid):
     linear superstructure, so u_rel = −K⁻¹(M ü_abs + C u̇_rel).  Over the first second (the
     strong part, Sec 2.6.1) the peaks of the integrated relative displacements must agree
     within 6 % (the reference carries the accelerometer noise, 2–4 % of the peak, unintegrated)."""
-    from conftest import shared_path
+    need(twin, tid)
+    from conftest import twin09_path
 
-    truth_all = json.loads((shared_path("augusta-twin") / "truth.json").read_text())
+    truth_all = json.loads(twin09_path("truth.json").read_text())
     _, processed, _ = twin
     p = processed[tid]
     M, K, C = _superstructure_matrices(truth_all, tid)
