@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from hbis.cli import main
+from hbis.loop.core import FAMILIES
 from hbis.loop.device_models import DeviceInput, device_force
 
 DT = 1 / 256
-TRUTH = {"F_pos_kN": 3.0, "F_neg_kN": 4.0, "transition_m": 0.003, "gap_m": 0.002}
+TRUTH = {"F_pos_kN": 3.0, "F_neg_kN": 4.0, "gap_m": 0.002}
 
 
 def _write(folder, test_id, u, F, extra=None):
@@ -59,8 +60,23 @@ def test_diagnose_json_finds_the_backlash_and_reports_every_key(dataset, tmp_pat
         assert isinstance(out[key], float)
     assert out["heldout_error_after"] < 3.5 < out["heldout_error_before"]  # noise is 3 %
     assert {c["name"] for c in out["candidates"]} >= {"viscous", "backlash", "bouc_wen", "lugre"}
-    assert all({"score", "decision"} <= set(c) for c in out["candidates"])
-    assert [b["model"] for b in out["baselines"]] == ["coulomb", "coulomb+viscous", "coulomb+bouc_wen", "coulomb+lugre"]
+    assert all({"score", "decision", "status"} <= set(c) for c in out["candidates"])
+    # every effect and candidate names its family of the shared vocabulary beside its physics
+    for item in out["effects"] + out["candidates"] + [out["base"]]:
+        assert item["family"] in FAMILIES, item["name"]
+        assert item["description"] and isinstance(item["parameters"], dict)
+    assert out["effects"][0]["family"] == "friction.backlash"
+    assert gap["null"] == 0.0 and gap["lower"] == 0.0
+    # a probe score is never negative; one that would be is an optimiser failure, not ranked
+    assert all(c["score"] is None or c["score"] >= 0 or c["status"] == "optimiser failure"
+               for c in out["candidates"])
+    assert [b["model"] for b in out["baselines"]] == ["coulomb", "coulomb+viscous", "coulomb+bouc_wen",
+                                                      "coulomb+lugre", "coulomb+dahl"]
+    assert all(isinstance(b["cv_error"], float) and b["heldout_error"] > 0 for b in out["baselines"])
+    assert out["beats_every_baseline"] == {"random": True}
+    assert out["cv_error_after"] < out["cv_error_before"]
+    assert set(out["cv_errors"]) == {"sine_a", "sine_b"}
+    assert "text" in out["unexplained"] and len(out["unexplained"]["text"]) >= 4
     assert out["measured_input_model"]["uses_measured_inputs"] == ["tension"]
     # the base residual is the force the model lacks, and the tension channel carries it
     assert out["aux_correlation"]["base"]["tension"] > 0.5

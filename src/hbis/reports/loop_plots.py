@@ -130,31 +130,33 @@ def _markdown(out: dict) -> str:
              f"Training tests: {', '.join(out['train'])}  ", f"Validation tests: {', '.join(out['validate']) or '—'}", "",
              "## Effects found", ""]
     for e in out["effects"]:
-        lines.append(f"- **{e['name']}** — {e['description']}")
+        lines.append(f"- **{e['name']}** ({e.get('family', '')}) — {e['description']}")
         for n, p in e["parameters"].items():
             lines.append(f"  - `{n}` = {p['value']:.4g} {p['unit']} — {p['meaning']}")
+    if out.get("model_selection"):
+        lines += ["", f"Model selection: {out['model_selection']}."]
     lines += ["", "## Errors (NRMSE of the force, %)", "",
-              "| model | train | held-out |", "|---|---|---|"]
-    lines.append(f"| before: {out['base']['name']} | {_pct(out['error_before'])} | {_pct(out['heldout_error_before'])} |")
-    lines.append(f"| after: {out['model']} | {_pct(out['error_after'])} | {_pct(out['heldout_error_after'])} |")
-    lines.append(f"| after, validation started unloaded | | {_pct(out['heldout_error_after_unloaded_start'])} |")
-    lines.append(f"| after, samples after the state window only | | "
+              "| model | train | leave-one-record-out | held-out |", "|---|---|---|---|"]
+    lines.append(f"| before: {out['base']['name']} | {_pct(out['error_before'])} | {_pct(out.get('cv_error_before'))} "
+                 f"| {_pct(out['heldout_error_before'])} |")
+    lines.append(f"| after: {out['model']} | {_pct(out['error_after'])} | {_pct(out.get('cv_error_after'))} "
+                 f"| {_pct(out['heldout_error_after'])} |")
+    lines.append(f"| after, validation started unloaded | | | {_pct(out['heldout_error_after_unloaded_start'])} |")
+    lines.append(f"| after, samples after the state window only | | | "
                  f"{_pct(out['heldout_error_after_excluding_state_window'])} |")
     for b in out.get("baselines", []):
-        lines.append(f"| baseline {b['model']} | {_pct(b['error'])} | {_pct(b['heldout_error'])} "
-                     f"(unloaded start {_pct(b['heldout_error_unloaded_start'])}) |")
+        lines.append(f"| baseline {b['model']} | {_pct(b['error'])} | {_pct(b.get('cv_error'))} "
+                     f"| {_pct(b['heldout_error'])} (unloaded start {_pct(b['heldout_error_unloaded_start'])}) |")
     if "measured_input_model" in out:
         m = out["measured_input_model"]
         lines.append(f"| uses measured inputs {', '.join(m['uses_measured_inputs'])}: {m['model']} "
-                     f"| {_pct(m['error'])} | {_pct(m['heldout_error'])} |")
+                     f"| {_pct(m['error'])} | | {_pct(m['heldout_error'])} |")
     lines += ["", f"Initial state: {out['initial_state']['method']}; estimated {out['initial_state']['estimated']}.",
-              "", "## Candidates", "", "| round | candidate | score | decision |", "|---|---|---|---|"]
+              "", "## Candidates", "", "| round | candidate | family | probe score | decision |", "|---|---|---|---|---|"]
     for c in out["candidates"]:
-        lines.append(f"| {c['round']} | {c['name']} | {c['score']:.3f} | {c['decision']} |")
-    u = out["unexplained_structure"]
-    lines += ["", "## Left in the residual", "",
-              f"Sparse regression on generic state features explains {100 * u['explained']:.1f} % of the final "
-              f"residual variance: " + (", ".join(f"{k} ({v:+.2f} kN)" for k, v in u["terms"].items()) or "nothing") + ".",
+        score = "—" if c["score"] is None else f"{c['score']:.3f}"
+        lines.append(f"| {c['round']} | {c['name']} | {c.get('family', '')} | {score} | {c['decision']} |")
+    lines += ["", "## Left in the residual", "", "```", *out.get("unexplained", {}).get("text", []), "```",
               "", f"Correlation of the residual with measured inputs: {out['aux_correlation']}.", "",
               *[f"- {note}" for note in out.get("correlated_inputs", [])], "",
               f"Wall time: {out['wall_time_s']:.1f} s.", ""]
@@ -165,13 +167,15 @@ def _error_rows(out: dict) -> list[dict]:
     """The rows of the error table of ``report.md`` (NRMSE of the force, %)."""
     rows = [{"model": f"before: {out['base']['name']}", "train": out["error_before"],
              "held-out": out["heldout_error_before"]},
-            {"model": f"after: {out['model']}", "train": out["error_after"], "held-out": out["heldout_error_after"]},
+            {"model": f"after: {out['model']}", "train": out["error_after"], "leave-one-record-out": out.get("cv_error_after"),
+             "held-out": out["heldout_error_after"]},
             {"model": "after, validation started unloaded", "train": None,
              "held-out": out["heldout_error_after_unloaded_start"]},
             {"model": "after, samples after the state window only", "train": None,
              "held-out": out["heldout_error_after_excluding_state_window"]}]
     for b in out.get("baselines", []):
-        rows.append({"model": f"baseline {b['model']}", "train": b["error"], "held-out": b["heldout_error"],
+        rows.append({"model": f"baseline {b['model']}", "train": b["error"], "leave-one-record-out": b.get("cv_error"),
+                     "held-out": b["heldout_error"],
                      "held-out, unloaded start": b["heldout_error_unloaded_start"]})
     if "measured_input_model" in out:
         m = out["measured_input_model"]
@@ -204,7 +208,8 @@ def write_device_report(d: Diagnosis, train: list[DeviceCase], validate: list[De
         Section("effects found", text=f"Training tests: {', '.join(out['train'])}; validation tests: "
                 f"{', '.join(out['validate']) or '—'}.", tables=[
                     ("identified parameters", _effect_rows(out)),
-                    ("effects", [{"effect": e["name"], "description": e["description"]} for e in out["effects"]]),
+                    ("effects", [{"effect": e["name"], "family": e.get("family"), "description": e["description"]}
+                                 for e in out["effects"]]),
                     ("errors (NRMSE of the force, %)", _error_rows(out))]),
         Section("figures", figures=paths),
         Section("candidates", tables=[("every candidate's decision", out["candidates"])]),
