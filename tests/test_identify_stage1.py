@@ -21,7 +21,7 @@ from hbis.identify.stage1 import (
     per_unit_mass,
 )
 from hbis.model import BilinearBearing, Superstructure
-from conftest import shared_path
+from conftest import shared_path, twin09_path
 
 N = 13_900.0
 #: twin test 09 (truth.json): m 2400 t, k0 2116, k1 600 kN/m, Q 40.2 kN, mu 1.13 %
@@ -34,7 +34,8 @@ def ratios(p, zeta=0.0):
 
 
 def truth():
-    return json.loads(shared_path("augusta-twin", "truth.json").read_text())["tests"]
+    """truth.json's tests: all six with ../shared, test 09 alone from the bundled copy without."""
+    return json.loads(twin09_path("truth.json").read_text())["tests"]
 
 
 def test_push_force_balances_loading_branch_and_friction():
@@ -174,8 +175,9 @@ def test_bad_search_settings_are_config_errors():
 
 def check_against_truth(tid, runs):
     """Stage 1 on a raw twin record processed by hbis.signal, against truth.json."""
+    folder = twin09_path() if tid == "09" else shared_path("augusta-twin")
     t = truth()[tid]["params"]
-    data = isolation_data(load_processed(shared_path("augusta-twin"), [tid])[0])
+    data = isolation_data(load_processed(folder, [tid])[0])
     res = identify_isolation(data.disp, data.vel, data.dt, data.u0, push_force_kN=data.push_force_kN,
                              runs=runs, seed=1, scheduler=None)
     got = res.parameters.physical()
@@ -211,7 +213,7 @@ def test_twins_recover_the_truth(tid):
 
 
 def declared_superstructure():
-    ss = json.loads(shared_path("augusta-twin", "truth.json").read_text())["declared_model"]["superstructure"]
+    ss = json.loads(twin09_path("truth.json").read_text())["declared_model"]["superstructure"]
     floors = Superstructure.from_modal(ss["masses_t_at_2400"][1:], ss["fixed_base_freq_hz"], ss["damping_ratio"],
                                        ss["mode_shapes_columns"])
     return per_unit_mass(floors, 2400.0)
@@ -227,7 +229,7 @@ def test_flexible_model_with_the_declared_superstructure():
     # per unit mass: the floors are fractions of the building (twin: 1602.4 of 2400 t)
     assert sup.masses.sum() == pytest.approx(1602.4 / 2400)
     t = truth()["09"]["params"]
-    data = isolation_data(load_processed(shared_path("augusta-twin"), ["09"])[0])
+    data = isolation_data(load_processed(twin09_path(), ["09"])[0])
     res = identify_isolation(data.disp, data.vel, data.dt, data.u0, push_force_kN=data.push_force_kN, runs=1,
                              seed=1, scheduler=None, superstructure=sup)
     got = res.parameters.physical()

@@ -27,7 +27,7 @@ from hbis.identify.stage2 import (
     sign_changes,
     superstructure_space,
 )
-from conftest import shared_path
+from conftest import shared_path, twin09_path
 
 # Table 3.6, test 9
 M9 = np.array([667.0, 536.0, 254.0])  # t
@@ -232,8 +232,8 @@ def test_identify_twin_test09_after_signal_processing():
     process = pytest.importorskip("hbis.signal.process")
     from hbis.io.records import load_test
 
-    rec = load_test(shared_path("augusta-twin", "09.json"))
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())["declared_model"]["superstructure"]
+    rec = load_test(twin09_path("09.json"))
+    truth = json.loads(twin09_path("truth.json").read_text())["declared_model"]["superstructure"]
     p = process.process_test(rec)
     # the fit fixes mass ratios only; the penalty's m_s is the designer's 1390 t (Sec 3.5.3)
     res = identify_superstructure(p.acc[0], p.rel_vel[1:], p.rel_acc[1:], p.dt, table35_space(),
@@ -251,7 +251,7 @@ def test_twin_superstructure_reproduces_independent_simulator():
     # independent event-driven simulator. Driven by its base acceleration, the fixed-base model
     # with the declared superstructure must give its relative floor response.
     ref = np.load(shared_path("reference", "test09_free.npz"))
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())["declared_model"]["superstructure"]
+    truth = json.loads(twin09_path("truth.json").read_text())["declared_model"]["superstructure"]
     masses = np.array(truth["masses_t_at_2400"][1:])  # test 9: m_total = 2400 t, no scaling
     model = ModalSuperstructure(masses, np.array(truth["fixed_base_freq_hz"]), np.array(truth["damping_ratio"]),
                                 np.array(truth["mode_shapes_columns"]))

@@ -20,14 +20,14 @@ from hbis.identify.stage2 import (
     superstructure_space,
 )
 from hbis.identify.synthesis import full_building, refine_isolation, synthesize
-from conftest import shared_path
+from conftest import twin09_path
 
 N = 13_900.0
 
 
-def twin(tid="09"):
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())
-    return truth, load_processed(shared_path("augusta-twin"), [tid])[0]
+def twin():
+    truth = json.loads(twin09_path("truth.json").read_text())
+    return truth, load_processed(twin09_path(), ["09"])[0]
 
 
 def truth_stages(truth, tid, total=1390.0):
@@ -43,7 +43,7 @@ def truth_stages(truth, tid, total=1390.0):
 
 
 def test_full_building_splits_the_mass():
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())
+    truth = json.loads(twin09_path("truth.json").read_text())
     iso, model, lam = truth_stages(truth, "09")
     b = full_building(iso, model, lam)
     assert b.total_mass == pytest.approx(2400.0)
@@ -61,7 +61,7 @@ def test_full_building_splits_the_mass():
 def test_lambda_calibration_recovers_the_twin_superstructure_mass():
     # with the twin's true stages, the 1-D search must find the true floor mass: the declared
     # 1602.4 t against the 1390 t assumed by stage 2, lambda = 1.15281 (measured 1.15277)
-    truth, pr = twin("09")
+    truth, pr = twin()
     iso, model, lam_true = truth_stages(truth, "09")
     d = isolation_data(pr)
     s = synthesize(iso, model, disp=d.disp, vel=d.vel, acc=d.acc, dt=d.dt, u0=d.u0)
@@ -79,7 +79,7 @@ def test_lambda_calibration_recovers_the_twin_superstructure_mass():
 
 
 def test_bad_synthesis_input():
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())
+    truth = json.loads(twin09_path("truth.json").read_text())
     iso, model, _ = truth_stages(truth, "09")
     z = np.zeros((4, 50))
     with pytest.raises(ConfigError, match="expected \\(4, n_samples\\)"):
@@ -98,7 +98,7 @@ def test_synthesis_of_identified_stages_is_no_worse_than_the_stages():
     acceleration, the synthesis by its own, which carries the rigid model's bias of stage 1
     (with the true isolation parameters the same calibration gives 0.0067).
     """
-    truth, pr = twin("09")
+    truth, pr = twin()
     d1, d2 = isolation_data(pr), superstructure_data(pr)
     s1 = identify_isolation(d1.disp, d1.vel, d1.dt, d1.u0, push_force_kN=d1.push_force_kN, runs=1,
                             scheduler=None)
