@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import shared_path
+from conftest import twin09_path
 
 from hbis.cli import main
 from hbis.identify.datasets import isolation_data, load_processed, superstructure_data
@@ -16,8 +16,8 @@ from hbis.identify.full import (WARM_START_RUNS, FullFitness, full_buildings, fu
 
 @pytest.fixture(scope="module")
 def twin09():
-    truth = json.loads(shared_path("augusta-twin", "truth.json").read_text())
-    pr = load_processed(shared_path("augusta-twin"), ["09"])[0]
+    truth = json.loads(twin09_path("truth.json").read_text())
+    pr = load_processed(twin09_path(), ["09"])[0]
     return truth, isolation_data(pr), superstructure_data(pr)
 
 
@@ -79,16 +79,27 @@ def test_truth_is_near_the_optimum_and_unphysical_candidates_are_walled(twin09):
     assert f[1] == 1e3 and f[2] > f_truth and f_truth < 14 * np.log(1e-3)
 
 
-def test_one_stage_fit_recovers_the_truth_from_a_perturbed_start(twin09):
-    """A start about as far off as the two-stage result (2 % per parameter). From 5 % the third
-    mode falls into the minimum in which it is switched off (T3 on its lower bound, measured),
-    the one stage 2's restarts escape: the default start is the two-stage result."""
+def test_one_stage_fit_recovers_the_truth_from_a_start_outside_the_tolerances(twin09):
+    """Every parameter starts 10-20 % off the truth (random sign and size), well outside the
+    3-5 % tolerances checked, and the search (step 15 % of each start value, 3 IPOP runs of
+    4,000 evaluations) must end inside them and below the truth's fitness.
+
+    Measured: run 2 of 3 reaches it (f -121.51 against -120.98 at the truth): m -0.17 %,
+    k0 -0.33 %, k1 +0.03 %, Q -0.38 %, mu -0.75 %, f +0.04 / -0.42 / +0.14 %. Not every start
+    that far off gets there: from T1 +12 %, T2 -10 %, T3 +10 % (isolation 12-20 % off) the
+    isolation is recovered but all three runs leave mode 3 in another minimum (f3 +54 %), the
+    trap that makes stage 2 use restarts; so ``--stage full`` starts from the two-stage result
+    (the CLI test below)."""
     truth, iso, sup = twin09
     xt = _truth_vector(truth)
-    start = dict(zip(full_names(3), xt * np.exp(0.02 * np.random.default_rng(1).standard_normal(xt.size))))
+    rng = np.random.default_rng(1)
+    offset = np.exp(rng.choice([-1, 1], xt.size) * rng.uniform(0.1, 0.2, xt.size))
+    offset[4] = 1.0  # the bearings' zeta is 0 in the twin: it starts at 0.002 below
+    start = dict(zip(full_names(3), xt * offset))
     start["zeta"] = 0.002
-    res = identify_full(iso, sup, space=full_space(3, start=start, step=0.02), runs=1, seed=1,
-                        progress=False, maxfevals=3000)
+    assert np.all(np.abs(np.log(np.delete(offset, 4))) >= 0.1)  # >= 10.5 % off, isolation ratios and periods too
+    res = identify_full(iso, sup, space=full_space(3, start=start, step=0.15), runs=3, seed=1,
+                        progress=False, maxfevals=4000)
     p = res.parameters
     print("one-stage:", {k: round(v, 5) for k, v in p.items()}, "NRMSE", res.nrmse, "eval/s", res.evaluations_per_s)
     assert res.identification.best_f <= FullFitness(iso, sup)(xt[None])[0]
@@ -100,7 +111,7 @@ def test_one_stage_fit_recovers_the_truth_from_a_perturbed_start(twin09):
 def test_cli_full_stage_from_its_default_start_recovers_the_truth(capsys, twin09):
     """``hbis identify --stage full`` as a user runs it: the two-stage warm start, then the joint fit."""
     truth, iso, sup = twin09
-    code = main(["identify", str(shared_path("augusta-twin")), "--test", "09", "--stage", "full", "--json"])
+    code = main(["identify", str(twin09_path()), "--test", "09", "--stage", "full", "--json"])
     out, err = capsys.readouterr()
     assert code == 0, err
     d = json.loads(out)
