@@ -58,8 +58,9 @@ def _trapezoidal_bound(building, h, acc, y):
     W = diag(K, M) (the energy norm ‖y‖² = uᵀKu + vᵀMv) and C ≥ 0, WA + AᵀW = diag(0, −2C) ≤ 0, so
     the trapezoidal step (I − hA/2)⁻¹(I + hA/2) and (I − hA/2)⁻¹ do not increase that norm and the
     global error is at most the sum of the defects:  ‖e‖_W ≤ Σ_steps h³/12 max ‖y'''‖_W  (the max
-    over the step taken at its two ends, exact to O(h⁴)).  The largest |e_i| with eᵀKe ≤ ‖e‖_W² is
-    ‖e‖_W √(K⁻¹)_ii."""
+    over a step taken at its two ends, which leaves the bound exact to leading order in h).  The
+    largest |e_i| with eᵀKe ≤ ‖e‖_W² is ‖e‖_W √(K⁻¹)_ii.  The engine's linear part is this rule:
+    u₁ = u + h/2 (v + v₁) and the equation of motion averaged over the step (docs/engine.md)."""
     M, K, A = _system(building)
     n = M.shape[0]
     W = np.block([[K, np.zeros((n, n))], [np.zeros((n, n)), M]])
