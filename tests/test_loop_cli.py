@@ -76,7 +76,11 @@ def test_diagnose_json_finds_the_backlash_and_reports_every_key(dataset, tmp_pat
     assert out["beats_every_baseline"] == {"random": True}
     assert out["cv_error_after"] < out["cv_error_before"]
     assert set(out["cv_errors"]) == {"sine_a", "sine_b"}
-    assert "text" in out["unexplained"] and len(out["unexplained"]["text"]) >= 4
+    # the final model is the truth, so its residual is the injected white noise: the pointer's
+    # noise floor (second differences of the measured force) must match it, and say so
+    for rec in out["unexplained"]["records"]:
+        assert 0.8 < rec["residual_ms_kN2"] / rec["noise_floor_ms_kN2"] < 1.25, rec["name"]
+    assert all("at the force-noise floor" in line for line in out["unexplained"]["text"])
     assert out["measured_input_model"]["uses_measured_inputs"] == ["tension"]
     # the base residual is the force the model lacks, and the tension channel carries it
     assert out["aux_correlation"]["base"]["tension"] > 0.5

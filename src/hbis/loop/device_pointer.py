@@ -12,8 +12,8 @@ For every record the residual of the final model (measured − model force, kN) 
   least-squares fit on that feature alone explains);
 
 and compared with the record's own **noise floor**: the force noise measured where the stroke is
-still (quiet segments), from second differences (``var(Δ²F)/6`` for white noise), else over the
-whole record. Only residual energy above that floor is attributed. The result is one screen of
+still (quiet segments), from second differences (``var(Δ²F)/6`` for white noise, by the median
+absolute deviation), else over the whole record. Only residual energy above that floor is attributed. The result is one screen of
 sentences (:attr:`Pointer.text`) and the numbers behind them.
 """
 
@@ -73,10 +73,14 @@ class RecordPointer:
 
 
 def _noise(force: np.ndarray, quiet: np.ndarray) -> float:
+    """White-noise variance of the force from its second differences, ``var(Δ²F)/6``, by the
+    median absolute deviation (robust to the few jumps of a stick–slip force), on the still
+    segments when they hold over 100 samples, else over the whole record."""
     d2 = force[2:] - 2 * force[1:-1] + force[:-2]
     q = quiet[1:-1]
     sel = d2[q] if q.sum() > 100 else d2
-    return float(np.var(sel) / 6.0)
+    mad = 1.4826 * float(np.median(np.abs(sel - np.median(sel))))
+    return mad**2 / 6.0
 
 
 def _quiet(u: np.ndarray, dt: float) -> np.ndarray:
@@ -180,8 +184,11 @@ def pointer(records: Sequence[tuple[str, np.ndarray, float, np.ndarray, np.ndarr
     for r in recs:
         snr = r.residual_ms / r.noise_ms if r.noise_ms > 0 else float("inf")
         role = "training" if r.name in training else "held out"
-        lines.append(f"{r.name} ({role}): residual RMS {np.sqrt(r.residual_ms):.2f} kN, "
-                     f"{snr:.0f}× the force-noise floor ({np.sqrt(r.noise_ms):.3f} kN RMS, from its still segments).")
+        level = (f"{snr:.0f}× the force-noise floor's energy" if snr >= 1.5 else "at the force-noise floor")
+        lines.append(f"{r.name} ({role}): residual RMS {np.sqrt(r.residual_ms):.2f} kN, {level} "
+                     f"({np.sqrt(r.noise_ms):.3f} kN RMS).")
+        if snr < 1.5:
+            continue
         top = sorted(r.phase_share.items(), key=lambda kv: -kv[1])
         parts = [f"{100 * s:.0f} % {p} ({100 * r.phase_time[p]:.0f} % of the time)" for p, s in top if s >= 0.05]
         lines.append("  phase: " + "; ".join(parts) + ".")
