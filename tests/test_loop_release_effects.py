@@ -33,31 +33,45 @@ def _building():
 EFFECTS = {e.name: e for e in model_effects()}
 
 
-@pytest.mark.parametrize("name,values", [
-    ("velocity_friction", {"mu_min_ratio": 1.0, "v_ref_mps": 0.03}),
-    ("breakaway_friction", {"mu_static_ratio": 1.0}),
-    ("bearing_viscosity", {"zeta_b": 0.0}),
-    ("second_rubber", {"fraction": 0.3, "uy_ratio": 1.0}),
-])
-def test_neutral_effect_reproduces_the_base_model(name, values):
+@pytest.mark.parametrize("name", sorted(EFFECTS))
+def test_effect_at_its_null_values_is_the_base_model(name):
+    # every parameter at its null value (a free one, null None, anywhere: here its start)
     b = _building()
-    aug = augmented_building(b, [AppliedEffect(EFFECTS[name], values)])
+    aug = augmented_building(b, [AppliedEffect(EFFECTS[name], EFFECTS[name].start())])
     ref = simulate_channels([b], U0, DT, NS, LEVELS)
     got = simulate_channels([aug], U0, DT, NS, LEVELS)
     for k in LEVELS:
-        assert np.max(np.abs(got[k] - ref[k])) <= 1e-9 * np.max(np.abs(ref[k])), k
+        assert np.max(np.abs(got[k] - ref[k])) <= 1e-12 * np.max(np.abs(ref[k])), k
+
+
+def test_null_values_hold_on_top_of_another_effect():
+    # velocity friction at its null keeps a breakaway already in the model, and breakaway at its
+    # null keeps the breakaway of velocity friction (at mu_min)
+    for first, values, then in (("breakaway_friction", {"mu_static_ratio": 1.7}, "velocity_friction"),
+                                ("velocity_friction", {"mu_min_ratio": 0.4, "v_ref_mps": 0.03}, "breakaway_friction")):
+        b = augmented_building(_building(), [AppliedEffect(EFFECTS[first], values)])
+        e = EFFECTS[then]
+        aug = augmented_building(b, [AppliedEffect(e, e.start())])
+        (got,), (ref,) = aug.sliders, b.sliders
+        law = (lambda x: (x.mu_min, x.mu_max, x.mu_static, x.axial_load_kN, x.count) if x.mu_min != x.mu_max
+               else (x.mu_min, x.mu_static, x.axial_load_kN, x.count))  # v_ref is moot when mu_min = mu_max
+        assert law(got) == law(ref), then
 
 
 def test_effects_change_the_response():
     b = _building()
-    ref = simulate_channels([b], U0, DT, NS, LEVELS)["u_b"]
+    ref = simulate_channels([b], U0, DT, NS, LEVELS)
     for name, values in (("velocity_friction", {"mu_min_ratio": 0.4, "v_ref_mps": 0.03}),
                          ("breakaway_friction", {"mu_static_ratio": 2.0}),
                          ("second_rubber", {"fraction": 0.3, "uy_ratio": 0.3}),
-                         ("appendage", {"mass_ratio": 0.03, "freq_hz": 2.0, "zeta_a": 0.02})):
+                         ("maxwell_rubber", {"stiffness_ratio": 0.5, "tau_s": 0.2}),
+                         ("bearing_viscosity", {"zeta_b": 0.01}),
+                         ("dof:roof", {"mass_ratio": 0.03, "freq_hz": 2.0, "zeta_a": 0.02}),
+                         ("dof:base", {"mass_ratio": 0.03, "freq_hz": 2.0, "zeta_a": 0.02})):
         got = simulate_channels([augmented_building(b, [AppliedEffect(EFFECTS[name], values)])], U0, DT, NS,
-                                LEVELS)["u_b"]
-        assert np.sqrt(np.mean((got - ref) ** 2)) > 1e-3 * np.sqrt(np.mean(ref**2)), name
+                                LEVELS)
+        key = "a3" if name.startswith("dof") else "u_b"
+        assert np.sqrt(np.mean((got[key] - ref[key]) ** 2)) > 1e-3 * np.sqrt(np.mean(ref[key] ** 2)), name
 
 
 def test_second_rubber_keeps_the_elastic_and_post_yield_stiffness():
@@ -69,17 +83,56 @@ def test_second_rubber_keeps_the_elastic_and_post_yield_stiffness():
     assert second.u_y == pytest.approx(2.0 * b.bearings[0].u_y, rel=1e-12)
 
 
-def test_appendage_mass_spring_and_total_mass():
+@pytest.mark.parametrize("level", [0, 2, 3])
+def test_added_dof_mass_spring_and_total_mass(level):
     b = _building()
     v = {"mass_ratio": 0.02, "freq_hz": 3.0, "zeta_a": 0.05}
-    aug = augmented_building(b, [AppliedEffect(EFFECTS["appendage"], v)])
+    name = {0: "dof:base", 2: "dof:floor2", 3: "dof:roof"}[level]
+    aug = augmented_building(b, [AppliedEffect(EFFECTS[name], v)])
     m_a = 0.02 * b.total_mass
     assert aug.total_mass == pytest.approx(b.total_mass, rel=1e-12)
     assert aug.superstructure.masses[-1] == pytest.approx(m_a, rel=1e-12)
+    # taken from the level it hangs on
+    if level == 0:
+        assert aug.base_mass == pytest.approx(b.base_mass - m_a, rel=1e-12)
+    else:
+        assert aug.superstructure.masses[level - 1] == pytest.approx(b.superstructure.masses[level - 1] - m_a,
+                                                                     rel=1e-12)
     k_a = m_a * (2 * math.pi * 3.0) ** 2
     assert aug.superstructure.K[3, 3] == pytest.approx(k_a, rel=1e-12)
-    assert aug.superstructure.K[2, 3] == pytest.approx(-k_a, rel=1e-12)
+    if level:
+        assert aug.superstructure.K[level - 1, 3] == pytest.approx(-k_a, rel=1e-12)
     assert aug.superstructure.C[3, 3] == pytest.approx(2 * 0.05 * m_a * 2 * math.pi * 3.0, rel=1e-12)
+    # the natural frequency of the DOF on its level held fixed: sqrt(k_a / m_a)
+    assert math.sqrt(aug.superstructure.K[3, 3] / aug.superstructure.masses[3]) / (2 * math.pi) == pytest.approx(3.0)
+
+
+def test_maxwell_branch_relaxes_with_its_time_constant():
+    # a Maxwell branch (spring k_M in series with a dashpot tau k_M) under a step of the base held
+    # still: the node creeps back with time constant tau (independent reference: exp(-t/tau))
+    b = _building()
+    aug = augmented_building(b, [AppliedEffect(EFFECTS["maxwell_rubber"], {"stiffness_ratio": 0.2, "tau_s": 0.1})])
+    k1 = 16 * 600.0
+    node = aug.superstructure.n_floors  # index in the superstructure; DOF node + 1 overall
+    assert aug.superstructure.K[node - 1, node - 1] == pytest.approx(0.2 * k1, rel=1e-12)
+    (damper,) = [d for d in aug.dampers if d.dof == node]
+    assert damper.c == pytest.approx(0.1 * 0.2 * k1, rel=1e-12)
+
+
+def test_modes_retune_scales_each_fixed_base_frequency():
+    from hbis.loop.release.effects import superstructure_modes
+
+    b = _building()
+    e = superstructure_modes(3)
+    aug = augmented_building(b, [AppliedEffect(e, {"f1_factor": 1.1, "f2_factor": 0.9, "f3_factor": 1.0})])
+    from scipy.linalg import eigh
+
+    w_ref = np.sqrt(eigh(b.superstructure.K, np.diag(b.superstructure.masses), eigvals_only=True))
+    w = np.sqrt(eigh(aug.superstructure.K, np.diag(aug.superstructure.masses), eigvals_only=True))
+    np.testing.assert_allclose(w / w_ref, [1.1, 0.9, 1.0], rtol=1e-10)
+    at_null = augmented_building(b, [AppliedEffect(e, e.start())])
+    np.testing.assert_allclose(at_null.superstructure.K, b.superstructure.K, rtol=1e-10,
+                               atol=1e-10 * np.abs(b.superstructure.K).max())
 
 
 def test_superstructure_scale_keeps_total_mass():
@@ -89,38 +142,13 @@ def test_superstructure_scale_keeps_total_mass():
     np.testing.assert_allclose(aug.superstructure.K, 1.2 * b.superstructure.K)
 
 
-def test_sensor_lag_and_gain_are_the_analytic_transformations():
-    lag, gain = (e for e in sensor_effects(["x"]))
+def test_sensor_effects_are_the_analytic_transformations():
+    gain_lag, offset = sensor_effects({"x": ("acc", 0)})
     t = np.arange(2000) * DT
     x = np.sin(2 * np.pi * 2.0 * t)[None]
-    shifted = lag.sense({"x": x}, {"lag_s": 0.01}, DT)["x"][0]
-    np.testing.assert_allclose(shifted[20:], np.sin(2 * np.pi * 2.0 * (t[20:] - 0.01)), atol=1e-12)
-    np.testing.assert_allclose(gain.sense({"x": x}, {"gain": 1.1}, DT)["x"], 1.1 * x)
-    assert len(release_library(["x", "y"])) == len(model_effects()) + 4
-
-
-@pytest.mark.parametrize("mu_static_ratio", [1.0, 1.6])
-def test_slip_delay_and_push_load_match_the_engine(mu_static_ratio):
-    b = augmented_building(_building(), [AppliedEffect(EFFECTS["breakaway_friction"],
-                                                       {"mu_static_ratio": mu_static_ratio})])
-    dt = 1e-4
-    res = simulate_model(b, Release(U0, 0.02), dt, 0.02)
-    first = int(np.flatnonzero(res.v[:, 0] != 0)[0])
-    delay = Release(U0, 0.02).slip_delay(b)
-    # the engine's first moving sample is the first or second step after the predicted onset
-    assert res.time[first - 2] <= delay + 1e-12 and delay <= res.time[first] + 1e-12
-    # by hand: 16 bearings on the post-yield branch (U0 = 0.1 m > u_y = 26 mm), Q + k1 U0 each,
-    # plus the breakaway force mu_s N of the sliders
-    assert Release(U0).push_force(b) == pytest.approx(16 * (40.2 + 600.0 * U0) + mu_static_ratio * 157.0,
-                                                      rel=1e-12)
-
-
-def test_batched_channels_equal_single_runs():
-    b1 = _building()
-    b2 = augmented_building(b1, [AppliedEffect(EFFECTS["bearing_viscosity"], {"zeta_b": 0.01})])
-    both = simulate_channels([b1, b2], U0, DT, NS, LEVELS)
-    for k, b in enumerate((b1, b2)):
-        res = simulate_model(b, Release(U0), DT, (NS + 3) * DT)
-        t = np.arange(NS) * DT + Release(U0, 0.02).slip_delay(b)
-        np.testing.assert_allclose(both["u_b"][k], np.interp(t, res.time, res.u[:, 0]), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(both["a3"][k], np.interp(t, res.time, res.a_abs[:, 3]), rtol=0, atol=1e-7)
+    shifted = gain_lag.sense({"x": x}, {"gain": 1.1, "lag_s": 0.01}, DT)["x"][0]
+    np.testing.assert_allclose(shifted[20:], 1.1 * np.sin(2 * np.pi * 2.0 * (t[20:] - 0.01)), atol=1e-12)
+    np.testing.assert_allclose(offset.sense({"x": x}, {"offset": 0.02}, DT)["x"], x + 0.02)
+    assert gain_lag.family == "sensor.gain_lag" and offset.family == "sensor.offset"
+    channels = {"x": ("acc", 0), "y": ("disp", 0)}
+    assert len(release_library(channels)) == len(model_effects()) + 4

@@ -30,9 +30,9 @@ Schema (units in the key names; every key not listed here is an error)::
     dof = 0                             # optional, default 0 (base)
 
     [[model.sliders]]                   # Coulomb slider groups
-    mu_percent = 1.13                   # or mu = 0.0113
-    axial_load_kN = 750.0
-    count = 4
+    mu_percent = 1.13                   # or mu = 0.0113; or a velocity-dependent law:
+    axial_load_kN = 750.0               #   mu_min, mu_max, v_ref_mps [, mu_static]
+    count = 4                           #   mu(v) = mu_max - (mu_max - mu_min) exp(-|v|/v_ref)
 
     [[model.dampers]]                   # linear viscous dampers
     c_kNs_per_m = 100.0
@@ -47,6 +47,12 @@ Schema (units in the key names; every key not listed here is an error)::
     [time]
     dt_s = 0.001
     duration_s = 6.0                    # ground motion: default = record length
+
+    [[sensors]]                         # optional: how a channel reads the motion
+    channel = "3FL-X"                   # record channel, or u_b / v_b (base disp., vel.)
+    gain = 1.0                          # reading = gain x(t - lag_s) + offset (SI units)
+    lag_s = 0.0
+    offset = 0.0
 
     [solver]
     name = "native"                     # see `hbis solvers`
@@ -76,9 +82,12 @@ import numpy as np
 
 from hbis.model.loads import GroundAcceleration, Release
 from hbis.errors import ConfigError, HbisError
-from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
+from hbis.model.sensors import SensorEffect
+from hbis.model import (BilinearBearing, Building, CoulombSliders, Superstructure, VelocityDependentSliders,
+                        ViscousDamper)
 
-__all__ = ["Config", "MAX_STEPS", "RANGES", "check_steps", "config_toml", "load_config", "parse_config"]
+__all__ = ["Config", "MAX_STEPS", "RANGES", "SensorEffect", "check_steps", "config_toml", "load_config",
+           "parse_config"]
 
 #: Accepted range (low, high) of every numeric key, in the key's unit, both ends included
 #: except where the key must be > 0 (a ``0.0`` low end marked by :data:`_POSITIVE`).  The ranges
@@ -108,16 +117,42 @@ RANGES: dict[str, tuple[float, float]] = {
     "scale": (-1e6, 1e6),
     "dt_s": (1e-9, 10.0),
     "duration_s": (1e-9, 1e7),
+    "mu_min": (0.0, 1.0),
+    "mu_max": (0.0, 1.0),
+    "mu_static": (0.0, 1.0),
+    "v_ref_mps": (1e-9, 1e3),
+    "gain": (1e-6, 1e6),
+    "lag_s": (-10.0, 10.0),
+    "offset": (-1e6, 1e6),
 }
 #: Keys that must be strictly > 0 (their low end above is the smallest accepted value).
 _POSITIVE = {"base_mass_t", "masses_t", "frequencies_hz", "mass_scale", "story_heights_m", "k0_kN_per_m",
-             "k1_kN_per_m", "dt_s", "duration_s"}
+             "k1_kN_per_m", "dt_s", "duration_s", "v_ref_mps", "gain"}
 #: Largest derived device quantity (count × k, count × μ·N, the bilinear F_y = count·Q·k0/(k0 − k1)),
 #: kN or kN/m: beyond it the step matrices lose every digit.
 MAX_DERIVED = 1e15
 #: Largest number of time steps of a simulation (duration / dt); beyond it, or beyond the memory
 #: the result would need, the run is refused before anything is allocated.
 MAX_STEPS = 100_000_000
+
+
+def _sensors(data: Mapping) -> tuple[SensorEffect, ...]:
+    val = data.get("sensors", [])
+    if not isinstance(val, list) or not all(isinstance(x, dict) for x in val):
+        raise ConfigError("config: sensors must be an array of tables ([[sensors]])")
+    out = []
+    for i, t in enumerate(val):
+        where = f"[[sensors]] #{i + 1}"
+        _keys(t, {"channel", "gain", "lag_s", "offset"}, where)
+        ch = t.get("channel")
+        if not isinstance(ch, str) or not ch:
+            raise ConfigError(f"{where}: channel must be a channel name")
+        out.append(SensorEffect(ch, _value(t, "gain", where, 1.0), _value(t, "lag_s", where, 0.0),
+                                _value(t, "offset", where, 0.0)))
+    names = [x.channel for x in out]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"config: a channel has two [[sensors]] tables: {names}")
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -143,6 +178,9 @@ class Config:
         Story heights for drifts, m (empty if not given).
     path : Path or None
         File the config was read from.
+    sensors : tuple of SensorEffect
+        The ``[[sensors]]`` tables: how each named channel reads the motion (a model of the
+        instrument, applied to simulated channels before they are compared with a record).
     """
 
     building: Building
@@ -154,6 +192,7 @@ class Config:
     options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     story_heights_m: tuple[float, ...] = ()
     path: Path | None = None
+    sensors: tuple[SensorEffect, ...] = ()
 
 
 def _table(parent: Mapping, key: str, where: str, required=True) -> dict:
@@ -283,7 +322,22 @@ def _devices(model: Mapping) -> tuple[tuple, tuple, tuple]:
     sliders = []
     for i, s in enumerate(items("sliders")):
         where = f"[[model.sliders]] #{i + 1}"
-        _keys(s, {"mu", "mu_percent", "axial_load_kN", "count", "dof"}, where)
+        _keys(s, {"mu", "mu_percent", "mu_min", "mu_max", "v_ref_mps", "mu_static", "axial_load_kN", "count",
+                  "dof"}, where)
+        law = {"mu_min", "mu_max", "v_ref_mps"} & set(s)
+        if law:
+            if law != {"mu_min", "mu_max", "v_ref_mps"} or "mu" in s or "mu_percent" in s:
+                raise ConfigError(f"{where}: a velocity-dependent slider gives mu_min, mu_max and v_ref_mps "
+                                  "(and optionally mu_static), and no mu or mu_percent")
+            slider = VelocityDependentSliders(
+                _value(s, "mu_min", where), _value(s, "mu_max", where), _value(s, "v_ref_mps", where),
+                _value(s, "axial_load_kN", where), _integer(s, "count", where, 1), _integer(s, "dof", where, 0),
+                _value(s, "mu_static", where) if "mu_static" in s else None)
+            _derived(slider.F_f0, "max(mu_min, mu_max, mu_static) × axial_load_kN × count", where)
+            sliders.append(slider)
+            continue
+        if "mu_static" in s:
+            raise ConfigError(f"{where}: mu_static belongs to a velocity-dependent slider (mu_min, mu_max, v_ref_mps)")
         if ("mu" in s) == ("mu_percent" in s):
             raise ConfigError(f"{where}: give exactly one of 'mu' (fraction) or 'mu_percent'")
         mu = _value(s, "mu", where) if "mu" in s else _value(s, "mu_percent", where) / 100.0
@@ -399,7 +453,7 @@ def parse_config(data: Mapping, path: Path | None = None) -> Config:
     inside :data:`RANGES`; products of them that the engine uses must stay below
     :data:`MAX_DERIVED`; the step count below :data:`MAX_STEPS` and the available memory.
     """
-    _keys(data, {"model", "load", "time", "solver"}, "config")
+    _keys(data, {"model", "load", "time", "solver", "sensors"}, "config")
     model = _table(data, "model", "config")
     _keys(model, {"base_mass_t", "story_heights_m", "superstructure", "bearings", "sliders", "dampers"}, "[model]")
     ss = _superstructure(_table(model, "superstructure", "[model]"))
@@ -415,7 +469,8 @@ def parse_config(data: Mapping, path: Path | None = None) -> Config:
     duration = _value(tt, "duration_s", "[time]", getattr(load, "duration", ...))
     check_steps(dt, duration, building)
     solver, fallback, options = _solver(_table(data, "solver", "config", required=False))
-    return Config(building, load, dt, duration, solver, fallback, options, tuple(map(float, heights)), path)
+    return Config(building, load, dt, duration, solver, fallback, options, tuple(map(float, heights)), path,
+                  _sensors(data))
 
 
 def load_config(path) -> Config:
@@ -455,7 +510,7 @@ def _toml_value(x) -> str:
 
 
 def config_toml(building: Building, load: Release, dt: float, duration: float, *, solver: str = "native",
-                story_heights_m=(), comment: str = "") -> str:
+                story_heights_m=(), comment: str = "", sensors: tuple[SensorEffect, ...] = ()) -> str:
     """A config file (the schema above) that reproduces ``building`` under a release ``load``.
 
     The superstructure is written as explicit matrices (masses, K, C: exact, whatever modal data
@@ -466,7 +521,8 @@ def config_toml(building: Building, load: Release, dt: float, duration: float, *
     Parameters
     ----------
     building : Building
-        Bilinear bearings, Coulomb sliders and viscous dampers (the devices of the schema).
+        Bilinear bearings, Coulomb or velocity-dependent sliders and viscous dampers (the
+        devices of the schema), any superstructure (added DOFs included).
     load : Release
     dt, duration : float
         Time step and simulated time, s.
@@ -474,6 +530,8 @@ def config_toml(building: Building, load: Release, dt: float, duration: float, *
     story_heights_m : sequence of float, optional
     comment : str
         First lines of the file (each prefixed with ``#``).
+    sensors : tuple of SensorEffect
+        Sensor effects, written as ``[[sensors]]`` tables.
 
     Raises
     ------
@@ -494,14 +552,20 @@ def config_toml(building: Building, load: Release, dt: float, duration: float, *
         lines += ["", "[[model.bearings]]", f"k0_kN_per_m = {_toml_value(b.k0)}", f"k1_kN_per_m = {_toml_value(b.k1)}",
                   f"Q_kN = {_toml_value(b.Q)}", f"count = {int(b.count)}", f"dof = {int(b.dof)}"]
     for sl in building.sliders:
-        if not isinstance(sl, CoulombSliders):
-            raise ConfigError(f"config_toml: {type(sl).__name__} has no entry in the config schema")
-        lines += ["", "[[model.sliders]]", f"mu = {_toml_value(sl.mu)}", f"axial_load_kN = {_toml_value(sl.axial_load_kN)}",
-                  f"count = {int(sl.count)}", f"dof = {int(sl.dof)}"]
+        lines += ["", "[[model.sliders]]"]
+        if isinstance(sl, CoulombSliders):
+            lines.append(f"mu = {_toml_value(sl.mu)}")
+        else:
+            lines += [f"mu_min = {_toml_value(sl.mu_min)}", f"mu_max = {_toml_value(sl.mu_max)}",
+                      f"v_ref_mps = {_toml_value(sl.v_ref_mps)}", f"mu_static = {_toml_value(sl.mu_static)}"]
+        lines += [f"axial_load_kN = {_toml_value(sl.axial_load_kN)}", f"count = {int(sl.count)}", f"dof = {int(sl.dof)}"]
     for d in building.dampers:
         lines += ["", "[[model.dampers]]", f"c_kNs_per_m = {_toml_value(d.c)}", f"count = {int(d.count)}",
                   f"dof = {int(d.dof)}"]
     lines += ["", "[load]", 'kind = "release"', f"u0_m = {_toml_value(load.u0_m)}", f"ramp_s = {_toml_value(load.ramp_s)}",
               "", "[time]", f"dt_s = {_toml_value(dt)}", f"duration_s = {_toml_value(duration)}",
-              "", "[solver]", f"name = {_toml_value(solver)}", ""]
-    return "\n".join(lines)
+              "", "[solver]", f"name = {_toml_value(solver)}"]
+    for se in sensors:
+        lines += ["", "[[sensors]]", f"channel = {_toml_value(se.channel)}", f"gain = {_toml_value(se.gain)}",
+                  f"lag_s = {_toml_value(se.lag_s)}", f"offset = {_toml_value(se.offset)}"]
+    return "\n".join(lines + [""])

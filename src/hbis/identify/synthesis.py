@@ -40,12 +40,12 @@ from hbis.identify.fitness import nrmse, superstructure_fitness
 from hbis.identify.stage1 import (PHYSICAL_NAMES, IsolationIdentification, IsolationParameters, identify_isolation,
                                   per_unit_mass)
 from hbis.identify.stage2 import ModalSuperstructure
-from hbis.model import BilinearBearing, Building, CoulombSliders, ViscousDamper
+from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 
 __all__ = ["Synthesis", "full_building", "refine_isolation", "synthesize"]
 
 
-def full_building(isolation: IsolationParameters, superstructure: ModalSuperstructure, lam: float,
+def full_building(isolation: IsolationParameters, superstructure: ModalSuperstructure | Superstructure, lam: float,
                   n_bearings: int = 16) -> Building:
     """The 4-DOF (1 + N) building of the two stages with superstructure mass scale ``lam``.
 
@@ -53,8 +53,8 @@ def full_building(isolation: IsolationParameters, superstructure: ModalSuperstru
     ----------
     isolation : IsolationParameters
         Stage-1 result with a known mass (``isolation.m`` not None).
-    superstructure : ModalSuperstructure
-        Stage-2 result.
+    superstructure : ModalSuperstructure or Superstructure
+        Stage-2 result (or its superstructure, at λ = 1).
     lam : float
         Superstructure scale λ: floor masses, K_ss and C_ss multiplied by λ.
     n_bearings : int
@@ -67,7 +67,8 @@ def full_building(isolation: IsolationParameters, superstructure: ModalSuperstru
     ph = isolation.physical()
     if ph is None:
         raise ConfigError("synthesis needs the building mass: stage 1 had no push force and no given mass")
-    ss = superstructure.superstructure.scaled(lam)
+    ss = (superstructure.superstructure if isinstance(superstructure, ModalSuperstructure) else superstructure
+          ).scaled(lam)
     base = ph["m"] - float(ss.masses.sum())
     if not base > 0:
         raise ConfigError(f"synthesis: λ = {lam} puts {ss.masses.sum():.1f} t on the floors, "

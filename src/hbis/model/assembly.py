@@ -19,6 +19,7 @@ their elastic compliance.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -167,7 +168,12 @@ class Building:
         return self.base_mass + (float(self.superstructure.masses.sum()) if self.superstructure else 0.0)
 
     def assemble(self) -> Assembly:
-        """Return the global M, C, K (Eqs 4.6–4.8) and the lumped device groups."""
+        """Return the global M, C, K (Eqs 4.6–4.8) and the lumped device groups (computed once
+        per building: the description is frozen)."""
+        return self._assembly
+
+    @functools.cached_property
+    def _assembly(self) -> Assembly:
         n = self.n_dof
         ss = self.superstructure
         M = np.diag(np.concatenate([[self.base_mass], ss.masses if ss is not None else []]))

@@ -107,4 +107,8 @@ class Superstructure:
         superstructure mass scale λ (Sec 4.7.1).
         """
         lam = check.positive(type(self).__name__, "factor", factor)
-        return Superstructure(self.masses * lam, self.K * lam, self.C * lam)
+        # a positive multiple of a valid superstructure is valid: no new checks (hot in the loop)
+        out = object.__new__(Superstructure)
+        for name, value in (("masses", self.masses * lam), ("K", self.K * lam), ("C", self.C * lam)):
+            object.__setattr__(out, name, value)
+        return out

@@ -5,79 +5,82 @@ from the push force; the rubber depends on the amplitude), all tests share the s
 (stage 2, scale λ from the synthesis) and the effects' parameters. Every model is refitted on the
 compared channels (:func:`hbis.loop.release.residuals.compared_channels`) by warm-started
 CMA-ES on Σ_tests Σ_channels SSE_c/Σ measured_c² (the NRMSE of every channel squared), the
-effects' parameters and each training test's ratios together.
+effects' parameters and each training test's ratios together. An effect that interacts with the
+superstructure (an added DOF) frees the superstructure's modal frequencies in its fits too.
 
 Held-out error. For each validation test the isolation ratios are refitted with the effects'
 parameters kept from training; the error is the mean channel NRMSE [%], averaged over the tests.
 
 Two "before" errors are reported. ``identified`` is the model the loop is handed — stage 1 on
 each test, stage 2 and the synthesis λ, nothing refitted — the error a user sees before the loop.
-``heldout_error_before`` is the base model refitted exactly as every augmented model is (all
-compared channels, warm-started CMA-ES): the like-for-like comparison the acceptance of an
-effect rests on, so that no effect is credited with what a refit of the base model does alone.
+``heldout_error_before`` is the base model refitted exactly as every augmented model is: the
+like-for-like comparison the acceptance of an effect rests on.
 
-Rounds (:func:`diagnose_release_data`):
+Rounds: those of :func:`hbis.loop.core.run_rounds` on :class:`ReleaseProblem`:
 
-1. *Probe* every candidate on the training tests: two short refits (a large and a small step of
-   the isolation ratios) for model effects, a 1-D scan of the current model's channels for
-   sensor effects. Score = fraction of the training SSE it
-   removes. The isolation-force residual is regressed on the effects' force features too
-   (``feature_r2``, partial R² over the base regressors u, v, sign v): a diagnostic, not the rank.
-2. The ``top_k`` best-scoring candidates above ``min_score`` are refitted in full and evaluated
-   on the held-out tests. A candidate is *accepted* when the held-out error falls by at least
-   ``max(min_drop_pp, min_drop_rel · before)`` and the BIC of the training fit falls (Gaussian
-   channel residuals counted with their effective sample numbers). Of the accepted, the one with
-   the lowest held-out error is added, refitted once more with small steps (``polish``), and its
-   held-out error recomputed.
-3. Repeat until no candidate is accepted or ``max_rounds`` is reached.
+* a *probe* starts at the current optimum with the effect at its null values, evaluates a Sobol
+  scan of the effect's own parameters (the rest held) in one batch, and runs a short CMA-ES
+  from the best point found; its score (fraction of the training misfit removed) cannot be
+  negative. Sensor effects are probed on the current model's channels, without simulation;
+* a refit frees every parameter of the model and the training tests' ratios (a longer CMA-ES);
+* acceptance: the held-out error falls by ``max(min_drop_pp, min_drop_rel·before)`` and the BIC
+  (Gaussian channel residuals with their effective sample numbers) falls;
+* the accepted model is polished: a CMA-ES with small steps, then the added effects' parameters
+  by :func:`scipy.optimize.least_squares` on the stacked channel residuals.
 
-Finally the isolation-force residual of the final model is regressed sparsely (STLSQ) on generic
-state features, pointing at structure no candidate explains, and the per-test rubber stiffness
-is regressed on the push amplitude.
+Whatever the identification could not fit (a parameter on its bound, λ on its bound, floors
+heavier than a test's mass) is a finding of the diagnosis, and the loop goes on with what can be
+fitted. Finally the unexplained residual is pointed at in physical terms
+(:mod:`hbis.loop.release.pointer`), and the per-test rubber stiffness is regressed on the push
+amplitude.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time as _time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hbis.engine import Release
-from hbis.errors import ConfigError, ModelError
+from hbis.errors import ConfigError, HbisError, ModelError
 from hbis.identify.cmaes import ParameterSpace, minimize
 from hbis.identify.datasets import IsolationData, isolation_data, load_processed
+from hbis.identify.pipeline import Finding, identify_building
 from hbis.identify.stage1 import IsolationParameters, identify_isolation
-from hbis.identify.pipeline import identify_building
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.identify.synthesis import full_building
-from hbis.loop.diagnose import SparseStructure, effective_samples, sparse_structure
+from hbis.model import Superstructure
+from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds
+from hbis.loop.diagnose import effective_samples
 from hbis.loop.release.effects import (
     AppliedEffect,
     ReleaseEffect,
     augmented_building,
     release_library,
     simulate_channels,
+    superstructure_modes,
     superstructure_scale,
 )
+from hbis.loop.release.pointer import Pointer, point_at_residual
 from hbis.loop.release.residuals import (
     IsolationForceResidual,
     compared_channels,
     isolation_force_residual,
     measured_channels,
     nrmse_pct,
-    state_features,
 )
 
 __all__ = [
     "BaseModel",
     "ModelFit",
-    "CandidateRecord",
     "Diagnosis",
+    "ReleaseProblem",
     "fit_model",
     "heldout_errors",
     "diagnose_release_data",
@@ -88,6 +91,8 @@ __all__ = [
 
 RATIOS = ("k0_m", "k1_m", "Q_m", "muN_m", "zeta")
 _WALL = 1e3
+#: Largest share of a test's mass the floors may take (:meth:`BaseModel.lam_for`).
+FLOOR_SHARE_MAX = 0.95
 
 
 @dataclass(frozen=True)
@@ -109,9 +114,21 @@ class BaseModel:
     n_bearings: int = 16
     ramp_s: float = 0.02
 
+    @functools.cached_property
+    def _floors(self) -> Superstructure:
+        """The stage-2 superstructure at λ = 1 (built from its modes once)."""
+        return self.superstructure.superstructure
+
+    def lam_for(self, iso: IsolationParameters) -> float:
+        """λ of one test: the synthesis' λ, cut so that the floors keep below 95 % of the test's
+        mass (an effect the model lacks can bias a test's mass from its push force below the
+        floors stage 2 found; the cut is reported as a finding)."""
+        floors = float(self.superstructure.masses.sum())
+        return min(self.lam, FLOOR_SHARE_MAX * iso.m / floors) if iso.m else self.lam
+
     def building(self, iso: IsolationParameters, effects: Sequence[AppliedEffect] = ()):
         """The augmented full building of one test."""
-        return augmented_building(full_building(iso, self.superstructure, self.lam, self.n_bearings), effects)
+        return augmented_building(full_building(iso, self._floors, self.lam_for(iso), self.n_bearings), effects)
 
     def scaled(self, iso: IsolationParameters, effects: Sequence[AppliedEffect], data: IsolationData
                ) -> IsolationParameters:
@@ -153,8 +170,17 @@ class ModelFit:
     def n_parameters(self) -> int:
         return sum(len(a.effect.parameters) for a in self.effects) + len(RATIOS) * len(self.isolation)
 
+    @property
+    def added(self) -> tuple[AppliedEffect, ...]:
+        """The effects beyond the base model's own refinements."""
+        return tuple(a for a in self.effects if a.effect.family != "base")
+
+    @property
+    def total_sse(self) -> float:
+        return float(sum(self.sse.values()))
+
     def label(self) -> str:
-        return "base" + "".join(f" + {a.effect.name}" for a in self.effects if a.effect.name != "superstructure_scale")
+        return "base" + "".join(f" + {a.effect.name}" for a in self.added)
 
 
 def _with(iso: IsolationParameters, ratios: Sequence[float]) -> IsolationParameters:
@@ -228,13 +254,14 @@ def _ratio_bounds(r: Sequence[float]) -> tuple[list[float], list[float], list[fl
 def _space(layout: _Layout, start_eff: Sequence[AppliedEffect], start_iso: Mapping[str, Sequence[float]],
            sigma0: float, sigma0_effects: float) -> ParameterSpace:
     x0, lo, hi, logs, sig = [], [], [], [], []
-    for e, a in zip(layout.effects, start_eff):
+    for k, (e, a) in enumerate(zip(layout.effects, start_eff)):
         for p in e.parameters:
             x0.append(min(max(a.values[p.name], p.lower), p.upper))
             lo.append(p.lower)
             hi.append(p.upper)
             logs.append(p.log)
-            sig.append(sigma0_effects)
+            # the effect being added searches widely; the others were fitted already (warm)
+            sig.append(sigma0_effects if k == len(layout.effects) - 1 else sigma0)
     for t in layout.tests:
         x, l, h = _ratio_bounds(start_iso[t])
         x0 += x
@@ -247,7 +274,7 @@ def _space(layout: _Layout, start_eff: Sequence[AppliedEffect], start_iso: Mappi
 
 def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence[AppliedEffect],
               start: Mapping[str, IsolationParameters], *, max_evaluations: int = 1200, sigma0: float = 0.1,
-              sigma0_effects: float = 0.3, seed: int = 1) -> ModelFit:
+              sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0) -> ModelFit:
     """Refit a model's effect parameters and every training test's ratios (warm start).
 
     Parameters
@@ -262,7 +289,12 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         CMA-ES budget (one run); 0 evaluates the start point only.
     sigma0, sigma0_effects : float
         Initial CMA-ES steps (fractions of the box) of the ratios (warm: small) and of the
-        effects' parameters (new ones start from a guess: large).
+        effects' parameters (new ones start from their null values: large).
+    scan : int
+        Sobol points of the last effect's parameters (the rest at the start) evaluated in one
+        batch before the CMA-ES, which then starts from the best of them and the start.
+
+    The result is never worse than the start point on the training misfit.
     """
     layout = _Layout(tuple(a.effect for a in effects), tuple(d.test_id for d in train))
     meas = {d.test_id: measured_channels(d) for d in train}
@@ -282,15 +314,18 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         return f
 
     space = _space(layout, effects, {t: start[t].ratios for t in layout.tests}, sigma0, sigma0_effects)
+    n_eval = 0
+    if scan > 0 and effects and effects[-1].effect.parameters:
+        space, n_eval = _scanned(space, evaluate, len(effects[-1].effect.parameters), layout, scan, seed)
     if max_evaluations > 0 and len(space.names):
         res = minimize(evaluate, space, runs=1, seed=seed, options={"maxfevals": max_evaluations},
                        scheduler=None, progress=False)
-        x, n_eval = np.asarray(res.best_x), sum(r.evaluations for r in res.runs)
+        x, n_eval = np.asarray(res.best_x), n_eval + sum(r.evaluations for r in res.runs)
         x0 = np.asarray(space.x0)
         if evaluate(x0[None])[0] < evaluate(x[None])[0]:
             x = x0
     else:
-        x, n_eval = np.asarray(space.x0), 1
+        x, n_eval = np.asarray(space.x0), n_eval + 1
     applied, rat = layout.split(x)
     by_id = {d.test_id: d for d in train}
     isolation = {t: base.scaled(_with(start[t], rat[t]), applied, by_id[t]) for t in layout.tests}
@@ -301,6 +336,28 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         for k, v in _normalised_sse(meas[d.test_id], ch).items():
             sse[k] = sse.get(k, 0.0) + float(v[0])
     return ModelFit(tuple(applied), isolation, errors, sse, n_eval)
+
+
+def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, seed: int
+             ) -> tuple[ParameterSpace, int]:
+    """``space`` started at the best of its start and ``n`` (rounded up to a power of 2) Sobol
+    points of the last effect's ``k`` parameters (log-uniform where searched in logs), the rest
+    held; and the evaluations."""
+    from scipy.stats import qmc
+
+    j = sum(len(e.parameters) for e in layout.effects) - k
+    x0 = np.asarray(space.x0, dtype=float)
+    lo, hi = np.asarray(space.lower[j:j + k]), np.asarray(space.upper[j:j + k])
+    logs = np.asarray(space.log_scale[j:j + k] if space.log_scale else [False] * k)
+    u = qmc.Sobol(k, scramble=True, seed=seed).random_base2(max(0, math.ceil(math.log2(n))))
+    n = u.shape[0]
+    safe_lo = np.where(logs, lo, 1.0)
+    pts = np.where(logs, safe_lo * (np.where(logs, hi, 1.0) / safe_lo) ** u, lo + u * (hi - lo))
+    X = np.tile(x0, (n + 1, 1))
+    X[1:, j:j + k] = pts
+    f = evaluate(X)
+    best = int(np.argmin(f))
+    return dataclasses.replace(space, x0=tuple(X[best])), n + 1
 
 
 def heldout_errors(base: BaseModel, fit: ModelFit, validate: Sequence[IsolationData],
@@ -339,37 +396,222 @@ def _transfer(fit: ModelFit, base_fit: ModelFit, start: IsolationParameters) -> 
     return _with(start, r)
 
 
+def _mean_error(errors: Mapping[str, Mapping[str, float]]) -> float | None:
+    if not errors:
+        return None
+    return float(np.mean([np.mean(list(e.values())) for e in errors.values()]))
+
+
+def _delta_bic(old: ModelFit, new: ModelFit, n_eff: Mapping[str, float]) -> float:
+    """BIC(new) − BIC(old) with Gaussian channel residuals of n_eff,c independent samples each."""
+    ll = sum(n_eff[c] * math.log(max(new.sse[c], 1e-300) / max(old.sse[c], 1e-300)) for c in old.sse)
+    return float(ll + (new.n_parameters - old.n_parameters) * math.log(sum(n_eff.values())))
+
+
+def _force_residuals(base: BaseModel, fit: ModelFit, data: Sequence[IsolationData]) -> dict[str, IsolationForceResidual]:
+    out = {}
+    for d in data:
+        try:
+            out[d.test_id] = isolation_force_residual(d, base.building(fit.isolation[d.test_id], fit.effects))
+        except HbisError:
+            continue
+    return out
+
+
 @dataclass(frozen=True)
-class CandidateRecord:
-    """What the loop did with one candidate in one round.
+class ReleaseSettings:
+    """Budgets and decision settings of the release loop.
 
     Attributes
     ----------
-    name : str
-    round : int
-    score : float
-        Fraction of the training SSE the probe removed.
-    feature_r2 : float or None
-        Partial R² of the effect's force feature on the isolation-force residual.
-    decision : str
-        ``"accepted"``, ``"rejected: ..."`` or ``"not refitted (score ...)"``.
-    error : float or None
-        Training error of the full refit [%].
-    heldout_error : float or None
-        Held-out error of the full refit [%].
-    delta_bic : float or None
-    parameters : dict
+    top_k, min_score, max_rounds
+        Refit the ``top_k`` best probes scoring at least ``min_score``; at most ``max_rounds``.
+    rule : AcceptanceRule
+    probe_scan : int
+        Sobol points of a probe's scan of the effect's own parameters.
+    probe_evaluations, fit_evaluations, heldout_evaluations, polish_evaluations : int
+        CMA-ES budgets of a probe, a full refit, a held-out isolation refit, and the small-step
+        refit of an accepted model.
+    warm_sigma0 : float
+        Initial step of the isolation ratios in probes and refits (fraction of their box).
+    seed : int
     """
 
-    name: str
-    round: int
-    score: float
-    feature_r2: float | None
-    decision: str
-    error: float | None = None
-    heldout_error: float | None = None
-    delta_bic: float | None = None
-    parameters: dict[str, float] = field(default_factory=dict)
+    top_k: int = 2
+    min_score: float = 0.02
+    max_rounds: int = 3
+    rule: AcceptanceRule = AcceptanceRule()
+    probe_scan: int = 64
+    probe_evaluations: int = 400
+    fit_evaluations: int = 1200
+    heldout_evaluations: int = 600
+    polish_evaluations: int = 1500
+    warm_sigma0: float = 0.05
+    seed: int = 1
+
+
+class ReleaseProblem:
+    """The release-test diagnosis as a :class:`hbis.loop.core.Problem`."""
+
+    def __init__(self, base: BaseModel, train: Sequence[IsolationData], validate: Sequence[IsolationData],
+                 start: Mapping[str, IsolationParameters], library: Sequence[ReleaseEffect],
+                 settings: ReleaseSettings, base_fit: ModelFit, n_eff: Mapping[str, float]):
+        self.base, self.train, self.validate = base, list(train), list(validate)
+        self.start, self.library, self.settings = dict(start), tuple(library), settings
+        self.base_fit, self.n_eff = base_fit, dict(n_eff)
+        self.n_floors = base.superstructure.n_floors
+        self._held: dict[int, tuple[dict, dict]] = {}
+
+    # --- what a fit of a candidate starts from -------------------------------------------------
+    def _with_effect(self, current: ModelFit, e: ReleaseEffect, values: Mapping[str, float]
+                     ) -> tuple[AppliedEffect, ...]:
+        """``current``'s effects plus ``e`` (and the superstructure's modes when ``e`` interacts
+        with it and they are not free yet), the new ones at ``values`` / null."""
+        effects = list(current.effects)
+        if "superstructure" in e.interacts and not any(a.effect.name == "superstructure_modes" for a in effects):
+            modes = superstructure_modes(self.n_floors)
+            base_n = sum(1 for a in effects if a.effect.family == "base")
+            effects.insert(base_n, AppliedEffect(modes, modes.start()))
+        effects.append(AppliedEffect(e, dict(values)))
+        return tuple(effects)
+
+    # --- Problem ---------------------------------------------------------------------------------
+    def candidates(self, current: ModelFit) -> Sequence[ReleaseEffect]:
+        used = {a.effect.name for a in current.effects}
+        return [e for e in self.library if e.name not in used]
+
+    def sse(self, fit: ModelFit) -> float:
+        return fit.total_sse
+
+    def probe(self, current: ModelFit, e: ReleaseEffect):
+        st = self.settings
+        if e.sense is not None:
+            return self._probe_sensor(current, e)
+        fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
+                        max_evaluations=st.probe_evaluations, sigma0=st.warm_sigma0, seed=st.seed,
+                        scan=st.probe_scan)
+        return fit.total_sse, fit, dict(fit.effects[-1].values)
+
+    def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):
+        """Best training misfit of a sensor effect on the current model's channels (no simulation):
+        a bounded Powell search from the null values, kept only if it improves on them."""
+        from scipy.optimize import minimize as local
+
+        chans = [(d, measured_channels(d), _channels(self.base, d, [current.isolation[d.test_id]], [current.effects]))
+                 for d in self.train]
+
+        def total(x) -> float:
+            v = dict(zip(e.names, map(float, x)))
+            out = 0.0
+            for d, meas, ch in chans:
+                sensed = e.sense(ch, v, d.dt)
+                out += float(np.sum([np.sum(v) for v in _normalised_sse(meas, sensed).values()]))
+            return out
+
+        x0 = np.array([p.start for p in e.parameters])
+        bounds = [(p.lower, p.upper) for p in e.parameters]
+        res = local(total, x0, method="Powell", bounds=bounds, options={"xtol": 1e-4, "ftol": 1e-10})
+        x = res.x if res.fun < total(x0) else x0
+        return float(min(res.fun, total(x0))), None, dict(zip(e.names, map(float, x)))
+
+    def refit(self, current: ModelFit, e: ReleaseEffect, values: Mapping[str, float], probe: ModelFit | None
+              ) -> ModelFit:
+        st = self.settings
+        if probe is not None:
+            effects, warm = probe.effects, probe.isolation
+        else:
+            effects, warm = self._with_effect(current, e, values), current.isolation
+        return fit_model(self.base, self.train, effects, warm, max_evaluations=st.fit_evaluations,
+                         sigma0=st.warm_sigma0, sigma0_effects=0.1, seed=st.seed)
+
+    def heldout_detail(self, fit: ModelFit) -> tuple[dict, dict]:
+        """(validation test → channel → NRMSE [%], validation test → IsolationParameters)."""
+        key = id(fit)
+        if key not in self._held:
+            hs = {d.test_id: _transfer(fit, self.base_fit, self.start[d.test_id]) for d in self.validate}
+            self._held[key] = heldout_errors(self.base, fit, self.validate, hs,
+                                             max_evaluations=self.settings.heldout_evaluations, seed=self.settings.seed)
+        return self._held[key]
+
+    def heldout(self, fit: ModelFit) -> float | None:
+        if not self.validate:
+            return None
+        return _mean_error(self.heldout_detail(fit)[0])
+
+    def train_error(self, fit: ModelFit) -> float:
+        return fit.error
+
+    def delta_bic(self, current: ModelFit, fit: ModelFit) -> float:
+        return _delta_bic(current, fit, self.n_eff)
+
+    def values(self, fit: ModelFit) -> Mapping[str, float]:
+        return dict(fit.effects[-1].values)
+
+    def polish(self, fit: ModelFit) -> ModelFit:
+        st = self.settings
+        small = fit_model(self.base, self.train, fit.effects, fit.isolation, max_evaluations=st.polish_evaluations,
+                          sigma0=0.2 * st.warm_sigma0, sigma0_effects=0.05, seed=st.seed)
+        best = small if small.total_sse <= fit.total_sse else fit
+        local = _least_squares_polish(self.base, self.train, best)
+        return local if local.total_sse < best.total_sse else best
+
+
+def _least_squares_polish(base: BaseModel, train: Sequence[IsolationData], fit: ModelFit) -> ModelFit:
+    """The added effects' parameters polished by :func:`scipy.optimize.least_squares` on the
+    stacked channel residuals (each channel divided by its measured RMS norm, so that the sum of
+    squares is the fit's misfit), the isolation held; the Jacobian by forward differences, all
+    columns simulated in one batch per test."""
+    from scipy.optimize import least_squares
+
+    idx = [i for i, a in enumerate(fit.effects) if a.effect.family != "base" and a.effect.parameters]
+    params = [(i, p) for i in idx for p in fit.effects[i].effect.parameters]
+    if not params:
+        return fit
+    meas = {d.test_id: measured_channels(d) for d in train}
+    norm = {d.test_id: {k: float(np.sqrt(np.sum(m**2))) for k, m in meas[d.test_id].items()} for d in train}
+
+    def to_z(values):
+        return np.array([math.log(v) if p.log else v for (i, p), v in zip(params, values)])
+
+    def from_z(z):
+        return [math.exp(x) if p.log else x for (i, p), x in zip(params, z)]
+
+    lo = np.array([math.log(p.lower) if p.log else p.lower for _, p in params])
+    hi = np.array([math.log(p.upper) if p.log else p.upper for _, p in params])
+
+    def effects_at(z):
+        vals = from_z(z)
+        out = list(fit.effects)
+        for (i, p), v in zip(params, vals):
+            a = out[i]
+            out[i] = AppliedEffect(a.effect, {**a.values, p.name: v})
+        return tuple(out)
+
+    def residuals(Z: np.ndarray) -> np.ndarray:
+        rows = []
+        for d in train:
+            ch = _channels(base, d, [fit.isolation[d.test_id]] * len(Z), [effects_at(z) for z in Z])
+            rows.append(np.hstack([(ch[k] - m) / norm[d.test_id][k] for k, m in meas[d.test_id].items()]))
+        r = np.hstack(rows)
+        return np.where(np.isfinite(r), r, 1.0)
+
+    z0 = np.clip(to_z([fit.effects[i].values[p.name] for i, p in params]), lo, hi)
+    step = 1e-4 * np.maximum(hi - lo, 1e-12)
+
+    def fun(z):
+        return residuals(z[None])[0]
+
+    def jac(z):
+        zz = np.clip(z, lo, hi - step)
+        Z = np.vstack([zz] + [zz + np.eye(len(zz))[k] * step[k] for k in range(len(zz))])
+        R = residuals(Z)
+        return ((R[1:] - R[0]) / step[:, None]).T
+
+    try:
+        res = least_squares(fun, z0, jac=jac, bounds=(lo, hi), max_nfev=20, x_scale="jac")
+    except (ValueError, HbisError):
+        return fit
+    return fit_model(base, train, effects_at(res.x), fit.isolation, max_evaluations=0)
 
 
 @dataclass(frozen=True)
@@ -381,19 +623,28 @@ class Diagnosis:
     base, final : ModelFit
     candidates : tuple of CandidateRecord
     error_before, error_after : float
-        Training error of the base and final model.
+        Training error of the refitted base and of the final model [%].
     heldout_error_before, heldout_error_after : float or None
+        Held-out error of the refitted base and of the final model [%].
     heldout_before, heldout_after : dict
         Validation test → channel → NRMSE [%].
-    heldout_isolation : dict
-        Validation test → IsolationParameters under the final model.
+    heldout_isolation, heldout_isolation_before : dict
+        Validation test → IsolationParameters under the final and the refitted base model.
+    base_model : BaseModel
+        What every model shares (superstructure, λ): with a fit's effects and a test's isolation
+        it makes that test's building (:mod:`hbis.loop.release.export`).
     identified : dict
         Test → channel → NRMSE [%] of the identified model the loop starts from (stage 1, stage 2
         and the synthesis λ, nothing refitted), training and validation tests.
     force_residual_before, force_residual_after : dict
-        Training test → IsolationForceResidual.
-    sparse : SparseStructure
-        STLSQ of the final force residual on generic state features.
+        Training test → IsolationForceResidual [kN].
+    ambiguities : tuple of Ambiguity
+    runner_up : tuple
+        Per round with several accepted candidates: (name, held-out margin [pp]).
+    findings : tuple of Finding
+        What the identification and the loop could not fit as the model assumes.
+    pointer : Pointer
+        Where the final residual sits, in physical terms.
     amplitude : dict
         ``{"u0_m": [...], "k0_m": [...], "slope_log_k0_log_u0": float or None}`` over all tests.
     wall_time_s : float
@@ -409,10 +660,15 @@ class Diagnosis:
     heldout_before: dict[str, dict[str, float]]
     heldout_after: dict[str, dict[str, float]]
     heldout_isolation: dict[str, IsolationParameters]
+    heldout_isolation_before: dict[str, IsolationParameters]
+    base_model: BaseModel
     identified: dict[str, dict[str, float]]
     force_residual_before: dict[str, IsolationForceResidual]
     force_residual_after: dict[str, IsolationForceResidual]
-    sparse: SparseStructure
+    ambiguities: tuple[Ambiguity, ...]
+    runner_up: tuple
+    findings: tuple[Finding, ...]
+    pointer: Pointer
     amplitude: dict
     wall_time_s: float
 
@@ -423,31 +679,36 @@ class Diagnosis:
 
     @property
     def effects(self) -> tuple[AppliedEffect, ...]:
-        """The effects the loop added (the base model's own refinement excluded)."""
-        return self.final.effects[len(self.base.effects):]
+        """The effects the loop added (the base model's own refinements excluded)."""
+        return self.final.added
 
     def as_dict(self) -> dict:
-        """The JSON object of issue 5 (``effects``, ``error_*``, ``candidates``) plus details."""
+        """JSON-ready summary: effects with their family, errors before/after, candidates,
+        ambiguities, findings, the pointer and the details."""
         return {
+            "train": list(self.final.isolation),
+            "validate": list(self.heldout_isolation),
             "model": self.final.label(),
-            "base_refinement": [a.as_dict() for a in self.base.effects],
+            "base_refinement": [a.as_dict() for a in self.final.effects if a.effect.family == "base"],
             "effects": [a.as_dict() for a in self.effects],
+            "families": [a.effect.family for a in self.effects],
+            "ambiguous": [a.as_dict() for a in self.ambiguities],
+            "runner_up": [{"name": n, "margin_pp": m} for n, m in self.runner_up],
             "error_before": self.error_before,
             "error_after": self.error_after,
             "heldout_error_before": self.heldout_error_before,
             "heldout_error_after": self.heldout_error_after,
             "heldout_identified_error": self.heldout_identified_error,
             "identified_errors": self.identified,
-            "candidates": [{"name": c.name, "round": c.round, "score": c.score, "feature_r2": c.feature_r2,
-                            "decision": c.decision, "error": c.error, "heldout_error": c.heldout_error,
-                            "delta_bic": c.delta_bic, "parameters": c.parameters} for c in self.candidates],
+            "candidates": [c.as_dict() for c in self.candidates],
+            "findings": [f.as_dict() for f in self.findings],
+            "unexplained": self.pointer.as_dict(),
             "train_errors": {"before": self.base.errors, "after": self.final.errors},
             "heldout_errors": {"before": self.heldout_before, "after": self.heldout_after},
             "isolation": {t: dict(zip(RATIOS, p.ratios)) | {"m": p.m, "mu": p.muN_m * p.m / p.N}
                           for t, p in {**self.final.isolation, **self.heldout_isolation}.items()},
             "isolation_units": {"k0_m": "1/s2", "k1_m": "1/s2", "Q_m": "m/s2", "muN_m": "m/s2", "zeta": "-",
                                 "m": "t (from the push force)", "mu": "- (mu_max with velocity friction)"},
-            "unexplained_structure": {"terms": self.sparse.terms, "explained": self.sparse.explained},
             "amplitude_dependence": self.amplitude,
             "error_unit": "NRMSE % = RMS(model - measured)/RMS(measured), mean over channels "
                           "(u_b, v_b and the absolute acceleration of every level)",
@@ -455,62 +716,16 @@ class Diagnosis:
         }
 
 
-def _mean_error(errors: Mapping[str, Mapping[str, float]]) -> float | None:
-    if not errors:
-        return None
-    return float(np.mean([np.mean(list(e.values())) for e in errors.values()]))
-
-
-def _delta_bic(old: ModelFit, new: ModelFit, n_eff: Mapping[str, float]) -> float:
-    """BIC(new) − BIC(old) with Gaussian channel residuals of n_eff,c independent samples each."""
-    ll = sum(n_eff[c] * math.log(max(new.sse[c], 1e-300) / max(old.sse[c], 1e-300)) for c in old.sse)
-    return float(ll + (new.n_parameters - old.n_parameters) * math.log(sum(n_eff.values())))
-
-
-def _feature_r2(effect: ReleaseEffect, force: Sequence[IsolationForceResidual]) -> float | None:
-    """Largest partial R² of the effect's force feature over the base regressors u, v, sign v,
-    scanning its parameters on a 5-point grid each (moving samples of all training tests)."""
-    if effect.feature is None:
-        return None
-    u = np.concatenate([f.u[f.moving] for f in force])
-    v = np.concatenate([f.v[f.moving] for f in force])
-    r = np.concatenate([f.residual[f.moving] for f in force])
-    B = np.column_stack([u, v, np.sign(v), np.ones_like(u)])
-    rb = r - B @ np.linalg.lstsq(B, r, rcond=None)[0]
-    if not rb @ rb > 0:
-        return 0.0
-    grids = [np.geomspace(p.lower, p.upper, 5) if p.log else np.linspace(p.lower, p.upper, 5)
-             for p in effect.parameters]
-    best = 0.0
-    for point in np.array(np.meshgrid(*grids, indexing="ij")).reshape(len(grids), -1).T:
-        phi = effect.feature(u, v, dict(zip(effect.names, point)))
-        phi = phi - B @ np.linalg.lstsq(B, phi, rcond=None)[0]
-        if phi @ phi > 0:
-            best = max(best, float((phi @ rb) ** 2 / (phi @ phi) / (rb @ rb)))
-    return best
-
-
-def _probe_sensor(base: BaseModel, fit: ModelFit, train: Sequence[IsolationData], effect: ReleaseEffect,
-                  n: int = 41) -> tuple[float, dict[str, float]]:
-    """Best training SSE over a scan of a one-parameter sensor effect on the current model."""
-    p = effect.parameters[0]
-    grid = np.linspace(p.lower, p.upper, n)
-    total = np.zeros(n)
-    for d in train:
-        ch = _channels(base, d, [fit.isolation[d.test_id]], [fit.effects])
-        tiled = {k: np.repeat(v, n, axis=0) for k, v in ch.items()}
-        for i, g in enumerate(grid):
-            one = effect.sense({k: v[i:i + 1] for k, v in tiled.items()}, {p.name: g}, d.dt)
-            for k in tiled:
-                tiled[k][i] = one[k][0]
-        total += sum(_normalised_sse(measured_channels(d), tiled).values())
-    i = int(np.argmin(total))
-    return float(total[i]), {p.name: float(grid[i])}
-
-
-def _force_residuals(base: BaseModel, fit: ModelFit, data: Sequence[IsolationData]) -> dict[str, IsolationForceResidual]:
-    return {d.test_id: isolation_force_residual(d, base.building(fit.isolation[d.test_id], fit.effects))
-            for d in data}
+def _base_findings(base: BaseModel, start: Mapping[str, IsolationParameters]) -> list[Finding]:
+    out = []
+    for t, iso in start.items():
+        lam = base.lam_for(iso)
+        if lam < base.lam:
+            out.append(Finding("synthesis", "lambda",
+                               f"test {t}: λ = {base.lam:.4g} would put {base.lam * base.superstructure.masses.sum():.1f} t "
+                               f"on the floors, more than {FLOOR_SHARE_MAX:.0%} of the {iso.m:.1f} t its push force "
+                               f"gives; λ cut to {lam:.4g} for this test"))
+    return out
 
 
 def diagnose_release_data(
@@ -520,17 +735,9 @@ def diagnose_release_data(
     start: Mapping[str, IsolationParameters] | None = None,
     *,
     library: Sequence[ReleaseEffect] | None = None,
-    top_k: int = 2,
-    min_score: float = 0.02,
-    min_drop_pp: float = 0.2,
-    min_drop_rel: float = 0.03,
-    max_rounds: int = 3,
-    probe_evaluations: int = 500,
-    fit_evaluations: int = 1200,
-    heldout_evaluations: int = 600,
-    polish_evaluations: int = 3000,
-    warm_sigma0: float = 0.1,
-    seed: int = 1,
+    settings: ReleaseSettings = ReleaseSettings(),
+    findings: Sequence[Finding] = (),
+    progress=None,
 ) -> Diagnosis:
     """Run the loop (module notes) on processed release tests.
 
@@ -543,134 +750,73 @@ def diagnose_release_data(
         Test id → stage-1 IsolationParameters (with mass) of every test.
     library : sequence of ReleaseEffect, optional
         Candidates; default :func:`release_library` of the compared channels.
-    top_k, min_score, min_drop_pp, min_drop_rel, max_rounds
-        Decision settings (module notes).
-    probe_evaluations, fit_evaluations, heldout_evaluations, polish_evaluations : int
-        CMA-ES budgets of a probe, a full refit, a held-out isolation refit, and the final refit
-        of an accepted model (small steps; its held-out error is then recomputed). Measured on the
-        vfriction twin: after 1200 evaluations v_ref = 0.019 m/s, μ_max = 0.0132; a 3000-evaluation
-        polish gives 0.0243 m/s and 0.0147 from two different step sizes alike (truth 0.03, 0.016).
-    warm_sigma0 : float
-        Initial step of the ratios in probes and refits (fraction of their box). A model effect is
-        probed twice, with ``warm_sigma0`` and ``0.3 · warm_sigma0``, and refitted with the step of
-        the better probe. Measured: with 0.03 alone velocity friction is lost (v_ref → 0.006 or
-        0.29 m/s); with 0.1 alone an appendage is (the ratios jump out of its narrow valley);
-        0.03 finds the appendage's 2.5 Hz in 500 evaluations.
+    settings : ReleaseSettings
+    findings : sequence of Finding
+        Findings of the identification the loop starts from (reported with its own).
+    progress : callable, optional
+        ``progress(text)`` called at every step (probe, refit, polish).
 
     Returns
     -------
     Diagnosis
     """
     t0 = _time.perf_counter()
+    say = progress or (lambda text: None)
     if not train:
         raise ConfigError("diagnosis: no training test")
     start = dict(start or {})
     missing = [d.test_id for d in (*train, *validate) if d.test_id not in start]
     if missing:
         raise ConfigError(f"diagnosis: no stage-1 start for test(s) {missing}")
-    library = tuple(library if library is not None else release_library(tuple(compared_channels(train[0]))))
+    st = settings
+    library = tuple(library if library is not None else
+                    release_library(compared_channels(train[0]), base.superstructure.n_floors))
     neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
+    found = list(findings) + _base_findings(base, start)
+    say("identified model")
     identified = {d.test_id: fit_model(base, [d], neutral, start, max_evaluations=0).errors[d.test_id]
                   for d in (*train, *validate)}
-    base_fit = fit_model(base, train, neutral, start, max_evaluations=fit_evaluations, seed=seed)
+    say("base refit")
+    base_fit = fit_model(base, train, neutral, start, max_evaluations=st.fit_evaluations, seed=st.seed)
     n_eff = {}
     for d in train:
         ch = _channels(base, d, [base_fit.isolation[d.test_id]], [base_fit.effects])
         for k, m in measured_channels(d).items():
-            n_eff[k] = n_eff.get(k, 0.0) + effective_samples(ch[k][0] - m)
-    held_start = {d.test_id: start[d.test_id] for d in validate}
-    held_base, held_iso_base = heldout_errors(base, base_fit, validate, held_start,
-                                              max_evaluations=heldout_evaluations, seed=seed)
-    current, held_current, held_iso = base_fit, held_base, held_iso_base
-    records: list[CandidateRecord] = []
-    used: set[str] = set()
-    for rnd in range(1, max_rounds + 1):
-        force = list(_force_residuals(base, current, train).values())
-        total = sum(current.sse.values())
-        probes = []
-        for e in library:
-            if e.name in used:
-                continue
-            if e.sense is not None:
-                sse, values = _probe_sensor(base, current, train, e)
-                probe, sigma = None, warm_sigma0
-            else:
-                sigma, probe = min(((sg, fit_model(base, train, current.effects + (AppliedEffect(e, e.start()),),
-                                                   current.isolation, max_evaluations=probe_evaluations, sigma0=sg,
-                                                   seed=seed))
-                                    for sg in (warm_sigma0, 0.3 * warm_sigma0)), key=lambda p: sum(p[1].sse.values()))
-                sse, values = sum(probe.sse.values()), dict(probe.effects[-1].values)
-            probes.append((1 - sse / total, e, values, probe, _feature_r2(e, force), sigma))
-        probes.sort(key=lambda p: -p[0])
-        accepted = []
-        for rank, (score, e, values, probe, fr2, sigma) in enumerate(probes):
-            if rank >= top_k or score < min_score:
-                records.append(CandidateRecord(e.name, rnd, score, fr2, f"not refitted (score {score:.3f})",
-                                               parameters=values))
-                continue
-            warm = probe.isolation if probe is not None else current.isolation
-            cand = fit_model(base, train, current.effects + (AppliedEffect(e, values),), warm,
-                             max_evaluations=fit_evaluations, sigma0=sigma, seed=seed)
-            dbic = _delta_bic(current, cand, n_eff)
-            params = dict(cand.effects[-1].values)
-            if validate:
-                hs = {t: _transfer(cand, base_fit, s) for t, s in held_start.items()}
-                h, hi = heldout_errors(base, cand, validate, hs, max_evaluations=heldout_evaluations, seed=seed)
-                before, after = _mean_error(held_current), _mean_error(h)
-                need = max(min_drop_pp, min_drop_rel * before)
-                ok = before - after >= need and dbic < 0
-                why = (f"held-out {before:.2f} → {after:.2f} % (needs a drop of {need:.2f}), ΔBIC {dbic:.1f}")
-            else:
-                h, hi, after, ok = {}, {}, None, dbic < 0
-                why = f"ΔBIC {dbic:.1f} (no held-out test)"
-            records.append(CandidateRecord(e.name, rnd, score, fr2, ("accepted: " if ok else "rejected: ") + why,
-                                           cand.error, after, dbic, params))
-            if ok:
-                accepted.append((after if after is not None else dbic, cand, h, hi, e.name, len(records) - 1))
-        if not accepted:
-            break
-        _, chosen, _, _, name, _ = min(accepted, key=lambda a: a[0])
-        used.add(name)
-        current = fit_model(base, train, chosen.effects, chosen.isolation, max_evaluations=polish_evaluations,
-                            sigma0=0.2 * warm_sigma0, sigma0_effects=0.1, seed=seed)
-        if validate:
-            hs = {t: _transfer(current, base_fit, s) for t, s in held_start.items()}
-            held_current, held_iso = heldout_errors(base, current, validate, hs,
-                                                    max_evaluations=heldout_evaluations, seed=seed)
-        for _, _, _, _, other, idx in accepted:
-            if other != name:
-                rec = records[idx]
-                records[idx] = CandidateRecord(rec.name, rec.round, rec.score, rec.feature_r2,
-                                               "accepted, but another explained the held-out data better: "
-                                               + rec.decision.split(": ", 1)[1], rec.error, rec.heldout_error,
-                                               rec.delta_bic, rec.parameters)
-    force_after = _force_residuals(base, current, train)
-    names, Theta, resid = None, [], []
-    for d, f in zip(train, force_after.values()):
-        names, X = state_features(f.u, f.v, d.dt)
-        Theta.append(X[f.moving])
-        resid.append(f.residual[f.moving])
-    sparse = sparse_structure(names, np.vstack(Theta), np.concatenate(resid))
-    every = {**current.isolation, **held_iso}
+            r = ch[k][0] - m
+            n_eff[k] = n_eff.get(k, 0.0) + (effective_samples(r) if np.all(np.isfinite(r)) else float(r.size))
+    problem = ReleaseProblem(base, train, validate, start, library, st, base_fit, n_eff)
+    held_base, held_iso_base = problem.heldout_detail(base_fit) if validate else ({}, {})
+    rounds = run_rounds(problem, base_fit, rule=st.rule, top_k=st.top_k, min_score=st.min_score,
+                        max_rounds=st.max_rounds, progress=say)
+    final = rounds.final
+    held_final, held_iso = problem.heldout_detail(final) if validate else ({}, {})
+    force_after = _force_residuals(base, final, train)
+    say("pointer")
+    pointer = point_at_residual(train, {d.test_id: _channels(base, d, [final.isolation[d.test_id]], [final.effects])
+                                        for d in train}, force_after)
+    every = {**final.isolation, **held_iso}
     u0 = {d.test_id: abs(d.u0) for d in (*train, *validate)}
     ids = sorted(every, key=lambda t: u0[t])
     slope = None
     if len({u0[t] for t in ids}) > 1:
         slope = float(np.polyfit(np.log([u0[t] for t in ids]), np.log([every[t].k0_m for t in ids]), 1)[0])
     amplitude = {"tests": ids, "u0_m": [u0[t] for t in ids], "k0_m": [every[t].k0_m for t in ids],
-                 "slope_log_k0_log_u0": slope}
+                 "slope_log_k0_log_u0": slope, "family": "rubber.amplitude"}
     return Diagnosis(
-        base=base_fit, final=current, candidates=tuple(records),
-        error_before=base_fit.error, error_after=current.error,
-        heldout_error_before=_mean_error(held_base), heldout_error_after=_mean_error(held_current),
-        heldout_before=held_base, heldout_after=held_current, heldout_isolation=held_iso, identified=identified,
+        base=base_fit, final=final, candidates=rounds.records,
+        error_before=base_fit.error, error_after=final.error,
+        heldout_error_before=_mean_error(held_base), heldout_error_after=_mean_error(held_final),
+        heldout_before=held_base, heldout_after=held_final, heldout_isolation=held_iso,
+        heldout_isolation_before=held_iso_base, base_model=base, identified=identified,
         force_residual_before=_force_residuals(base, base_fit, train), force_residual_after=force_after,
-        sparse=sparse, amplitude=amplitude, wall_time_s=_time.perf_counter() - t0,
+        ambiguities=rounds.ambiguities, runner_up=rounds.runner_up, findings=tuple(found), pointer=pointer,
+        amplitude=amplitude, wall_time_s=_time.perf_counter() - t0,
     )
 
 
+
 def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed: int = 1, scheduler=None
-                  ) -> tuple[BaseModel, dict[str, IsolationParameters]]:
+                  ) -> tuple[BaseModel, dict[str, IsolationParameters], tuple[Finding, ...]]:
     """The identified model the loop starts from: the identification pipeline
     (:func:`hbis.identify.pipeline.identify_building`, without refinement) on the first record,
     stage 1 on the others.
@@ -689,7 +835,7 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
 
     Returns
     -------
-    (BaseModel, {test id: IsolationParameters})
+    (BaseModel, {test id: IsolationParameters}, findings of the identification)
     """
     for pr in records:
         if isolation_data(pr).push_force_kN is None:
@@ -701,7 +847,27 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
         d = isolation_data(pr)
         start[d.test_id] = identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=runs,
                                               seed=seed, scheduler=scheduler, progress=False).parameters
-    return BaseModel(first.superstructure.model, first.synthesis.lam), start
+    found = list(first.findings)
+    for t, iso in start.items():
+        found += [Finding("isolation", name, f"test {t}: stage 1's {name} ended on its {side} bound")
+                  for name, side in ({} if t == first.test_id else _stage1_bounds(iso)).items()]
+    return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
+
+
+def _stage1_bounds(iso: IsolationParameters) -> dict[str, str]:
+    """Physical stage-1 parameters of ``iso`` outside the default stage-1 search box."""
+    from hbis.identify.stage1 import DEFAULT_SEARCH
+
+    ph = iso.physical() or {}
+    out = {}
+    for k, v in ph.items():
+        lo, hi = DEFAULT_SEARCH["lower"][k], DEFAULT_SEARCH["upper"][k]
+        span = hi - lo
+        if v <= lo + 1e-3 * span:
+            out[k] = "lower"
+        elif v >= hi - 1e-3 * span:
+            out[k] = "upper"
+    return out
 
 
 def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
@@ -729,7 +895,8 @@ def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
 
 
 def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, validate: Sequence[str] | None = None,
-                     *, seed: int = 1, runs: int = 1, superstructure_runs: int = 6, **options) -> Diagnosis:
+                     *, seed: int = 1, runs: int = 1, superstructure_runs: int = 6, scheduler=None,
+                     progress: bool | None = None, settings: ReleaseSettings | None = None, **options) -> Diagnosis:
     """The loop on a release-test dataset folder (``hbis diagnose`` for release tests).
 
     Parameters
@@ -741,6 +908,12 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
     seed : int
     runs, superstructure_runs : int
         IPOP runs of the base identification (:func:`identify_base`).
+    scheduler
+        Dask scheduler of the identification's searches (None: serial).
+    progress : bool, optional
+        A progress bar on stderr (None: when stderr is a terminal).
+    settings : ReleaseSettings, optional
+        Budgets and decisions (default :class:`ReleaseSettings` with ``seed``).
     **options
         Passed to :func:`diagnose_release_data`.
 
@@ -748,11 +921,25 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
     -------
     Diagnosis
     """
+    from tqdm.auto import tqdm
+
     t0 = _time.perf_counter()
     records = {pr.test_id: pr for pr in load_processed(dataset)}
     train, validate = default_split({t: pr.record.u0_m for t, pr in records.items()}, train, validate)
-    base, start = identify_base([records[t] for t in (*train, *validate)], runs=runs,
-                                superstructure_runs=superstructure_runs, seed=seed)
-    d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
-                              [isolation_data(records[t]) for t in validate], start, seed=seed, **options)
-    return Diagnosis(**{**d.__dict__, "wall_time_s": _time.perf_counter() - t0})
+    bar = tqdm(desc="hbis diagnose", unit="step", disable=None if progress is None else not progress, leave=False)
+
+    def say(text: str) -> None:
+        bar.set_postfix_str(text, refresh=False)
+        bar.update()
+
+    try:
+        say("identification")
+        base, start, found = identify_base([records[t] for t in (*train, *validate)], runs=runs,
+                                           superstructure_runs=superstructure_runs, seed=seed, scheduler=scheduler)
+        settings = settings or ReleaseSettings(seed=seed)
+        d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
+                                  [isolation_data(records[t]) for t in validate], start, settings=settings,
+                                  findings=found, progress=say, **options)
+    finally:
+        bar.close()
+    return dataclasses.replace(d, wall_time_s=_time.perf_counter() - t0)

@@ -1,40 +1,45 @@
 """Candidate building-level effects of a release test, and the engine run of an augmented model.
 
-An effect is a frozen description (:class:`ReleaseEffect`): a name, what it means physically, its
-parameters with units, bounds and start (:class:`EffectParameter`), and how it enters the model —
-either ``augment(building, values) -> Building`` (a device or a DOF the engine simulates) or
+An effect is a frozen description (:class:`ReleaseEffect`): a name, its family
+(:data:`hbis.loop.core.FAMILIES`), what it means physically, its parameters with units, bounds
+and null value (:class:`hbis.loop.core.EffectParameter`), and how it enters the model — either
+``augment(building, values) -> Building`` (a device or a DOF the engine simulates) or
 ``sense(channels, values, dt) -> channels`` (a transformation of one simulated channel: a sensor
-effect). Every effect but the appendage (which always adds a DOF) has values at which it is the
-base model: μ_min/μ_max = 1, μ_s/μ = 1, ζ_b = 0, r = 1, τ = 0, g = 1 (tested).
+effect). At its null values every effect is the base model (tested); an added DOF's null is its
+smallest mass, a DOF the sensors do not see.
 
 The base model is the identified full building of :func:`hbis.identify.synthesis.full_building`:
-one lumped bilinear rubber group (16 bearings), one Coulomb slider group of force μN, a linear
-viscous damper (stage-1 ζ) on the base, and the λ-scaled superstructure. Library
-(:func:`release_library`):
+one lumped bilinear rubber group, one Coulomb slider group, a linear viscous damper (stage-1 ζ)
+on the base, and the λ-scaled superstructure. Library (:func:`release_library`):
 
-``velocity_friction``
-    μ(v) = μ_max − (μ_max − μ_min)·exp(−|v|/v_ref) (PTFE–steel law) with the identified μ as μ_max:
-    parameters μ_min/μ_max [-] and v_ref [m/s]; breakaway at μ_min
-    (:class:`hbis.model.VelocityDependentSliders`).
-``breakaway_friction``
+``velocity_friction`` (friction.velocity)
+    μ(v) = μ_max − (μ_max − μ_min)·exp(−|v|/v_ref), the PTFE–steel law, with the identified μ as
+    μ_max: parameters μ_min/μ_max [-] and v_ref [m/s]; breakaway at μ_min.
+``breakaway_friction`` (friction.breakaway)
     Static coefficient μ_s above the sliding μ: parameter μ_s/μ [-].
-``bearing_viscosity``
-    Extra linear viscous damping in the bearings, c = 2 ζ_b √(n k0 m): parameter ζ_b [-]. The base
-    model's stage-1 ζ is the same device, so on a stage-1 model it can only explain a residual when
-    ζ was held; it stays in the library for base models without a damper.
-``second_rubber``
-    Smooth hysteresis: a fraction f of the rubber (k0, k1 and Q scaled by f) in a second parallel
+``bearing_viscosity`` (structure.damping)
+    Extra linear viscous damping in the bearings, c = 2 ζ_b √(n k0 m): parameter ζ_b [-].
+``second_rubber`` (rubber.smooth_hysteresis)
+    A gradual yield: a fraction f of the rubber (k0, k1 and Q scaled by f) in a second parallel
     elasto-plastic group whose yield displacement is r·u_y: parameters f [-], r [-].
-``appendage``
-    An additional structural DOF: a mass m_a = β·m on a spring-damper at the roof (frequency f_a,
-    damping ζ_a), taken from the base mass so that the total mass stays: β [-], f_a [Hz], ζ_a [-].
-``lag:<channel>``, ``gain:<channel>``
-    Sensor effects on one compared channel: a time lag τ [s] (model channel read at t − τ) and a
-    gain error g [-].
+``maxwell_rubber`` (rubber.viscoelastic)
+    A Maxwell branch in the rubber: a spring k_M = κ·k1 (all bearings) in series with a dashpot
+    c_M = τ·k_M, through an internal node of negligible mass (10⁻⁵ of the building): parameters
+    κ [-], τ [s].
+``dof:<level>`` (structure.dof)
+    An additional structural DOF on a level (base slab, a floor, the roof): a mass β·m on a
+    spring-damper (frequency f_a on a fixed level, damping ζ_a), taken from that level's mass so
+    that the total mass stays: β [-], f_a [Hz], ζ_a [-]. Its fit frees the superstructure's modal
+    frequencies too (``interacts``): stage 2 has absorbed the DOF into the modes it identified.
+``gain_lag:<channel>`` (sensor.gain_lag), ``offset:<channel>`` (sensor.offset)
+    Sensor effects on one compared channel: a gain g [-] with a time lag τ [s] (model read at
+    t − τ), and a constant offset [channel unit].
 
-Amplitude-dependent rubber stiffness is not an effect of one model: each test's isolation is
-refitted (:mod:`hbis.loop.release.diagnose`), and the per-test stiffness is regressed on the
-amplitude there.
+Amplitude-dependent rubber stiffness (rubber.amplitude) is not an effect of one model: each
+test's isolation is refitted (:mod:`hbis.loop.release.diagnose`), and the per-test stiffness is
+regressed on the amplitude there. Pressure-dependent friction (friction.pressure) cannot be told
+from a constant μ in a release test, where the sliders' axial load does not change; its signature
+is a μ that differs between tests, which the per-test isolation absorbs and the report shows.
 """
 
 from __future__ import annotations
@@ -49,6 +54,8 @@ import numpy as np
 from hbis.engine import Release
 from hbis.engine.batch import simulate_release
 from hbis.errors import ConfigError, ModelError
+from hbis.loop.core import FAMILIES, EffectParameter
+from hbis.model.sensors import SensorEffect
 from hbis.model import (
     BilinearBearing,
     Building,
@@ -64,44 +71,14 @@ __all__ = [
     "AppliedEffect",
     "release_library",
     "superstructure_scale",
+    "superstructure_modes",
     "sensor_effects",
+    "sensor_model",
     "model_effects",
     "augmented_building",
+    "with_node",
     "simulate_channels",
 ]
-
-
-@dataclass(frozen=True)
-class EffectParameter:
-    """One physical parameter of an effect.
-
-    Attributes
-    ----------
-    name, unit, meaning : str
-    lower, upper : float
-        Search bounds (physical units).
-    start : float
-        Start of the search, inside the bounds: a moderate effect, away from the values at which
-        the effect is the base model (there its other parameters are flat directions).
-    log : bool
-        Search in log coordinates (ranges spanning decades).
-    """
-
-    name: str
-    unit: str
-    lower: float
-    upper: float
-    start: float
-    meaning: str
-    log: bool = False
-
-    def __post_init__(self):
-        if not (math.isfinite(self.lower) and math.isfinite(self.upper) and self.lower < self.upper):
-            raise ConfigError(f"effect parameter {self.name}: bounds [{self.lower}, {self.upper}] are not an interval")
-        if not self.lower <= self.start <= self.upper:
-            raise ConfigError(f"effect parameter {self.name}: start {self.start} outside [{self.lower}, {self.upper}]")
-        if self.log and self.lower <= 0:
-            raise ConfigError(f"effect parameter {self.name}: log search needs lower > 0, got {self.lower}")
 
 
 @dataclass(frozen=True)
@@ -112,9 +89,9 @@ class ReleaseEffect:
     ----------
     name : str
     family : str
-        ``"friction"``, ``"rubber"``, ``"damping"``, ``"structure"`` or ``"sensor"``.
+        A key of :data:`hbis.loop.core.FAMILIES` (``"base"`` for the base model's own refinements).
     description : str
-        Physical meaning and signature, with units.
+        Physical meaning, with units.
     parameters : tuple of EffectParameter
     augment : callable or None
         ``augment(building, values) -> Building`` for model effects.
@@ -124,6 +101,8 @@ class ReleaseEffect:
     feature : callable or None
         ``feature(u, v, values) -> ndarray``: the shape of the isolation force the effect adds
         along a base motion u [m], v [m/s], up to a factor (the regressor of the force residual).
+    interacts : tuple of str
+        What its fit frees besides the isolation: ``"superstructure"`` (the modal frequencies).
     """
 
     name: str
@@ -133,16 +112,20 @@ class ReleaseEffect:
     augment: Callable[[Building, Mapping[str, float]], Building] | None = None
     sense: Callable[[dict, Mapping[str, float], float], dict] | None = None
     feature: Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray] | None = None
+    interacts: tuple[str, ...] = ()
 
     def __post_init__(self):
         if (self.augment is None) == (self.sense is None):
             raise ConfigError(f"effect {self.name}: give exactly one of augment (model) or sense (sensor)")
+        if self.family != "base" and self.family not in FAMILIES:
+            raise ConfigError(f"effect {self.name}: unknown family {self.family!r}; known: {sorted(FAMILIES)}")
 
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.parameters)
 
     def start(self) -> dict[str, float]:
+        """The probe's start: every parameter at its null value (:attr:`EffectParameter.start`)."""
         return {p.name: p.start for p in self.parameters}
 
 
@@ -154,10 +137,11 @@ class AppliedEffect:
     values: Mapping[str, float]
 
     def as_dict(self) -> dict:
-        """``{name, description, parameters: {p: {value, unit, meaning}}}``."""
-        return {"name": self.effect.name, "description": self.effect.description,
-                "parameters": {p.name: {"value": float(self.values[p.name]), "unit": p.unit, "meaning": p.meaning}
-                               for p in self.effect.parameters}}
+        """``{name, family, description, signature, parameters: {p: {value, unit, meaning, bounds, null}}}``."""
+        e = self.effect
+        return {"name": e.name, "family": e.family, "description": e.description,
+                "signature": FAMILIES.get(e.family, ""),
+                "parameters": {p.name: p.as_dict(self.values[p.name]) for p in e.parameters}}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -166,7 +150,8 @@ class AppliedEffect:
 
 def _sliders(building: Building) -> CoulombSliders | VelocityDependentSliders:
     if len(building.sliders) != 1:
-        raise ModelError(f"friction effects need one slider group on the base, the model has {len(building.sliders)}")
+        raise ModelError(f"friction effects need one slider group on the base, the model has "
+                         f"{len(building.sliders)}")
     return building.sliders[0]
 
 
@@ -174,7 +159,9 @@ def _velocity_friction(building: Building, v: Mapping[str, float]) -> Building:
     s = _sliders(building)
     mu_max = s.mu if isinstance(s, CoulombSliders) else s.mu_max
     mu_min = v["mu_min_ratio"] * mu_max
-    new = VelocityDependentSliders(mu_min, mu_max, v["v_ref_mps"], s.axial_load_kN, s.count, s.dof)
+    # breakaway at mu_min, unless the model already holds its own breakaway coefficient
+    mu_s = s.mu_static if isinstance(s, VelocityDependentSliders) and s.mu_static != s.mu_min else mu_min
+    new = VelocityDependentSliders(mu_min, mu_max, v["v_ref_mps"], s.axial_load_kN, s.count, s.dof, mu_static=mu_s)
     return dataclasses.replace(building, sliders=(new,))
 
 
@@ -204,24 +191,86 @@ def _second_rubber(building: Building, v: Mapping[str, float]) -> Building:
     return dataclasses.replace(building, bearings=(main, second) + building.bearings[1:])
 
 
-def _appendage(building: Building, v: Mapping[str, float]) -> Building:
+def with_node(building: Building, level: int, mass: float, k: float, c_link: float, c_ground: float) -> Building:
+    """``building`` with a DOF of ``mass`` [t] linked to ``level`` (0 = base slab) by a spring ``k``
+    [kN/m] and a dashpot ``c_link`` [kN·s/m], and to the ground by a dashpot ``c_ground``; the
+    mass is taken from the level's own, so that the total mass stays."""
     ss = building.superstructure
     if ss is None:
-        raise ModelError("appendage needs a superstructure (the roof to hang it on)")
-    m_a = v["mass_ratio"] * building.total_mass
-    if not building.base_mass - m_a > 0:
-        raise ModelError(f"appendage of {m_a:.1f} t exceeds the base mass {building.base_mass:.1f} t")
-    w = 2 * math.pi * v["freq_hz"]
-    k_a, c_a = m_a * w**2, 2 * v["zeta_a"] * m_a * w
+        raise ModelError("an added DOF needs a superstructure")
     n = ss.n_floors
+    if not 0 <= level <= n:
+        raise ModelError(f"an added DOF on level {level}: the building has levels 0..{n}")
+    masses = np.append(ss.masses, mass)
+    base = building.base_mass
+    if level == 0:
+        base -= mass
+        if not base > 0:
+            raise ModelError(f"an added DOF of {mass:.1f} t exceeds the base mass {building.base_mass:.1f} t")
+    else:
+        masses[level - 1] -= mass
+        if not masses[level - 1] > 0:
+            raise ModelError(f"an added DOF of {mass:.1f} t exceeds the mass of level {level}")
     K, C = np.zeros((n + 1, n + 1)), np.zeros((n + 1, n + 1))
     K[:n, :n], C[:n, :n] = ss.K, ss.C
-    link = np.zeros(n + 1)
-    link[n - 1], link[n] = -1.0, 1.0
-    K += k_a * np.outer(link, link)
-    C += c_a * np.outer(link, link)
-    new = Superstructure(np.append(ss.masses, m_a), K, C)
-    return dataclasses.replace(building, base_mass=building.base_mass - m_a, superstructure=new)
+    link = np.zeros(n + 1)  # relative coordinates: the node against the level (the base is the origin)
+    link[n] = 1.0
+    if level > 0:
+        link[level - 1] = -1.0
+    K += k * np.outer(link, link)
+    C += c_link * np.outer(link, link)
+    dampers = building.dampers + ((ViscousDamper(c_ground, dof=n + 1),) if c_ground > 0 else ())
+    return dataclasses.replace(building, base_mass=base, superstructure=Superstructure(masses, K, C),
+                               dampers=dampers)
+
+
+#: Mass or stiffness ratio at and below which an added DOF or a Maxwell branch is left out: the
+#: null value of those parameters, so that the probe starts from the base model itself.
+NULL_RATIO = 1e-5
+
+
+def _added_dof(level: int):
+    def augment(building: Building, v: Mapping[str, float]) -> Building:
+        if v["mass_ratio"] <= NULL_RATIO:
+            return building
+        m_a = v["mass_ratio"] * building.total_mass
+        w = 2 * math.pi * v["freq_hz"]
+        return with_node(building, level, m_a, m_a * w**2, 2 * v["zeta_a"] * m_a * w, 0.0)
+    return augment
+
+
+#: Mass of the Maxwell branch's internal node, as a fraction of the building mass: small enough
+#: that its own frequency lies far above the records' band.
+MAXWELL_NODE_FRACTION = 1e-5
+
+
+def _maxwell_rubber(building: Building, v: Mapping[str, float]) -> Building:
+    if v["stiffness_ratio"] <= NULL_RATIO:
+        return building
+    k1 = sum(b.k1 * b.count for b in building.bearings if b.dof == 0)
+    k_m = v["stiffness_ratio"] * k1
+    return with_node(building, 0, MAXWELL_NODE_FRACTION * building.total_mass, k_m, 0.0, v["tau_s"] * k_m)
+
+
+def _mode_basis(ss: Superstructure):
+    """Mass-normalised fixed-base modes Φ (ΦᵀMΦ = I) and ω² of a superstructure."""
+    from scipy.linalg import eigh
+
+    w2, phi = eigh(ss.K, np.diag(ss.masses))
+    return w2, phi
+
+
+def _retune_modes(building: Building, v: Mapping[str, float]) -> Building:
+    ss = building.superstructure
+    if ss is None:
+        raise ModelError("superstructure_modes needs a superstructure")
+    w2, phi = _mode_basis(ss)
+    f = np.array([v[f"f{i + 1}_factor"] for i in range(w2.size)])
+    M = np.diag(ss.masses)
+    c_modal = np.diag(phi.T @ ss.C @ phi)
+    K = M @ phi @ np.diag(w2 * f**2) @ phi.T @ M
+    C = M @ phi @ np.diag(c_modal * f) @ phi.T @ M
+    return dataclasses.replace(building, superstructure=Superstructure(ss.masses, 0.5 * (K + K.T), 0.5 * (C + C.T)))
 
 
 def _scale_superstructure(building: Building, v: Mapping[str, float]) -> Building:
@@ -240,86 +289,128 @@ def superstructure_scale() -> ReleaseEffect:
     calibrates λ on the floor response of the stage-1 isolation; the loop refits s with every
     model, because the isolation it refits changes the motion the floors ride on."""
     return ReleaseEffect(
-        "superstructure_scale", "structure", "superstructure masses, K_ss and C_ss times s (base mass takes the rest)",
+        "superstructure_scale", "base", "superstructure masses, K_ss and C_ss times s (base mass takes the rest)",
         (EffectParameter("scale", "-", 0.67, 1.5, 1.0, "factor on the synthesis' superstructure scale", log=True),),
         augment=_scale_superstructure)
 
 
-def model_effects() -> tuple[ReleaseEffect, ...]:
-    """The model (device / DOF) effects of the library."""
+def superstructure_modes(n_floors: int) -> ReleaseEffect:
+    """A base refinement freed with effects that interact with the superstructure: each fixed-base
+    mode's frequency times a factor (modes, masses and modal damping ratios kept)."""
+    return ReleaseEffect(
+        "superstructure_modes", "base", "each fixed-base modal frequency of the superstructure times a factor",
+        tuple(EffectParameter(f"f{i + 1}_factor", "-", 0.7, 1.4, 1.0, f"factor on the frequency of mode {i + 1}",
+                              log=True) for i in range(n_floors)),
+        augment=_retune_modes)
+
+
+def _level_name(level: int, n_floors: int) -> str:
+    return "base" if level == 0 else "roof" if level == n_floors else f"floor{level}"
+
+
+def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
+    """The model (device / DOF) effects of the library, for a building of ``n_floors`` floors."""
     P = EffectParameter
+    dofs = tuple(ReleaseEffect(
+        f"dof:{_level_name(level, n_floors)}", "structure.dof",
+        f"an additional structural DOF on the {_level_name(level, n_floors)} (level {level}): mass beta m on a "
+        "spring-damper (frequency f_a on a fixed level, damping zeta_a), taken from the level's mass",
+        (P("mass_ratio", "-", NULL_RATIO, 0.1, NULL_RATIO, "added DOF mass over building mass (null: no DOF)",
+           log=True),
+         P("freq_hz", "Hz", 0.5, 30.0, None, "its natural frequency on a fixed level", log=True),
+         P("zeta_a", "-", 0.002, 0.2, None, "its damping ratio", log=True)),
+        augment=_added_dof(level), interacts=("superstructure",)) for level in range(n_floors + 1))
     return (
         ReleaseEffect(
-            "velocity_friction", "friction",
+            "velocity_friction", "friction.velocity",
             "slider friction rising with slip speed, mu(v) = mu_max - (mu_max - mu_min) exp(-|v|/v_ref); "
             "mu_max = identified mu, breakaway at mu_min",
-            (P("mu_min_ratio", "-", 0.05, 1.0, 0.8, "mu_min/mu_max: friction at rest over friction at speed"),
-             P("v_ref_mps", "m/s", 0.002, 0.3, 0.03, "slip speed of the transition", log=True)),
+            (P("mu_min_ratio", "-", 0.05, 1.0, 1.0, "mu_min/mu_max: friction at rest over friction at speed"),
+             P("v_ref_mps", "m/s", 0.002, 0.3, None, "slip speed of the transition", log=True)),
             augment=_velocity_friction,
             feature=lambda u, v, p: np.sign(v) * (1 - np.exp(-np.abs(v) / p["v_ref_mps"]))),
         ReleaseEffect(
-            "breakaway_friction", "friction",
+            "breakaway_friction", "friction.breakaway",
             "static (breakaway) friction above the sliding one: a stuck slider holds mu_s N",
-            (P("mu_static_ratio", "-", 1.0, 3.0, 1.2, "mu_s/mu: breakaway over sliding coefficient"),),
+            (P("mu_static_ratio", "-", 1.0, 3.0, 1.0, "mu_s/mu: breakaway over sliding coefficient"),),
             augment=_breakaway_friction),
         ReleaseEffect(
-            "bearing_viscosity", "damping",
+            "bearing_viscosity", "structure.damping",
             "extra linear viscous damping in the bearings, c = 2 zeta_b sqrt(n k0 m)",
-            (P("zeta_b", "-", 0.0, 0.05, 0.002, "added damping ratio on the elastic stiffness"),),
+            (P("zeta_b", "-", 0.0, 0.05, 0.0, "added damping ratio on the elastic stiffness"),),
             augment=_bearing_viscosity, feature=lambda u, v, p: v),
         ReleaseEffect(
-            "second_rubber", "rubber",
-            "smooth hysteresis: a fraction f of the rubber yields at r u_y in a second parallel "
-            "elasto-plastic group",
-            (P("fraction", "-", 0.02, 0.6, 0.2, "share of the rubber in the second group"),
-             P("uy_ratio", "-", 0.1, 10.0, 0.4, "its yield displacement over u_y", log=True)),
+            "second_rubber", "rubber.smooth_hysteresis",
+            "gradual yield: a fraction f of the rubber yields at r u_y in a second parallel elasto-plastic group",
+            (P("fraction", "-", 0.02, 0.6, None, "share of the rubber in the second group"),
+             P("uy_ratio", "-", 0.1, 10.0, 1.0, "its yield displacement over u_y (null: the same yield)", log=True)),
             augment=_second_rubber),
         ReleaseEffect(
-            "appendage", "structure",
-            "an additional structural DOF: mass beta m on a spring-damper at the roof (frequency f_a, damping zeta_a)",
-            (P("mass_ratio", "-", 0.002, 0.1, 0.01, "appendage mass over building mass", log=True),
-             P("freq_hz", "Hz", 0.5, 30.0, 3.0, "its natural frequency on a fixed roof", log=True),
-             P("zeta_a", "-", 0.002, 0.2, 0.02, "its damping ratio", log=True)),
-            augment=_appendage),
-    )
+            "maxwell_rubber", "rubber.viscoelastic",
+            "a Maxwell branch in the rubber: spring kappa k1 (all bearings) in series with a dashpot of "
+            "relaxation time tau",
+            (P("stiffness_ratio", "-", NULL_RATIO, 2.0, NULL_RATIO, "Maxwell spring over the post-yield "
+               "stiffness (null: no branch)", log=True),
+             P("tau_s", "s", 0.005, 5.0, None, "relaxation time c_M/k_M", log=True)),
+            augment=_maxwell_rubber),
+    ) + dofs
 
 
 # ---------------------------------------------------------------------------------------------
 # sensor effects
 
 
-def _lag(channel: str):
+def _gain_lag(channel: str):
     def sense(ch: dict, v: Mapping[str, float], dt: float) -> dict:
-        x = ch[channel]
-        t = np.arange(x.shape[-1]) * dt
-        shifted = np.stack([np.interp(t - v["lag_s"], t, row) for row in x.reshape(-1, x.shape[-1])])
-        return {**ch, channel: shifted.reshape(x.shape)}
+        return {**ch, channel: SensorEffect(channel, v["gain"], v["lag_s"]).apply(ch[channel], dt)}
     return sense
 
 
-def _gain(channel: str):
+def _offset(channel: str):
     def sense(ch: dict, v: Mapping[str, float], dt: float) -> dict:
-        return {**ch, channel: ch[channel] * v["gain"]}
+        return {**ch, channel: SensorEffect(channel, offset=v["offset"]).apply(ch[channel], dt)}
     return sense
 
 
-def sensor_effects(channels: Sequence[str]) -> tuple[ReleaseEffect, ...]:
-    """Time-lag and gain effects of each compared channel."""
+def sensor_model(effects: Sequence[AppliedEffect]) -> tuple[SensorEffect, ...]:
+    """The sensor effects among ``effects`` as :class:`hbis.model.sensors.SensorEffect` s, one per
+    channel (gain, lag and offset of a channel combined), for a config file."""
+    out: dict[str, dict[str, float]] = {}
+    for a in effects:
+        if a.effect.sense is None:
+            continue
+        channel = a.effect.name.split(":", 1)[1]
+        out.setdefault(channel, {}).update(a.values)
+    return tuple(SensorEffect(c, v.get("gain", 1.0), v.get("lag_s", 0.0), v.get("offset", 0.0)) for c, v in out.items())
+
+
+#: Offset bounds per channel quantity, in SI units (m, m/s, m/s²): a few % of the twins' peaks.
+_OFFSET_RANGE = {"disp": 0.005, "vel": 0.01, "acc": 0.1}
+_UNIT = {"disp": "m", "vel": "m/s", "acc": "m/s2"}
+
+
+def sensor_effects(channels: Mapping[str, tuple[str, int]] | Sequence[str]) -> tuple[ReleaseEffect, ...]:
+    """Gain-and-lag and offset effects of each compared channel (name → (quantity, level))."""
+    if not isinstance(channels, Mapping):
+        channels = {c: ("acc", 0) for c in channels}
     P = EffectParameter
     out = []
-    for c in channels:
+    for c, (q, _) in channels.items():
         out.append(ReleaseEffect(
-            f"lag:{c}", "sensor", f"channel {c} lags the motion by tau (model read at t - tau)",
-            (P("lag_s", "s", -0.03, 0.03, 0.0, f"time lag of {c}"),), sense=_lag(c)))
+            f"gain_lag:{c}", "sensor.gain_lag",
+            f"channel {c} reads g times the motion, tau late (calibration error and time lag)",
+            (P("gain", "-", 0.7, 1.4, 1.0, f"gain of {c}"), P("lag_s", "s", -0.03, 0.03, 0.0, f"time lag of {c}")),
+            sense=_gain_lag(c)))
+        r = _OFFSET_RANGE[q]
         out.append(ReleaseEffect(
-            f"gain:{c}", "sensor", f"channel {c} reads g times the motion (calibration error)",
-            (P("gain", "-", 0.7, 1.4, 1.0, f"gain of {c}"),), sense=_gain(c)))
+            f"offset:{c}", "sensor.offset", f"channel {c} reads the motion plus a constant offset",
+            (P("offset", _UNIT[q], -r, r, 0.0, f"offset of {c}"),), sense=_offset(c)))
     return tuple(out)
 
 
-def release_library(channels: Sequence[str]) -> tuple[ReleaseEffect, ...]:
-    """Every candidate: the model effects and the sensor effects of ``channels``."""
-    return model_effects() + sensor_effects(channels)
+def release_library(channels: Mapping[str, tuple[str, int]], n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
+    """Every candidate: the model effects and the sensor effects of the compared ``channels``."""
+    return model_effects(n_floors) + sensor_effects(channels)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,183 @@
+"""Synthetic release tests with one injected effect, for the loop's injection tests and benchmark.
+
+Two release tests (different amplitude and rubber stiffness, as the twins) are simulated by the
+engine from a declared model (the twins' superstructure, one isolation per test) with one effect
+injected, and noise like the twins' is added (accelerometers 2 mg white, displacement 0.05 mm,
+velocity 1e-4 m/s, push force 0.5 %); the loop starts from perturbed stage-1 values. The
+injected forms are *not* the library's candidates where the family has another law (two
+velocity-friction groups of different transition speeds, three rubber groups, two Maxwell
+branches), and their parameters are drawn at random within the family's range, at three sizes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from hbis.engine import Release
+from hbis.identify.datasets import IsolationData
+from hbis.identify.stage1 import IsolationParameters
+from hbis.identify.stage2 import ModalSuperstructure
+from hbis.loop.release.diagnose import BaseModel
+from hbis.loop.release.effects import simulate_channels, with_node
+from hbis.model import BilinearBearing, VelocityDependentSliders, ViscousDamper
+from hbis.model.sensors import SensorEffect
+
+#: Declared superstructure of the Augusta twins (truth.json "declared_model", at 2400 t).
+SS = ModalSuperstructure(np.array([733.3, 589.5, 279.6]), np.array([4.1, 12.8, 19.9]),
+                         np.array([0.0352, 0.0697, 0.028]),
+                         np.array([[0.452, -0.713, 0.638], [0.812, -0.09, -1.026], [1.0, 1.0, 1.0]]))
+CHANNELS = ("GFL-25X", "1FL-25X", "2FL-25X", "3FL-X")
+N = 13_900.0
+#: Two tests: (id, u0 [m], k0, k1 [kN/m per bearing], Q [kN], mu, zeta) at m = 2400 t.
+TESTS = (("A", 0.105, 2116.0, 600.0, 40.2, 0.0113, 0.005), ("B", 0.09, 2350.0, 640.0, 38.0, 0.0105, 0.005))
+M = 2400.0
+DT = 0.002
+SAMPLES = 1600
+SIZES = ("small", "medium", "large")
+
+
+def _size(rng, lo: float, hi: float, size: str) -> float:
+    """A value in the third of [lo, hi] (log-uniform) that ``size`` names."""
+    k = SIZES.index(size)
+    a, b = math.log(lo), math.log(hi)
+    return float(math.exp(a + (b - a) * (k + rng.uniform()) / 3))
+
+
+def _two_speed_friction(rng, size):
+    ratio = 1 - _size(rng, 0.15, 0.6, size)
+    v1, v2 = rng.uniform(0.005, 0.015), rng.uniform(0.05, 0.12)
+
+    def inject(b):
+        s = b.sliders[0]
+        half = s.axial_load_kN / 2
+        return dataclasses.replace(b, sliders=(VelocityDependentSliders(ratio * s.mu, s.mu, v1, half),
+                                               VelocityDependentSliders(ratio * s.mu, s.mu, v2, half)))
+    return inject, {"mu_min_ratio": ratio, "v_ref_mps": (v1, v2)}
+
+
+def _breakaway(rng, size):
+    r = 1 + _size(rng, 0.3, 1.5, size)
+
+    def inject(b):
+        s = b.sliders[0]
+        return dataclasses.replace(b, sliders=(VelocityDependentSliders(s.mu, s.mu, 1.0, s.axial_load_kN,
+                                                                        mu_static=r * s.mu),))
+    return inject, {"mu_static_ratio": r}
+
+
+def _three_rubber_groups(rng, size):
+    f = _size(rng, 0.1, 0.4, size)
+    r1, r2 = rng.uniform(0.2, 0.5), rng.uniform(2.0, 4.0)
+
+    def inject(b):
+        g = b.bearings[0]
+        groups = [(1 - 2 * f, 1.0), (f, r1), (f, r2)]
+        return dataclasses.replace(b, bearings=tuple(
+            BilinearBearing(g.k0 * w, g.k1 * w, r * g.u_y * (g.k0 - g.k1) * w, g.count) for w, r in groups))
+    return inject, {"fraction": 2 * f, "uy_ratios": (r1, r2)}
+
+
+def _two_maxwell(rng, size):
+    kappa = _size(rng, 0.05, 0.6, size)
+    t1, t2 = rng.uniform(0.05, 0.2), rng.uniform(0.5, 2.0)
+
+    def inject(b):
+        k1 = sum(g.k1 * g.count for g in b.bearings)
+        for tau in (t1, t2):
+            km = 0.5 * kappa * k1
+            b = with_node(b, 0, 1e-5 * b.total_mass, km, 0.0, tau * km)
+        return b
+    return inject, {"stiffness_ratio": kappa, "tau_s": (t1, t2)}
+
+
+def _dof(level):
+    def make(rng, size):
+        beta = _size(rng, 0.003, 0.03, size)
+        f, z = rng.uniform(1.5, 6.0), rng.uniform(0.01, 0.05)
+
+        def inject(b):
+            m = beta * b.total_mass
+            w = 2 * math.pi * f
+            return with_node(b, level, m, m * w * w, 2 * z * m * w, 0.0)
+        return inject, {"mass_ratio": beta, "freq_hz": f, "zeta_a": z}
+    return make
+
+
+def _damping(rng, size):
+    zb = _size(rng, 0.004, 0.03, size)
+
+    def inject(b):
+        k = sum(g.k_e for g in b.bearings)
+        return dataclasses.replace(b, dampers=b.dampers + (ViscousDamper(2 * zb * math.sqrt(k * b.total_mass)),))
+    return inject, {"zeta_b": zb}
+
+
+def _gain_lag(channel):
+    def make(rng, size):
+        g = 1 + rng.choice([-1, 1]) * _size(rng, 0.03, 0.15, size)
+        lag = float(rng.uniform(0.002, 0.008))
+        return SensorEffect(channel, g, lag), {"gain": g, "lag_s": lag}
+    return make
+
+
+def _offset(channel, unit_scale):
+    def make(rng, size):
+        o = float(rng.choice([-1, 1]) * _size(rng, 0.02, 0.2, size) * unit_scale)
+        return SensorEffect(channel, offset=o), {"offset": o}
+    return make
+
+
+#: family → (maker(rng, size) -> (building transform or SensorEffect, truth values), candidate names)
+FAMILIES = {
+    "friction.velocity": _two_speed_friction,
+    "friction.breakaway": _breakaway,
+    "rubber.smooth_hysteresis": _three_rubber_groups,
+    "rubber.viscoelastic": _two_maxwell,
+    "structure.dof": _dof(3),
+    "structure.damping": _damping,
+    "sensor.gain_lag": _gain_lag("3FL-X"),
+    "sensor.offset": _offset("u_b", 0.01),
+}
+
+
+def synthetic(family: str | None, size: str = "medium", seed: int = 3):
+    """(base model, [IsolationData A, B], stage-1 starts, truth) with one injected effect of
+    ``family`` (None: declared effects only)."""
+    rng = np.random.default_rng(seed)
+    inject, truth = (FAMILIES[family](rng, size) if family else (None, {}))
+    base = BaseModel(SS, 1.0)
+    data, start = [], {}
+    names = {"disp0": "u_b", "vel0": "v_b", **{f"acc{i}": c for i, c in enumerate(CHANNELS)}}
+    for tid, u0, k0, k1, Q, mu, zeta in TESTS:
+        iso = IsolationParameters(k0 / M, k1 / M, Q / M, mu * N / M, zeta, m=M)
+        b = base.building(iso)
+        if inject is not None and not isinstance(inject, SensorEffect):
+            b = inject(b)
+        levels = {f"{q}{i}": (q, i) for q in ("disp", "vel", "acc") for i in range(4)}
+        ch = simulate_channels([b], u0, DT, SAMPLES, levels)
+        sim = {name: ch[name][0] for name in levels}
+        if isinstance(inject, SensorEffect):
+            key = {v: k for k, v in names.items()}[inject.channel]
+            sim[key] = inject.apply(sim[key], DT)
+        disp = np.vstack([sim[f"disp{i}"] for i in range(4)])
+        vel = np.vstack([sim[f"vel{i}"] for i in range(4)])
+        acc = np.vstack([sim[f"acc{i}"] for i in range(4)])
+        disp[0] += 5e-5 * rng.standard_normal(SAMPLES)
+        vel[0] += 1e-4 * rng.standard_normal(SAMPLES)
+        acc += 2e-3 * 9.80665 * rng.standard_normal(acc.shape)
+        push = Release(u0).push_force(b) * (1 + 0.005 * rng.standard_normal())
+        data.append(IsolationData(tid, DT, disp, vel, acc, u0, push, CHANNELS))
+        wrong = np.array([1.05, 0.95, 1.05, 0.95, 1.0])
+        r = np.array([k0 / M, k1 / M, Q / M, mu * N / M, 0.01]) * wrong
+        start[tid] = IsolationParameters(*r, m=0.97 * M)
+    return base, data, start, truth
+
+
+def named(diagnosis, family: str) -> bool:
+    """The loop named ``family`` first, or said it is ambiguous with it."""
+    if diagnosis.effects and diagnosis.effects[0].effect.family == family:
+        return True
+    return any(family in a.families for a in diagnosis.ambiguities)
