@@ -139,7 +139,9 @@ def test_face_names_resolve_to_the_documented_functions(monkeypatch):
         monkeypatch.setattr(module, function, lambda *a, **k: (function, a, k))
         assert package("x", runs=2) == (function, ("x",), {"runs": 2})
     assert hbis.identify.stage1.__name__ == "hbis.identify.stage1"
-    assert "diagnose" not in hbis.__all__  # the lead engineer adds it with hbis.loop.diagnose_dataset
+    import hbis.loop.dataset
+
+    assert hbis.diagnose is hbis.loop.dataset.diagnose_dataset and "diagnose" in hbis.__all__
     assert set(hbis.__all__) <= set(dir(hbis))
 
 

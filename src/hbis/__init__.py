@@ -17,7 +17,10 @@ give the units:
 * ``hbis.identify(record, ...)`` — :func:`hbis.identify.pipeline.identify_building`: one processed
   test (:func:`hbis.identify.datasets.load_processed`) → :class:`BuildingIdentification`;
 * ``hbis.earthquake(config, records, ...)`` — :func:`hbis.earthquake.response.run_study`: the
-  building of a config under a set of ground-motion records → :class:`StudyResult`.
+  building of a config under a set of ground-motion records → :class:`StudyResult`;
+* ``hbis.diagnose(folder, train=None, validate=None, ...)`` — :func:`hbis.loop.dataset.diagnose_dataset`:
+  the residual of a dataset's identified model traced to the effects it lacks → the release-test
+  or device-test diagnosis.
 
 The descriptions they take: :class:`Building`, :class:`Superstructure`, the devices
 (:class:`BilinearBearing`, :class:`CoulombSliders`, :class:`VelocityDependentSliders`,
@@ -70,6 +73,7 @@ _LAZY = {
 #: Public name -> (module, name there), for a job exported under another name.
 _ALIASES = {
     "process": ("hbis.signal.process", "process_test"),
+    "diagnose": ("hbis.loop.dataset", "diagnose_dataset"),
 }
 
 #: Subpackage -> (module, function) of the job it is named after (calling the package calls it).
