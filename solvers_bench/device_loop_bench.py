@@ -67,8 +67,10 @@ def main() -> int:
     print(json.dumps({"train": "six 36-lb sines", "record": QUAKE, "model": label,
                       "nrmse": d.validate_errors[label][QUAKE], "cv_error": d.final.cv_error,
                       "baselines": {b.fit.model.label(): b.validate_errors[QUAKE] for b in r.baselines},
+                      "state": d.validate_states[label][QUAKE], "candidates": [c.as_dict() for c in d.candidates],
                       "wall_time_s": time.perf_counter() - t0, "cpus": os.cpu_count(),
                       "load_average": os.getloadavg()}, indent=1))
+    print("\n".join(r.pointer.text))
     return 0
 
 
