@@ -1,4 +1,4 @@
-"""One-stage identification of the whole isolated building (issue: Sec 3.4's rejected option).
+"""One-stage identification of the whole isolated building (Sec 3.4's rejected option).
 
 All isolation and superstructure parameters at once, each candidate simulated with the full
 MLF model — the thesis estimated a working week per run for this (Sec 3.4); the batched
@@ -20,10 +20,10 @@ Eq 3.17 generalised), K_ss and C_ss follow from Eqs 3.21–3.23.
 Fitness, on every channel — the absolute displacements and velocities of all levels (Eq 3.6's
 channels) and the floor velocities and accelerations relative to the base (Eq 3.18's), over the
 whole processed record — is the sum of the logs of the channel-normalised squared errors
-(:func:`log_channel_errors`), not their sum: at the truth of twin test 09 the absolute channels
-leave 3e-4 of their energy unexplained and the relative ones 8e-2, so a plain sum lets the
-relative channels set the isolation parameters (measured: μ +2.9 %, Q −1.8 % against
-−0.2 %, −0.3 % with the logs; docs/one_stage.md).
+(:func:`log_channel_errors`), not their sum: even at the truth the absolute channels leave
+orders of magnitude less of their energy unexplained than the relative ones, so a plain sum
+lets the relative channels — the least accurate signals — set the isolation parameters
+(figures: docs/one_stage.md).
 """
 
 from __future__ import annotations
@@ -49,13 +49,13 @@ __all__ = ["WARM_START_RUNS", "WARM_STEP", "full_names", "full_space", "start_fr
 
 _WALL = 1e3
 
-#: IPOP runs of the stage fits of the warm start (the two-stage result): stage 1 is cheap
-#: (exact rigid solver, ≈ 8 s for 10 runs); stage 2 with 6 runs ≈ 20 s, where 10 runs cost
-#: 20 min here (IPOP's tenth population is 5,632) and 4 leave its third mode on a bound for
-#: some seeds.
+#: IPOP runs of the stage fits of the warm start (the two-stage result): stage 1 keeps its ten
+#: (the exact rigid solver is cheap); stage 2 six, because IPOP's tenth population is 5,632
+#: (ten runs take far longer) and four leave its third mode on a bound for some seeds
+#: (timings: docs/one_stage.md).
 WARM_START_RUNS = {"isolation": 10, "superstructure": 6}
 #: Initial step of the joint fit from the warm start, as a fraction of each start value: the
-#: two-stage parameters are within about 1 % (isolation) to 4 % (floor masses) of the truth.
+#: two-stage parameters are within a few per cent of the truth (docs/one_stage.md).
 WARM_STEP = 0.02
 
 
@@ -205,8 +205,9 @@ def log_channel_errors(measured: np.ndarray, model: np.ndarray) -> np.ndarray:
 
     i.e. −2/n × the Gaussian log-likelihood of the records with one unknown noise variance per
     channel, maximised over the variances (up to a constant). Every channel weighs by its own
-    misfit: a 1 % smaller error counts the same on any channel, so the absolute displacements
-    (errors of 1e-4 of their energy) are not drowned by the relative accelerations (5e-2).
+    misfit: a 1 % smaller error counts the same on any channel, so the absolute displacements,
+    whose errors are a far smaller fraction of their energy, are not drowned by the relative
+    accelerations.
 
     Parameters
     ----------
@@ -269,8 +270,8 @@ def identify_full(iso: IsolationData, sup: SuperstructureData, *, space: Paramet
         The processed test (:mod:`hbis.identify.datasets`).
     space : ParameterSpace, optional
         Default :func:`full_space` (cold: Table 3.3's and 3.5's starts, steps of a quarter of
-        each range; on twin 09 two of three IPOP runs of 30,000 evaluations reached the warm
-        start's optimum, the other the minimum with the third mode switched off). ``hbis
+        each range; a run can end in the minimum with the third mode switched off, so a cold
+        start needs several IPOP runs, docs/one_stage.md). ``hbis
         identify --stage full`` starts from the two-stage result instead
         (``full_space(n, start=start_from_stages(...), step=WARM_STEP)``).
     runs, seed, popsize, scheduler, progress

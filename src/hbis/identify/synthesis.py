@@ -17,12 +17,11 @@ onset (:func:`hbis.engine.batch.simulate_release`), the time origin of the proce
 (docs/signal.md).
 
 Refinement (:func:`refine_isolation`). Stage 1 fits the isolation on a rigid superstructure and
-carries that model's bias (about 1 % on m, k, μ) into the synthesis. Once stage 2 and λ are
+carries that model's bias (on m, k, μ) into the synthesis. Once stage 2 and λ are
 known, stage 1 is repeated with the flexible (1 + N)-DOF model — the identified superstructure at
 scale λ on the isolation, each floor against its own record — warm-started from the rigid
-result, and λ is calibrated again. Measured on twin test 09: one pass takes ≈ 3 s (1,400
-evaluations) and halves the synthesis' Eq 3.18 (0.0182 → 0.0090); a second pass changes
-nothing (λ to 1e-5).
+result, and λ is calibrated again. One pass is enough: a second one leaves λ practically
+unchanged (cost and effect of a pass: docs/identification.md, Synthesis).
 """
 
 from __future__ import annotations
