@@ -117,12 +117,11 @@ def complete_modes(masses: np.ndarray, phi1: np.ndarray) -> np.ndarray:
 
     Notes
     -----
-    Eq 3.17 as printed minimises ``φ1ᵀMφ2 + φ2ᵀMφ3 + φ3ᵀMφ1``, a signed sum: SLSQP drives it to
-    −42.7 with non-orthogonal vectors for test 9 (measured). Its intended constraint
-    (M-orthonormality) leaves a rotation free; the node-pattern references fix it. For test 9
-    (Table 3.6 masses and φ1) the result is φ2 = [−0.705, −0.095, 1], φ3 = [0.652, −1.035, 1]
-    against [−0.717, −0.088, 1] and [0.632, −1.022, 1] from the eigenvectors of the printed
-    K_ss of Eq 3.24.
+    Eq 3.17 as printed minimises ``φ1ᵀMφ2 + φ2ᵀMφ3 + φ3ᵀMφ1``, a signed sum, which a minimiser
+    drives far below zero with non-orthogonal vectors. Its intended constraint
+    (M-orthonormality) leaves a rotation free; the node-pattern references fix it. The modes
+    this gives for test 9, against those of the printed K_ss of Eq 3.24: docs/identification.md
+    (Stage 2, Modes).
     """
     m = np.asarray(masses, dtype=float)
     p1 = np.asarray(phi1, dtype=float)
@@ -466,9 +465,8 @@ class SuperstructureFitness:
         m_s [t] of the penalty; required unless ``"m_s"`` is a parameter.
 
     Mode n is the completed mode with n−1 nodes and gets period T_n; the periods are not
-    forced to decrease (Table 3.5's ranges overlap, as here). A wall on disordered periods was
-    tried and biases the search towards the lower bound of T3 (measured on twin test 09 and its
-    synthetic copy: 2 of 17 runs reached the optimum with the wall, 7 of 17 without).
+    forced to decrease (Table 3.5's ranges overlap, as here): a wall on disordered periods
+    biases the search towards the lower bound of T3 (docs/identification.md, Mode order).
     """
 
     base_acc: np.ndarray
