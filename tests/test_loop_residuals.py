@@ -85,3 +85,28 @@ def test_residual_spectrum_peaks_at_a_missing_mode_and_keeps_its_power():
     f, psd = residual_spectrum(r, DT)
     assert f[np.argmax(psd)] == pytest.approx(7.0, abs=0.25)  # 4-s segments: 0.25 Hz bins
     assert np.sum(psd) * (f[1] - f[0]) == pytest.approx(np.var(r), rel=0.05)  # Parseval
+
+
+def test_pointer_names_fast_force_collapses_and_the_noise_floor():
+    """A sliding record whose measured force drops to zero for 15 ms at four instants (the stroke
+    keeps its direction): the residual of the slider model is those pulses plus white noise, so
+    the pointer must count four collapses, put nearly all the excess energy in them, and measure
+    the noise it was given."""
+    from hbis.loop.device_models import coulomb_force
+    from hbis.loop.device_pointer import pointer
+
+    dt = 1 / 1024
+    t = np.arange(0, 8, dt)
+    u = 0.02 * np.sin(2 * np.pi * 0.25 * t)
+    model = coulomb_force(u, 10.0, 12.0)[0]
+    rng = np.random.default_rng(1)
+    force = model + 0.05 * rng.normal(size=t.size)
+    for t0 in (0.5, 1.2, 2.6, 5.3):  # inside sliding phases (reversals at 1, 3, 5, 7 s)
+        k = int(t0 / dt)
+        force[k:k + 15] = 0.05 * rng.normal(size=15)
+    p = pointer([("r", u, dt, force, model)], (10.0, 12.0), training=[])
+    (rec,) = p.records
+    assert rec.collapses == 4
+    assert rec.phase_share["fast force collapse"] > 0.95
+    assert np.sqrt(rec.noise_ms) == pytest.approx(0.05, rel=0.1)
+    assert any("4 fast force collapses" in line and "seen in no training record" in line for line in p.text)
