@@ -15,9 +15,10 @@ Design choices
 * **Bounds by pycma's** :class:`cma.BoundTransform`. The strategy samples genotypes; the
   driver maps the whole batch through the transform at once (flattened: the map acts per
   coordinate and is the same for every coordinate of the unit box) and tells pycma the
-  genotypes, which is what pycma's own boundary handler does one candidate at a time — 20 µs per
-  candidate there, more than a stage-1 simulation. pycma also caps each coordinate's standard
-  deviation at ``maxstd_boundrange`` (1/3) of its bound range when it has bounds; the driver
+  genotypes, which is what pycma's own boundary handler does one candidate at a time, at a
+  cost per candidate above that of a stage-1 simulation (docs/identification.md). pycma also
+  caps each coordinate's standard deviation at ``maxstd_boundrange`` (1/3) of its bound range
+  when it has bounds; the driver
   passes that cap as ``maxstd``, and the runs then equal pycma's bounded runs to the last bit
   (tested). Every candidate handed to ``evaluate``
   lies inside the box (a simulator never sees a negative mass or a friction coefficient above
@@ -587,9 +588,9 @@ def minimize(
         unchanged. The driver's own (bounds, seed, popsize, verbosity, CMA_stds) are refused.
     scheduler : {"local", "processes", "sync", None} or str or dask.distributed.Client
         ``"local"`` (default): Dask's threaded scheduler, one chunk of the batch per thread
-        (Dask's ``num_workers`` setting, else the usable cores), in this process — no start-up,
-        about 1.6 ms per generation (a LocalCluster costs 3 s to start and 11–15 ms per
-        generation, measured), parallel when ``evaluate`` releases the GIL as the compiled
+        (Dask's ``num_workers`` setting, else the usable cores), in this process — no start-up
+        and far less overhead per generation than a LocalCluster (timings:
+        docs/identification.md), parallel when ``evaluate`` releases the GIL as the compiled
         simulators do; ``"processes"`` starts a :class:`dask.distributed.LocalCluster` with one
         single-threaded worker process per core, without a dashboard (its scheduler's HTTP
         endpoint on an ephemeral loopback port, not 8787), for the duration of the call (for an

@@ -95,7 +95,7 @@ def normalised_sse(measured: np.ndarray, model: np.ndarray) -> np.ndarray:
     measured, model, energy = _pair(measured, model, "normalised_sse")
     if model.shape[-2] == 1 and measured.shape[0] > 1:
         # one history against every channel: one difference per candidate instead of n
-        # (einsum: BLAS was 30× slower here, its threads competing with the workers)
+        # (einsum, not BLAS, whose threads would compete with the workers; docs/identification.md)
         centre = channel_centre(measured, energy)
         d = model[..., 0, :] - centre.mean
         return centre.weight * np.einsum("...t,...t->...", d, d) + centre.spread
