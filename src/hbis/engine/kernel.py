@@ -22,10 +22,10 @@ event (:func:`split_step`, whose sub-steps are again :func:`advance`).  The step
 (DOFs, rubber and friction groups) reach the compiler as the lengths of the tuples of
 ``dims`` (:func:`sizes`), so each topology gets a loop with fixed trip counts (compiled
 once per topology, cached on disk).  Every call of a compiled function that receives
-arrays increments and decrements their reference counts (atomic operations, ~5 ns
-each), so the loop body calls only leaf functions compiled without reference counting
-(``_nrt=False``: they allocate nothing) and the pattern solve, inlined (with fixed sizes
-the compiler then removes its counts); such counts were most of the loop's time before.
+arrays increments and decrements their reference counts (atomic operations), so the
+loop body calls only leaf functions compiled without reference counting (``_nrt=False``:
+they allocate nothing) and the pattern solve, inlined (with fixed sizes the compiler then
+removes its counts); what that saves is measured in docs/engine.md (Speed).
 """
 
 from __future__ import annotations
@@ -75,8 +75,8 @@ def _solve_callback(b: int) -> int:
 def _backend_solve(b):
     """:func:`_solve_callback` from compiled code.  Its own function: an object-mode
     block is called through its pickled enclosing function, which costs in
-    proportion to the globals that function refers to (~5 µs per call when the
-    block sat in :func:`advance`, 0.4 µs here)."""
+    proportion to the globals that function refers to, and this one refers to few
+    (the cost in both places: docs/engine.md, Speed)."""
     with nb.objmode(status="int64"):
         status = _solve_callback(b)
     return status
