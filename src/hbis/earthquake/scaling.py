@@ -24,7 +24,7 @@ the corner periods of the code spectrum falling inside it (where S_e has kinks);
 is then refined twice around the binding period (25 points between its neighbours each
 time), so that the factor does not depend on where the grid happens to fall.  Between grid
 points the mean spectrum may still dip slightly below the bound elsewhere in the range
-(by less than 0.1 % of it for a 300-point grid on the records of this project).
+(how much on the records of this project: docs/earthquake.md, Scaling).
 """
 
 from __future__ import annotations
