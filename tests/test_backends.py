@@ -17,7 +17,7 @@ from hbis.errors import SolverNotFound, StepError
 
 #: required agreement with native (m); every other installed backend is reported
 BOUNDS = {"daqp": 1e-6, "proxqp": 1e-6, "osqp": 1e-6, "clarabel": 1e-5}
-#: bound for the backends the issue does not name (reported, and checked loosely)
+#: bound for the other backends (reported, and checked loosely)
 OTHER = 1e-5
 
 

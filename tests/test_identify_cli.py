@@ -1,4 +1,4 @@
-"""``hbis identify``: JSON of the issue, reports, and clear errors for bad input."""
+"""``hbis identify``: its JSON, reports, and clear errors for bad input."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def test_isolation_json_and_report(capsys, tmp_path):
     assert d["test_id"] == "09" and d["stage"] == "isolation"
     p = d["parameters"]
     assert set(p) == {"m", "k0", "k1", "Q", "mu", "zeta"}
-    # units as the issue names them: m [t], k0, k1 [kN/m per bearing], Q [kN per bearing], mu, zeta [%]
+    # units of the JSON: m [t], k0, k1 [kN/m per bearing], Q [kN per bearing], mu, zeta [%]
     assert p["m"] == pytest.approx(truth["m_total"], rel=0.03)
     assert p["k1"] == pytest.approx(truth["k1"], rel=0.03)
     assert p["Q"] == pytest.approx(truth["Q"], rel=0.03)

@@ -33,7 +33,7 @@ def _truth_vector(truth):
 
 
 def _assert_recovers_truth(p, truth):
-    """Issue 4's stage-1 tolerances on the isolation, stage 2's on the frequencies."""
+    """Stage 1's tolerances on the isolation, stage 2's on the frequencies."""
     t = truth["tests"]["09"]["params"]
     assert p["m"] == pytest.approx(t["m_total"], rel=0.03)
     assert p["k0"] == pytest.approx(t["k0"], rel=0.05)

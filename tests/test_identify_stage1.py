@@ -183,7 +183,7 @@ def check_against_truth(tid, runs):
     got = res.parameters.physical()
     ref = {"m": t["m_total"], "k0": t["k0"], "k1": t["k1"], "Q": t["Q"], "mu": t["mu_pct"] / 100}
     err = {k: got[k] / ref[k] - 1 for k in ref}
-    # targets of issue 4: m, k1, Q, mu within 3 %, k0 within 5 %
+    # targets: m, k1, Q, mu within 3 %, k0 within 5 %
     for k, tol in (("m", 0.03), ("k1", 0.03), ("Q", 0.03), ("mu", 0.03), ("k0", 0.05)):
         assert abs(err[k]) <= tol, (tid, k, err)
     # repeatability on the parameters (every parameter within 0.5 %, fitness within 1 %): the

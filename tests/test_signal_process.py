@@ -1,6 +1,6 @@
 """The processing chain on the augusta-twin records, checked against truth.json.
 
-Targets (issue 3): e² ≤ 0.02 % of the adjusted vs measured base displacement,
+Targets: e² ≤ 0.02 % of the adjusted vs measured base displacement,
 boundary conditions met, u_res recovered, peak base velocity within 1 % of the
 noise-free truth, automatic window within 0.01 s (start) / 0.2 s (end) of the
 truth's motion, the two relative routes within 2 % in peak acceleration and

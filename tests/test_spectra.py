@@ -17,7 +17,7 @@ from hbis.errors import ModelError, RecordError
 from hbis.io.ground_motion import read_ground_motion
 
 GM = DATA / "ground_motions"
-RTOL = 1e-6  # target of issue 6: exact to 1e-6 relative
+RTOL = 1e-6  # target: exact to 1e-6 relative
 
 
 def _lsim_sdof(acc, dt, period, zeta):
