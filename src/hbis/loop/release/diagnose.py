@@ -56,6 +56,7 @@ from hbis.identify.stage1 import IsolationParameters, identify_isolation
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.identify.synthesis import full_building
 from hbis.model import Superstructure
+from hbis.signal.window import noise_sigma
 from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds
 from hbis.loop.diagnose import effective_samples
 from hbis.loop.release.effects import (
@@ -93,6 +94,9 @@ RATIOS = ("k0_m", "k1_m", "Q_m", "muN_m", "zeta")
 _WALL = 1e3
 #: Largest share of a test's mass the floors may take (:meth:`BaseModel.lam_for`).
 FLOOR_SHARE_MAX = 0.95
+#: Smallest share of the misfit a probe score is measured against (a model at the noise floor
+#: would otherwise make any change look large).
+EXPLAINABLE_MIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -361,14 +365,21 @@ def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, s
 
 
 def heldout_errors(base: BaseModel, fit: ModelFit, validate: Sequence[IsolationData],
-                   start: Mapping[str, IsolationParameters], *, max_evaluations: int = 600,
-                   seed: int = 1) -> tuple[dict[str, dict[str, float]], dict[str, IsolationParameters]]:
+                   start: Mapping[str, IsolationParameters | Sequence[IsolationParameters]], *,
+                   max_evaluations: int = 600, seed: int = 1
+                   ) -> tuple[dict[str, dict[str, float]], dict[str, IsolationParameters]]:
     """Channel NRMSE [%] of each validation test with its own isolation refitted and the
-    effects' parameters of ``fit`` kept; also the refitted isolation of each test."""
+    effects' parameters of ``fit`` kept; also the refitted isolation of each test. A test may
+    be given several starts: the refit starts from the one with the lowest misfit."""
     frozen = tuple(AppliedEffect(_frozen(a), {}) for a in fit.effects)
     errors, isos = {}, {}
     for d in validate:
-        single = fit_model(base, [d], frozen, {d.test_id: start[d.test_id]}, max_evaluations=max_evaluations,
+        starts = start[d.test_id]
+        starts = [starts] if isinstance(starts, IsolationParameters) else list(starts)
+        if len(starts) > 1:
+            trial = [fit_model(base, [d], frozen, {d.test_id: s0}, max_evaluations=0).total_sse for s0 in starts]
+            starts = [starts[int(np.argmin(trial))]]
+        single = fit_model(base, [d], frozen, {d.test_id: starts[0]}, max_evaluations=max_evaluations,
                            seed=seed)
         errors[d.test_id] = single.errors[d.test_id]
         isos[d.test_id] = single.isolation[d.test_id]
@@ -483,6 +494,22 @@ class ReleaseProblem:
     def sse(self, fit: ModelFit) -> float:
         return fit.total_sse
 
+    @functools.cached_property
+    def _noise_sse(self) -> float:
+        """Normalised misfit white sensor noise alone leaves on the training channels: per channel
+        n σ²/Σ measured², σ the robust spread of the first differences over √2
+        (:mod:`hbis.loop.release.pointer`)."""
+        total = 0.0
+        for d in self.train:
+            for m in measured_channels(d).values():
+                sigma = noise_sigma(np.diff(m)) / math.sqrt(2.0)
+                total += m.size * sigma**2 / float(m @ m)
+        return total
+
+    def explainable(self, fit: ModelFit) -> float:
+        """The misfit above the noise floor, at least :data:`EXPLAINABLE_MIN` of the misfit."""
+        return max(fit.total_sse - self._noise_sse, EXPLAINABLE_MIN * fit.total_sse)
+
     def probe(self, current: ModelFit, e: ReleaseEffect):
         st = self.settings
         if e.sense is not None:
@@ -528,7 +555,11 @@ class ReleaseProblem:
         """(validation test → channel → NRMSE [%], validation test → IsolationParameters)."""
         key = id(fit)
         if key not in self._held:
-            hs = {d.test_id: _transfer(fit, self.base_fit, self.start[d.test_id]) for d in self.validate}
+            # starts: the stage-1 ratios times the change the effects caused on the training tests,
+            # and the base model's own held-out optimum
+            base_iso = self._held[id(self.base_fit)][1] if id(self.base_fit) in self._held else {}
+            hs = {d.test_id: [_transfer(fit, self.base_fit, self.start[d.test_id])]
+                  + ([base_iso[d.test_id]] if d.test_id in base_iso else []) for d in self.validate}
             self._held[key] = heldout_errors(self.base, fit, self.validate, hs,
                                              max_evaluations=self.settings.heldout_evaluations, seed=self.settings.seed)
         return self._held[key]
