@@ -9,8 +9,8 @@ Vocabulary
   the channel-normalised squared errors (``sse``);
 * a **probe** fits one candidate effect on top of the current fit, started from the current
   optimum with the effect at its null value, so that it cannot end worse than the current fit:
-  its *score* is the fraction of the training misfit it removes, ``1 − sse_probe/sse_current``
-  (≥ 0; a negative score is an optimiser failure, reported and never ranked);
+  its *score* is the fraction of the explainable training misfit (above the records' noise) it
+  removes (≥ 0; a negative score is an optimiser failure, reported and never ranked);
 * the **acceptance rule** (:class:`AcceptanceRule`) accepts a refitted candidate when the
   held-out error falls by a clear margin and an information criterion (BIC) falls too;
 * a **candidate record** (:class:`CandidateRecord`) says what happened to a candidate in a round;
@@ -256,15 +256,19 @@ class Ambiguity:
                              f"{self.margin_pp:.2f} pp (tie margin {self.tie_pp:.2f} pp)"}
 
 
-def probe_score(sse_current: float, sse_probe: float, tol: float = 1e-9) -> tuple[float, bool]:
-    """Score of a probe, ``1 − sse_probe/sse_current``, and whether the probe is sound.
+def probe_score(sse_current: float, sse_probe: float, explainable: float | None = None,
+                tol: float = 1e-9) -> tuple[float, bool]:
+    """Score of a probe, ``(sse_current − sse_probe)/explainable``, and whether it is sound.
 
-    A probe starts at the current optimum with the effect at its null value, so a sound optimiser
-    cannot end above ``sse_current``; a score below ``−tol`` is an optimiser failure.
+    ``explainable`` is the part of the current misfit above the records' noise (default: all
+    of it), so that an effect confined to a quiet channel is not drowned by the noise of the
+    others. A probe starts at the current optimum with the effect at its null value, so a sound
+    optimiser cannot end above ``sse_current``: a score below ``−tol`` is an optimiser failure.
     """
-    if not (math.isfinite(sse_probe) and sse_current > 0):
+    scale = sse_current if explainable is None else explainable
+    if not (math.isfinite(sse_probe) and sse_current > 0 and scale > 0):
         return float("nan"), False
-    score = 1.0 - sse_probe / sse_current
+    score = (sse_current - sse_probe) / scale
     return score, score >= -tol
 
 
@@ -282,7 +286,8 @@ class Problem(Protocol):
         """(probe sse, probe fit or None, effect values) of ``effect`` on ``current`` (module notes)."""
 
     def sse(self, fit: Any) -> float:
-        """Training misfit of a fit."""
+        """Training misfit of a fit (a problem may also define ``explainable(fit)``: the part of
+        it above the records' noise, the denominator of the probe scores)."""
 
     def refit(self, current: Any, effect: Any, values: Mapping[str, float], probe: Any) -> Any:
         """The full refit of ``current`` plus ``effect`` from the probe's values."""
@@ -340,6 +345,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
     added, ambiguities, runners = [], [], []
     for rnd in range(1, max_rounds + 1):
         total = problem.sse(current)
+        explainable = problem.explainable(current) if hasattr(problem, "explainable") else total
         probes = []
         for e in problem.candidates(current):
             say(f"round {rnd}: probe {e.name}")
@@ -349,7 +355,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 records.append(CandidateRecord(e.name, e.family, rnd, None, "optimiser failure",
                                                f"the probe could not be evaluated: {exc}"))
                 continue
-            score, sound = probe_score(total, sse)
+            score, sound = probe_score(total, sse, explainable)
             if not sound:
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
                                                f"the probe ended above the model it started from "
