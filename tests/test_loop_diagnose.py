@@ -90,7 +90,7 @@ def test_every_probe_starts_at_the_current_fit_and_cannot_end_above_it():
     for e in DEVICE_EFFECTS:
         if e.name == "bouc_wen":  # not nested in a rigid slider (effects._BW_STIFF)
             continue
-        sse, values = probe_effect(fit, e, train, scales)
+        sse, _ = probe_effect(fit, e, train, scales)
         assert sse <= fit.sse_fit * (1 + 1e-9), e.name
         scores[e.name] = 1 - sse / fit.sse_fit
     # the injected effect removes a clear share of the misfit (measured 0.34: the slip levels stay
@@ -111,4 +111,5 @@ def test_the_validation_record_never_enters_a_decision():
     assert a.final.model.label() == b.final.model.label()
     assert a.final.params == b.final.params
     assert a.candidates == b.candidates
-    assert a.heldout_error_after < 5.0 < 50.0 < b.heldout_error_after
+    assert a.heldout_error_after < 5.0  # the noise is 3 %
+    assert b.heldout_error_after > 50.0  # scored on noise: the only thing that changes

@@ -19,7 +19,7 @@ sentences (:attr:`Pointer.text`) and the numbers behind them.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np

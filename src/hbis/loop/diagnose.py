@@ -269,7 +269,6 @@ def local_refit(fit: Fit, cases: Sequence[DeviceCase], scales: DataScales, *, it
 
     r0 = residuals(y[None, :])[0]
     f0 = float(r0 @ r0)
-    k = y.size
     for _ in range(iterations):
         h = np.where(y + step <= 1.0, step, -step)
         Y = np.vstack([y + np.diag(h)])
