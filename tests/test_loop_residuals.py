@@ -110,3 +110,29 @@ def test_pointer_names_fast_force_collapses_and_the_noise_floor():
     assert rec.phase_share["fast force collapse"] > 0.95
     assert np.sqrt(rec.noise_ms) == pytest.approx(0.05, rel=0.1)
     assert any("4 fast force collapses" in line and "seen in no training record" in line for line in p.text)
+
+
+def test_pointer_flags_strokes_shorter_than_any_training_stroke():
+    """Training: a 20-mm sine. Held out: the same sine, then 0.5-mm wiggles, the model wrong on the
+    wiggles only (measured force there 1 kN above it): all the excess energy must be flagged as
+    lying on strokes shorter than any training stroke, and the shortest stroke measured."""
+    from hbis.loop.device_models import coulomb_force
+    from hbis.loop.device_pointer import pointer
+
+    dt = 1 / 1024
+    t = np.arange(0, 8, dt)
+    big = 0.02 * np.sin(2 * np.pi * 0.25 * t)
+    small = 0.00025 * np.sin(2 * np.pi * 2.0 * t)  # strokes of 0.5 mm between reversals
+    u = np.concatenate([big, small])
+    model = coulomb_force(u, 10.0, 12.0)[0]
+    rng = np.random.default_rng(2)
+    force = model + 0.02 * rng.normal(size=u.size)
+    force[t.size:] += 1.0
+    train_force = coulomb_force(big, 10.0, 12.0)[0] + 0.02 * rng.normal(size=t.size)
+    p = pointer([("train", big, dt, train_force, coulomb_force(big, 10.0, 12.0)[0]), ("held", u, dt, force, model)],
+                (10.0, 12.0), training=["train"])
+    held = p.records[1]
+    assert held.short_share > 0.97
+    assert held.short_time == pytest.approx(0.5, abs=0.02)
+    assert held.min_stroke_m == pytest.approx(0.0005, rel=0.05)
+    assert any("shorter than any training record holds" in line for line in p.text)

@@ -10,6 +10,8 @@ For every record the residual of the final model (measured − model force, kN) 
 * by **frequency band** of the residual (Welch spectrum, bands in Hz);
 * against normalised **state features** (one at a time: the share of the residual variance a
   least-squares fit on that feature alone explains);
+* on **strokes between reversals shorter than any training record holds** (held-out records):
+  where the record asks for behaviour the training tests do not show;
 
 and compared with the record's own **noise floor**: the force noise measured where the stroke is
 still (quiet segments), from second differences (``var(Δ²F)/6`` for white noise, by the median
@@ -55,6 +57,11 @@ class RecordPointer:
         Share of the residual variance each state feature explains alone.
     collapses : int
         Number of fast force collapses.
+    short_share, short_time : float
+        Share of the excess energy, and of the time, on strokes between reversals shorter than
+        the shortest one of the training records (NaN when that length is not given).
+    min_stroke_m : float
+        Shortest complete stroke between two reversals of this record [m].
     """
 
     name: str
@@ -65,11 +72,17 @@ class RecordPointer:
     band_share: dict[str, float]
     feature_share: dict[str, float]
     collapses: int
+    short_share: float = float("nan")
+    short_time: float = float("nan")
+    min_stroke_m: float = float("nan")
 
     def as_dict(self) -> dict:
         return {"name": self.name, "residual_ms_kN2": self.residual_ms, "noise_floor_ms_kN2": self.noise_ms,
                 "phase_share": self.phase_share, "phase_time_share": self.phase_time,
-                "band_share": self.band_share, "feature_share": self.feature_share, "collapses": self.collapses}
+                "band_share": self.band_share, "feature_share": self.feature_share, "collapses": self.collapses,
+                "short_stroke_share": None if np.isnan(self.short_share) else self.short_share,
+                "short_stroke_time_share": None if np.isnan(self.short_time) else self.short_time,
+                "min_stroke_m": None if np.isnan(self.min_stroke_m) else self.min_stroke_m}
 
 
 def _noise(force: np.ndarray, quiet: np.ndarray) -> float:
@@ -109,13 +122,25 @@ def _collapses(force: np.ndarray, direction: np.ndarray, dt: float, level: float
     return mask, count
 
 
+def _legs(st) -> tuple[np.ndarray, float]:
+    """Per sample, the length [m] of its stroke between two reversals; and the shortest complete
+    one (the last leg, cut by the end of the record, is not counted)."""
+    leg = np.concatenate([[0], np.cumsum(np.diff(st.time_since) < 0)])
+    length = np.zeros(leg.max() + 1)
+    np.maximum.at(length, leg, st.distance_since)
+    complete = length[:-1] if length.size > 1 else length
+    return length[leg], float(complete.min())
+
+
 def record_pointer(name: str, u: np.ndarray, dt: float, force: np.ndarray, model_force: np.ndarray,
-                   levels: tuple[float, float]) -> RecordPointer:
+                   levels: tuple[float, float], short_stroke_m: float | None = None) -> RecordPointer:
     """Pointer of one record: stroke ``u`` [m], measured and model force [kN], model slip levels
     ``levels`` = (F_pos, F_neg) [kN] (the 'transition' phase is where the model force is below
-    90 % of the level of its direction)."""
+    90 % of the level of its direction); ``short_stroke_m``: strokes between reversals shorter
+    than this [m] (the shortest of the training records) are counted apart."""
     r = force - model_force
     st = reversal_state(u, dt)
+    leg_length, min_leg = _legs(st)
     quiet = _quiet(u, dt)
     noise = _noise(force, quiet)
     level = np.where(st.direction > 0, levels[0], levels[1])
@@ -148,7 +173,10 @@ def record_pointer(name: str, u: np.ndarray, dt: float, force: np.ndarray, model
         xc = x - x.mean()
         xx = float(xc @ xc)
         fshare[k] = float((xc @ rc) ** 2 / (xx * rr)) if xx > 0 else 0.0
-    return RecordPointer(name, float(np.mean(r**2)), noise, share, ptime, bands, fshare, count)
+    short = leg_length < short_stroke_m if short_stroke_m else None
+    return RecordPointer(name, float(np.mean(r**2)), noise, share, ptime, bands, fshare, count,
+                         float(excess[short].sum() / tot) if short is not None else float("nan"),
+                         float(np.mean(short)) if short is not None else float("nan"), min_leg)
 
 
 @dataclass(frozen=True)
@@ -178,7 +206,10 @@ def pointer(records: Sequence[tuple[str, np.ndarray, float, np.ndarray, np.ndarr
 
     ``training`` names the training records (for "seen in no training record").
     """
-    recs = tuple(record_pointer(n, u, dt, f, m, levels) for n, u, dt, f, m in records)
+    mins = [_legs(reversal_state(u, dt))[1] for n, u, dt, _, _ in records if n in training]
+    shortest = min(mins) if mins else None
+    recs = tuple(record_pointer(n, u, dt, f, m, levels, None if n in training else shortest)
+                 for n, u, dt, f, m in records)
     n_train = sum(r.collapses for r in recs if r.name in training)
     lines = []
     for r in recs:
@@ -198,6 +229,11 @@ def pointer(records: Sequence[tuple[str, np.ndarray, float, np.ndarray, np.ndarr
                          f"while the stroke keeps its direction) hold {100 * r.phase_share['fast force collapse']:.0f} % "
                          f"of the excess energy; {seen}: an effect outside the library (a release of the band "
                          f"or of the linkage), not a parameter to tune.")
+        if not np.isnan(r.short_share) and r.short_share >= 0.1:
+            lines.append(f"  {100 * r.short_share:.0f} % of the excess energy lies on strokes between reversals "
+                         f"shorter than any training record holds (< {shortest * 1e3:.2g} mm; "
+                         f"{100 * r.short_time:.0f} % of the time, shortest {r.min_stroke_m * 1e3:.2g} mm): "
+                         f"behaviour the training tests do not show; a test with such small reversals would.")
         band = max(r.band_share.items(), key=lambda kv: kv[1])
         lines.append(f"  band: {100 * band[1]:.0f} % of the residual energy in {band[0]}"
                      + "".join(f", {100 * s:.0f} % in {b}" for b, s in sorted(r.band_share.items(), key=lambda kv: -kv[1])[1:3]
