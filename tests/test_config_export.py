@@ -10,6 +10,7 @@ from hbis.config import Config, config_toml, parse_config
 from hbis.engine import Release
 from hbis.errors import ConfigError
 from hbis.model import Building, VelocityDependentSliders, ViscousDamper
+from hbis.model.sensors import SensorEffect
 from engine_cases import augusta_config
 
 import tomllib
@@ -33,11 +34,25 @@ def test_round_trip_gives_the_same_building_and_the_same_response(tmp_path):
     np.testing.assert_array_equal(r1.u, r0.u)
 
 
-def test_what_the_schema_cannot_say_is_refused():
+def test_velocity_sliders_and_sensors_round_trip_and_what_the_schema_cannot_say_is_refused():
     cfg = augusta_config()
     b = cfg.building
-    vf = Building(b.base_mass, b.superstructure, b.bearings, (VelocityDependentSliders(0.005, 0.016, 0.03, 13900.0),))
-    with pytest.raises(ConfigError, match="VelocityDependentSliders"):
-        config_toml(vf, Release(0.1, 0.02), 0.001, 1.0)
+    vf = Building(b.base_mass, b.superstructure, b.bearings,
+                  (VelocityDependentSliders(0.005, 0.016, 0.03, 13900.0, mu_static=0.007),))
+    sensors = (SensorEffect("3FL-X", 1.05, 0.004, 0.01), SensorEffect("u_b", offset=-2e-4))
+    back = parse_config(tomllib.loads(config_toml(vf, Release(0.1, 0.02), 0.001, 1.0, sensors=sensors)))
+    assert back.building.sliders == vf.sliders and back.sensors == sensors
     with pytest.raises(ConfigError, match="release"):
         config_toml(b, object(), 0.001, 1.0)
+    # a velocity-dependent slider needs its whole law, and no Coulomb mu beside it
+    text = config_toml(vf, Release(0.1, 0.02), 0.001, 1.0).replace("v_ref_mps = 0.03\n", "mu = 0.01\n")
+    with pytest.raises(ConfigError, match="velocity-dependent slider"):
+        parse_config(tomllib.loads(text))
+
+
+def test_sensor_reading_is_gain_times_the_late_motion_plus_offset():
+    dt = 0.001
+    t = np.arange(3000) * dt
+    x = np.sin(2 * np.pi * 1.5 * t)
+    got = SensorEffect("c", 0.9, 0.02, 0.3).apply(x, dt)
+    np.testing.assert_allclose(got[20:], 0.9 * np.sin(2 * np.pi * 1.5 * (t[20:] - 0.02)) + 0.3, atol=1e-12)

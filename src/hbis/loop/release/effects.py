@@ -186,6 +186,8 @@ def _second_rubber(building: Building, v: Mapping[str, float]) -> Building:
         raise ModelError("second_rubber needs a rubber group in the base model")
     b = building.bearings[0]
     f, r = v["fraction"], v["uy_ratio"]
+    if r == 1.0:  # the same yield: one bilinear group, the base model itself
+        return building
     main = BilinearBearing(b.k0 * (1 - f), b.k1 * (1 - f), b.Q * (1 - f), b.count, b.dof)
     second = BilinearBearing(b.k0 * f, b.k1 * f, r * b.u_y * (b.k0 - b.k1) * f, b.count, b.dof)
     return dataclasses.replace(building, bearings=(main, second) + building.bearings[1:])
