@@ -125,7 +125,20 @@ def test_twin_model_reruns_from_its_config_file(twin, tmp_path):
 
 
 @pytest.mark.slow
-def test_twin_without_missing_effect_gets_nothing():
-    d = diagnose_release(shared_path("augusta-twin"), progress=False)
-    assert [a.effect.name for a in d.effects] == [], [(c.name, c.status, c.reason) for c in d.candidates]
-    _no_negative_probe(d)
+def test_twin_without_missing_effect_gets_nothing_through_the_cli(tmp_path, capsys):
+    # the command a user runs: strict JSON, nothing added, the split echoed, each test's model
+    # written as a config whose rerun gives the base model's own errors (0.1 pp)
+    from hbis.cli import main
+
+    report = tmp_path / "report"
+    assert main(["diagnose", str(shared_path("augusta-twin")), "--json", "--report", str(report)]) == 0
+    out = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
+    assert out["effects"] == [] and out["families"] == [], [(c["name"], c["decision"]) for c in out["candidates"]]
+    assert out["train"] == ["06"] and out["validate"] == ["05"]
+    assert all(c["status"] != "optimiser failure" and (c["score"] is None or c["score"] >= 0)
+               for c in out["candidates"])
+    for t, files in out["model_files"].items():
+        rerun = np.mean(list(files["final"]["errors"].values()))
+        loop = np.mean(list((out["train_errors"]["after"].get(t) or out["heldout_errors"]["after"][t]).values()))
+        assert rerun == pytest.approx(loop, abs=0.1), t
+    assert (report / "index.html").exists() and (report / "06_model.toml").exists()
