@@ -1,17 +1,16 @@
-"""The loop: residual → missing effect → augmented model → error before and after (issue 5).
+"""The loop: residual → missing effect → augmented model → error before and after.
 
 Modules
 -------
-device_models
-    Device-test mode: force from an imposed stroke for every friction / hysteresis model.
-effects
-    The candidate library (frozen descriptions with physical parameters, bounds, signature).
-residuals
-    Residual against the state (displacement, velocity, time/distance since reversal), spectra,
-    correlation with measured inputs, generic features.
-diagnose
-    Candidate ranking, warm-started refits, held-out and BIC decisions, sparse regression of what
-    is left (device tests).
+core
+    The diagnosis core: families, effect parameters with null values, candidate records, the
+    acceptance rule, ambiguity, and the rounds (probe → refit the leaders → accept → repeat) that
+    both problems below run.
+dataset
+    ``hbis.diagnose``: a dataset folder to the release-test or the device-test problem.
+device, device_models, device_pointer, effects, residuals, diagnose
+    Device tests (stroke imposed, force measured): the models, the candidate library, the
+    residual tools, the device problem on the core, the pointer at what is left, the driver.
 release
-    The same loop on release tests with the building model.
+    Release tests with the building model.
 """
