@@ -142,3 +142,18 @@ def test_twin_without_missing_effect_gets_nothing_through_the_cli(tmp_path, caps
         loop = np.mean(list((out["train_errors"]["after"].get(t) or out["heldout_errors"]["after"][t]).values()))
         assert rerun == pytest.approx(loop, abs=0.1), t
     assert (report / "index.html").exists() and (report / "06_model.toml").exists()
+
+
+@pytest.mark.slow
+def test_the_loop_on_a_cluster_address_equals_the_serial_loop():
+    # the loop's refits on a two-thread worker reached by its address: every candidate's fitness is
+    # independent of the batch it is evaluated in, so every decision and error is the same, to the bit
+    distributed = pytest.importorskip("dask.distributed")
+    serial, _ = _diagnose(None)
+    with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None,
+                                  scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster:
+        remote, _ = _diagnose(None, scheduler=cluster.scheduler_address)
+    assert remote.heldout_error_before == serial.heldout_error_before
+    assert remote.final.errors == serial.final.errors
+    assert [(c.name, c.status, c.score) for c in remote.candidates] == [(c.name, c.status, c.score)
+                                                                      for c in serial.candidates]

@@ -44,6 +44,7 @@ import time as _time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -278,7 +279,7 @@ def _space(layout: _Layout, start_eff: Sequence[AppliedEffect], start_iso: Mappi
 
 def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence[AppliedEffect],
               start: Mapping[str, IsolationParameters], *, max_evaluations: int = 1200, sigma0: float = 0.1,
-              sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0) -> ModelFit:
+              sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0, scheduler: Any = None) -> ModelFit:
     """Refit a model's effect parameters and every training test's ratios (warm start).
 
     Parameters
@@ -297,6 +298,9 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
     scan : int
         Sobol points of the last effect's parameters (the rest at the start) evaluated in one
         batch before the CMA-ES, which then starts from the best of them and the start.
+    scheduler
+        Dask scheduler of the CMA-ES generations (None: in this process, where the batched
+        kernel runs the candidates on threads).
 
     The result is never worse than the start point on the training misfit.
     """
@@ -323,7 +327,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         space, n_eval = _scanned(space, evaluate, len(effects[-1].effect.parameters), layout, scan, seed)
     if max_evaluations > 0 and len(space.names):
         res = minimize(evaluate, space, runs=1, seed=seed, options={"maxfevals": max_evaluations},
-                       scheduler=None, progress=False)
+                       scheduler=scheduler, progress=False)
         x, n_eval = np.asarray(res.best_x), n_eval + sum(r.evaluations for r in res.runs)
         x0 = np.asarray(space.x0)
         if evaluate(x0[None])[0] < evaluate(x[None])[0]:
@@ -366,7 +370,7 @@ def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, s
 
 def heldout_errors(base: BaseModel, fit: ModelFit, validate: Sequence[IsolationData],
                    start: Mapping[str, IsolationParameters | Sequence[IsolationParameters]], *,
-                   max_evaluations: int = 600, seed: int = 1
+                   max_evaluations: int = 600, seed: int = 1, scheduler: Any = None
                    ) -> tuple[dict[str, dict[str, float]], dict[str, IsolationParameters]]:
     """Channel NRMSE [%] of each validation test with its own isolation refitted and the
     effects' parameters of ``fit`` kept; also the refitted isolation of each test. A test may
@@ -380,7 +384,7 @@ def heldout_errors(base: BaseModel, fit: ModelFit, validate: Sequence[IsolationD
             trial = [fit_model(base, [d], frozen, {d.test_id: s0}, max_evaluations=0).total_sse for s0 in starts]
             starts = [starts[int(np.argmin(trial))]]
         single = fit_model(base, [d], frozen, {d.test_id: starts[0]}, max_evaluations=max_evaluations,
-                           seed=seed)
+                           seed=seed, scheduler=scheduler)
         errors[d.test_id] = single.errors[d.test_id]
         isos[d.test_id] = single.isolation[d.test_id]
     return errors, isos
@@ -446,6 +450,8 @@ class ReleaseSettings:
     warm_sigma0 : float
         Initial step of the isolation ratios in probes and refits (fraction of their box).
     seed : int
+    scheduler
+        Dask scheduler of the loop's CMA-ES generations (None: in this process).
     """
 
     top_k: int = 2
@@ -459,6 +465,7 @@ class ReleaseSettings:
     polish_evaluations: int = 1500
     warm_sigma0: float = 0.05
     seed: int = 1
+    scheduler: Any = None
 
 
 class ReleaseProblem:
@@ -516,7 +523,7 @@ class ReleaseProblem:
             return self._probe_sensor(current, e)
         fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
                         max_evaluations=st.probe_evaluations, sigma0=st.warm_sigma0, seed=st.seed,
-                        scan=st.probe_scan)
+                        scan=st.probe_scan, scheduler=st.scheduler)
         return fit.total_sse, fit, dict(fit.effects[-1].values)
 
     def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):
@@ -549,7 +556,7 @@ class ReleaseProblem:
         else:
             effects, warm = self._with_effect(current, e, values), current.isolation
         return fit_model(self.base, self.train, effects, warm, max_evaluations=st.fit_evaluations,
-                         sigma0=st.warm_sigma0, sigma0_effects=0.1, seed=st.seed)
+                         sigma0=st.warm_sigma0, sigma0_effects=0.1, seed=st.seed, scheduler=st.scheduler)
 
     def heldout_detail(self, fit: ModelFit) -> tuple[dict, dict]:
         """(validation test → channel → NRMSE [%], validation test → IsolationParameters)."""
@@ -561,7 +568,8 @@ class ReleaseProblem:
             hs = {d.test_id: [_transfer(fit, self.base_fit, self.start[d.test_id])]
                   + ([base_iso[d.test_id]] if d.test_id in base_iso else []) for d in self.validate}
             self._held[key] = heldout_errors(self.base, fit, self.validate, hs,
-                                             max_evaluations=self.settings.heldout_evaluations, seed=self.settings.seed)
+                                             max_evaluations=self.settings.heldout_evaluations, seed=self.settings.seed,
+                                             scheduler=self.settings.scheduler)
         return self._held[key]
 
     def heldout(self, fit: ModelFit) -> float | None:
@@ -581,7 +589,7 @@ class ReleaseProblem:
     def polish(self, fit: ModelFit) -> ModelFit:
         st = self.settings
         small = fit_model(self.base, self.train, fit.effects, fit.isolation, max_evaluations=st.polish_evaluations,
-                          sigma0=0.2 * st.warm_sigma0, sigma0_effects=0.05, seed=st.seed)
+                          sigma0=0.2 * st.warm_sigma0, sigma0_effects=0.05, seed=st.seed, scheduler=st.scheduler)
         best = small if small.total_sse <= fit.total_sse else fit
         local = _least_squares_polish(self.base, self.train, best)
         return local if local.total_sse < best.total_sse else best
@@ -808,7 +816,8 @@ def diagnose_release_data(
     identified = {d.test_id: fit_model(base, [d], neutral, start, max_evaluations=0).errors[d.test_id]
                   for d in (*train, *validate)}
     say("base refit")
-    base_fit = fit_model(base, train, neutral, start, max_evaluations=st.fit_evaluations, seed=st.seed)
+    base_fit = fit_model(base, train, neutral, start, max_evaluations=st.fit_evaluations, seed=st.seed,
+                         scheduler=st.scheduler)
     n_eff = {}
     for d in train:
         ch = _channels(base, d, [base_fit.isolation[d.test_id]], [base_fit.effects])
@@ -940,7 +949,10 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
     runs, superstructure_runs : int
         IPOP runs of the base identification (:func:`identify_base`).
     scheduler
-        Dask scheduler of the identification's searches (None: serial).
+        Dask scheduler of the identification's searches and of the loop's refits (None: serial;
+        ``"local"``: the identification on Dask threads, the loop's refits in this process, whose
+        batched kernel runs the candidates on threads already; an address or ``"processes"``:
+        both on that cluster).
     progress : bool, optional
         A progress bar on stderr (None: when stderr is a terminal).
     settings : ReleaseSettings, optional
@@ -967,7 +979,8 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         say("identification")
         base, start, found = identify_base([records[t] for t in (*train, *validate)], runs=runs,
                                            superstructure_runs=superstructure_runs, seed=seed, scheduler=scheduler)
-        settings = settings or ReleaseSettings(seed=seed)
+        loop_scheduler = None if scheduler in (None, "local") else scheduler
+        settings = settings or ReleaseSettings(seed=seed, scheduler=loop_scheduler)
         d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
                                   [isolation_data(records[t]) for t in validate], start, settings=settings,
                                   findings=found, progress=say, **options)
