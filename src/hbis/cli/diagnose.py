@@ -42,7 +42,9 @@ def register(subparsers) -> None:
     p.add_argument("--max-evaluations", type=int, default=1500, metavar="N",
                    help="CMA-ES evaluations per fit of a device model (default 1500)")
     p.add_argument("--scheduler", default="local", metavar="ADDR",
-                   help="as for `hbis identify`: 'local' (default), 'processes', 'sync' or a Dask scheduler address")
+                   help="release datasets: the identification and the loop's refits, as for `hbis identify`: "
+                        "'local' (default), 'processes', 'sync' or a Dask scheduler address (device-test fits "
+                        "run in this process)")
     p.set_defaults(func=run)
 
 
@@ -56,6 +58,11 @@ def run(args) -> int:
         return _run_release(args, folder, t0)
     from hbis.loop.device import diagnose_device_dataset
 
+    if args.scheduler not in ("local", "sync"):
+        import sys
+
+        print(f"hbis diagnose: note: the device-test fits run in this process (each is a compiled loop over "
+              f"the records); --scheduler {args.scheduler} applies to release-test datasets", file=sys.stderr)
     res = diagnose_device_dataset(folder, train=args.train, validate=args.validate, seed=args.seed,
                                   progress=None, measured_inputs=args.measured_inputs,
                                   max_evaluations=args.max_evaluations)
