@@ -271,3 +271,19 @@ def test_writing_a_report_keeps_the_users_backend_and_never_imports_pyplot(tmp_p
     assert run.returncode == 0, run.stderr
     assert run.stdout.split() == ["svg", "False", "8"]
     assert (tmp_path / "index.html").exists()
+
+
+def test_index_takes_figures_of_a_report_folder_given_by_a_relative_path(tmp_path, monkeypatch):
+    # the README's main job writes its report to a relative folder: the figures the writers pass
+    # ("out/x/a.png") and bare names ("b.png") must both be found, and embedded once each
+    from hbis.reports.html import Section, write_index
+
+    monkeypatch.chdir(tmp_path)
+    folder = tmp_path / "out" / "x"
+    folder.mkdir(parents=True)
+    png = bytes.fromhex("89504e470d0a1a0a0000000d4948445200000001000000010806000000"
+                        "1f15c4890000000d49444154789c6360000002000154a24f5f0000000049454e44ae426082")
+    for name in ("a.png", "b.png"):
+        (folder / name).write_bytes(png)
+    page = write_index("out/x", "t", None, [Section("s", figures=["out/x/a.png", "b.png"])]).read_text()
+    assert page.count("data:image/png;base64,") == 2
