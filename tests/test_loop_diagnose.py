@@ -113,3 +113,20 @@ def test_the_validation_record_never_enters_a_decision():
     assert a.candidates == b.candidates
     assert a.heldout_error_after < 5.0  # the noise is 3 %
     assert b.heldout_error_after > 50.0  # scored on noise: the only thing that changes
+
+
+def test_split_given_train_validates_the_rest_even_the_least_periodic_stroke():
+    # given --train alone, validate is the rest; the default rule (least periodic stroke held
+    # out) only applies when neither list is given
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from hbis.loop.device import split_tests
+
+    t = np.linspace(0, 10, 2000)
+    records = {"sine": SimpleNamespace(stroke_m=np.sin(2 * np.pi * t)),
+               "noise": SimpleNamespace(stroke_m=np.random.default_rng(0).standard_normal(t.size))}
+    assert split_tests(records, None, None) == (["sine"], ["noise"])
+    assert split_tests(records, ["noise"], None) == (["noise"], ["sine"])
+    assert split_tests(records, None, ["sine"]) == (["noise"], ["sine"])

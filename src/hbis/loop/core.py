@@ -42,6 +42,7 @@ __all__ = [
     "probe_score",
     "run_rounds",
     "separating_test",
+    "split_tests",
 ]
 
 #: Effect families: name → what the family is and where it shows (its signature).
@@ -102,6 +103,33 @@ def separating_test(a: str, b: str) -> str:
         return _SEPARATING[key]
     sa, sb = FAMILIES.get(a, a), FAMILIES.get(b, b)
     return f"a test where their signatures differ — {a}: {sa}; {b}: {sb}"
+
+
+def split_tests(ids: Sequence[str], train: Sequence[str] | None, validate: Sequence[str] | None,
+                default: Callable[[list[str]], tuple[list[str], list[str]]]) -> tuple[list[str], list[str]]:
+    """Training and validation test ids of a dataset.
+
+    Given both lists, they are used; given one, the other is the rest of the dataset; given
+    neither, ``default(ids)`` chooses (each problem has its own rule). Unknown ids, a test in
+    both lists and an empty training list are errors naming the flag.
+    """
+    ids = list(ids)
+    for label, chosen in (("--train", train), ("--validate", validate)):
+        unknown = [t for t in chosen or () if t not in ids]
+        if unknown:
+            raise ConfigError(f"{label}: unknown test id(s) {unknown}; the dataset has {ids}")
+    if train is None and validate is None:
+        train, validate = default(ids)
+    elif train is None:
+        train = [t for t in ids if t not in validate]
+    elif validate is None:
+        validate = [t for t in ids if t not in train]
+    overlap = sorted(set(train) & set(validate))
+    if overlap:
+        raise ConfigError(f"tests {overlap} are both in --train and --validate")
+    if not train:
+        raise ConfigError("no training test left (give --train)")
+    return list(train), list(validate)
 
 
 @dataclass(frozen=True)

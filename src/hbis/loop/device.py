@@ -40,6 +40,7 @@ from hbis.loop.diagnose import (
     loo_cv,
     validate_fit,
 )
+from hbis.loop import core
 from hbis.loop.device_pointer import Pointer, pointer
 from hbis.loop.effects import DEVICE_EFFECTS, DataScales, DeviceModel, measured_input_effect
 from hbis.loop.residuals import aux_correlation
@@ -80,22 +81,13 @@ def periodicity(u: np.ndarray) -> float:
 
 
 def split_tests(records: dict, train, validate) -> tuple[list[str], list[str]]:
-    """(train, validate) ids; by default the least periodic stroke is validated, the rest trained on."""
-    ids = list(records)
-    for name, chosen in (("--train", train), ("--validate", validate)):
-        unknown = [i for i in chosen or () if i not in records]
-        if unknown:
-            raise ConfigError(f"{name}: unknown test id(s) {unknown}; the dataset has {ids}")
-    if validate is None:
-        validate = [min(ids, key=lambda i: periodicity(records[i].stroke_m))] if len(ids) > 1 else []
-    if train is None:
-        train = [i for i in ids if i not in validate]
-    overlap = sorted(set(train) & set(validate))
-    if overlap:
-        raise ConfigError(f"tests {overlap} are both in --train and --validate")
-    if not train:
-        raise ConfigError("no training test left (give --train)")
-    return list(train), list(validate)
+    """(train, validate) ids (:func:`hbis.loop.core.split_tests`); by default the least periodic
+    stroke is validated, the rest trained on."""
+    def least_periodic(ids: list[str]) -> tuple[list[str], list[str]]:
+        held = [min(ids, key=lambda i: periodicity(records[i].stroke_m))] if len(ids) > 1 else []
+        return [i for i in ids if i not in held], held
+
+    return core.split_tests(list(records), train, validate, least_periodic)
 
 
 def aux_channels(records: list) -> tuple[str, ...]:

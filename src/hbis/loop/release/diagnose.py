@@ -58,7 +58,7 @@ from hbis.identify.stage2 import ModalSuperstructure
 from hbis.identify.synthesis import full_building
 from hbis.model import Superstructure
 from hbis.signal.window import noise_sigma
-from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds
+from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds, split_tests
 from hbis.loop.diagnose import effective_samples
 from hbis.loop.release.effects import (
     AppliedEffect,
@@ -912,26 +912,13 @@ def _stage1_bounds(iso: IsolationParameters) -> dict[str, str]:
 
 def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
                   validate: Sequence[str] | None) -> tuple[list[str], list[str]]:
-    """Training and validation ids: by default the largest push trains, the next validates;
-    given one list, the other is the rest."""
-    ids = list(u0)
-    for label, chosen in (("train", train), ("validate", validate)):
-        unknown = [t for t in chosen or () if t not in u0]
-        if unknown:
-            raise ConfigError(f"--{label}: unknown test id(s) {unknown}; the dataset has {ids}")
-    if train is None and validate is None:
+    """Training and validation ids (:func:`hbis.loop.core.split_tests`): by default the largest
+    push trains, the next validates."""
+    def by_push(ids: list[str]) -> tuple[list[str], list[str]]:
         order = sorted(ids, key=lambda t: -abs(u0[t]))
-        train, validate = order[:1], order[1:2]
-    elif train is None:
-        train = [t for t in ids if t not in validate]
-    elif validate is None:
-        validate = [t for t in ids if t not in train]
-    overlap = sorted(set(train) & set(validate))
-    if overlap:
-        raise ConfigError(f"tests {overlap} are both training and validation tests")
-    if not train:
-        raise ConfigError("no training test left")
-    return list(train), list(validate)
+        return order[:1], order[1:2]
+
+    return split_tests(list(u0), train, validate, by_push)
 
 
 def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, validate: Sequence[str] | None = None,
