@@ -314,8 +314,11 @@ class Problem(Protocol):
         """(probe sse, probe fit or None, effect values) of ``effect`` on ``current`` (module notes)."""
 
     def sse(self, fit: Any) -> float:
-        """Training misfit of a fit (a problem may also define ``explainable(fit)``: the part of
-        it above the records' noise, the denominator of the probe scores)."""
+        """Training misfit of a fit."""
+
+    def explainable(self, fit: Any) -> float:
+        """The part of a fit's misfit above the records' noise: the denominator of the probe
+        scores (the misfit itself where the noise is not estimated)."""
 
     def refit(self, current: Any, effect: Any, values: Mapping[str, float], probe: Any) -> Any:
         """The full refit of ``current`` plus ``effect`` from the probe's values."""
@@ -373,7 +376,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
     added, ambiguities, runners = [], [], []
     for rnd in range(1, max_rounds + 1):
         total = problem.sse(current)
-        explainable = problem.explainable(current) if hasattr(problem, "explainable") else total
+        explainable = problem.explainable(current)
         probes = []
         for e in problem.candidates(current):
             say(f"round {rnd}: probe {e.name}")

@@ -555,6 +555,10 @@ class DeviceProblem:
     def sse(self, fit: Fit) -> float:
         return fit.sse_fit
 
+    def explainable(self, fit: Fit) -> float:
+        """The whole misfit: the device records' force noise is not subtracted."""
+        return fit.sse_fit
+
     def refit(self, current: Fit, effect: Effect, values: Mapping[str, float], probe) -> Fit:
         model = current.model.with_effect(effect)
         start = {n: v for n, v in {**current.params, **values}.items() if n in model.names}

@@ -21,6 +21,7 @@ from hbis.errors import RecordError
 __all__ = [
     "StrongMotionWindow",
     "noise_sigma",
+    "white_noise_sigma",
     "moving_mean",
     "csa_normalised",
     "csa_rate",
@@ -82,6 +83,13 @@ def noise_sigma(x) -> float:
     """Robust standard deviation 1.4826·median|x − median(x)| (MAD estimator)."""
     x = np.asarray(x, dtype=float)
     return float(1.4826 * np.median(np.abs(x - np.median(x))))
+
+
+def white_noise_sigma(x) -> float:
+    """Standard deviation of white noise on a sampled signal, from its first differences:
+    the noise of a difference is √2 σ, and a smooth signal's own differences at the sampling
+    rate are far below it (an upper bound otherwise); robust (:func:`noise_sigma`)."""
+    return noise_sigma(np.diff(np.asarray(x, dtype=float))) / np.sqrt(2.0)
 
 
 def moving_mean(x, n: int) -> np.ndarray:

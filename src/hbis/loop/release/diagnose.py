@@ -57,7 +57,7 @@ from hbis.identify.stage1 import IsolationParameters, identify_isolation
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.identify.synthesis import full_building
 from hbis.model import Superstructure
-from hbis.signal.window import noise_sigma
+from hbis.signal.window import white_noise_sigma
 from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds, split_tests
 from hbis.loop.diagnose import effective_samples
 from hbis.loop.release.effects import (
@@ -356,7 +356,7 @@ def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, s
     j = sum(len(e.parameters) for e in layout.effects) - k
     x0 = np.asarray(space.x0, dtype=float)
     lo, hi = np.asarray(space.lower[j:j + k]), np.asarray(space.upper[j:j + k])
-    logs = np.asarray(space.log_scale[j:j + k] if space.log_scale else [False] * k)
+    logs = np.asarray(space.log_scale[j:j + k])
     u = qmc.Sobol(k, scramble=True, seed=seed).random_base2(max(0, math.ceil(math.log2(n))))
     n = u.shape[0]
     safe_lo = np.where(logs, lo, 1.0)
@@ -396,7 +396,7 @@ def _frozen(a: AppliedEffect) -> ReleaseEffect:
     e = a.effect
     aug = None if e.augment is None else (lambda b, _v, f=e.augment: f(b, values))
     sense = None if e.sense is None else (lambda ch, _v, dt, f=e.sense: f(ch, values, dt))
-    return ReleaseEffect(e.name, e.family, e.description, (), augment=aug, sense=sense)
+    return dataclasses.replace(e, parameters=(), augment=aug, sense=sense)
 
 
 def _transfer(fit: ModelFit, base_fit: ModelFit, start: IsolationParameters) -> IsolationParameters:
@@ -504,13 +504,11 @@ class ReleaseProblem:
     @functools.cached_property
     def _noise_sse(self) -> float:
         """Normalised misfit white sensor noise alone leaves on the training channels: per channel
-        n σ²/Σ measured², σ the robust spread of the first differences over √2
-        (:mod:`hbis.loop.release.pointer`)."""
+        n σ²/Σ measured² (:func:`hbis.signal.window.white_noise_sigma`)."""
         total = 0.0
         for d in self.train:
             for m in measured_channels(d).values():
-                sigma = noise_sigma(np.diff(m)) / math.sqrt(2.0)
-                total += m.size * sigma**2 / float(m @ m)
+                total += m.size * white_noise_sigma(m) ** 2 / float(m @ m)
         return total
 
     def explainable(self, fit: ModelFit) -> float:
@@ -535,18 +533,16 @@ class ReleaseProblem:
                  for d in self.train]
 
         def total(x) -> float:
-            v = dict(zip(e.names, map(float, x)))
-            out = 0.0
-            for d, meas, ch in chans:
-                sensed = e.sense(ch, v, d.dt)
-                out += float(np.sum([np.sum(v) for v in _normalised_sse(meas, sensed).values()]))
-            return out
+            values = dict(zip(e.names, map(float, x)))
+            return float(sum(np.sum(list(_normalised_sse(meas, e.sense(ch, values, d.dt)).values()))
+                             for d, meas, ch in chans))
 
         x0 = np.array([p.start for p in e.parameters])
         bounds = [(p.lower, p.upper) for p in e.parameters]
         res = local(total, x0, method="Powell", bounds=bounds, options={"xtol": 1e-4, "ftol": 1e-10})
-        x = res.x if res.fun < total(x0) else x0
-        return float(min(res.fun, total(x0))), None, dict(zip(e.names, map(float, x)))
+        f0 = total(x0)
+        x, f = (res.x, float(res.fun)) if res.fun < f0 else (x0, f0)
+        return f, None, dict(zip(e.names, map(float, x)))
 
     def refit(self, current: ModelFit, e: ReleaseEffect, values: Mapping[str, float], probe: ModelFit | None
               ) -> ModelFit:
@@ -883,31 +879,15 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
     first = identify_building(records[0], isolation_runs=runs, superstructure_runs=superstructure_runs, refine=False,
                               seed=seed, scheduler=scheduler, progress=False)
     start = {first.test_id: first.isolation.parameters}
+    found = list(first.findings)
     for pr in records[1:]:
         d = isolation_data(pr)
-        start[d.test_id] = identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=runs,
-                                              seed=seed, scheduler=scheduler, progress=False).parameters
-    found = list(first.findings)
-    for t, iso in start.items():
-        found += [Finding("isolation", name, f"test {t}: stage 1's {name} ended on its {side} bound")
-                  for name, side in ({} if t == first.test_id else _stage1_bounds(iso)).items()]
+        r1 = identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=runs, seed=seed,
+                                scheduler=scheduler, progress=False)
+        start[d.test_id] = r1.parameters
+        found += [Finding("isolation", name, f"test {d.test_id}: stage 1's {name} ended on its {side} bound")
+                  for name, side in r1.on_bound.items()]
     return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
-
-
-def _stage1_bounds(iso: IsolationParameters) -> dict[str, str]:
-    """Physical stage-1 parameters of ``iso`` outside the default stage-1 search box."""
-    from hbis.identify.stage1 import DEFAULT_SEARCH
-
-    ph = iso.physical() or {}
-    out = {}
-    for k, v in ph.items():
-        lo, hi = DEFAULT_SEARCH["lower"][k], DEFAULT_SEARCH["upper"][k]
-        span = hi - lo
-        if v <= lo + 1e-3 * span:
-            out[k] = "lower"
-        elif v >= hi - 1e-3 * span:
-            out[k] = "upper"
-    return out
 
 
 def default_split(u0: Mapping[str, float], train: Sequence[str] | None,

@@ -103,6 +103,8 @@ class ReleaseEffect:
         along a base motion u [m], v [m/s], up to a factor (the regressor of the force residual).
     interacts : tuple of str
         What its fit frees besides the isolation: ``"superstructure"`` (the modal frequencies).
+    channel : str or None
+        The compared channel a sensor effect reads.
     """
 
     name: str
@@ -113,6 +115,7 @@ class ReleaseEffect:
     sense: Callable[[dict, Mapping[str, float], float], dict] | None = None
     feature: Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray] | None = None
     interacts: tuple[str, ...] = ()
+    channel: str | None = None
 
     def __post_init__(self):
         if (self.augment is None) == (self.sense is None):
@@ -254,19 +257,13 @@ def _maxwell_rubber(building: Building, v: Mapping[str, float]) -> Building:
     return with_node(building, 0, MAXWELL_NODE_FRACTION * building.total_mass, k_m, 0.0, v["tau_s"] * k_m)
 
 
-def _mode_basis(ss: Superstructure):
-    """Mass-normalised fixed-base modes Φ (ΦᵀMΦ = I) and ω² of a superstructure."""
-    from scipy.linalg import eigh
-
-    w2, phi = eigh(ss.K, np.diag(ss.masses))
-    return w2, phi
-
-
 def _retune_modes(building: Building, v: Mapping[str, float]) -> Building:
     ss = building.superstructure
     if ss is None:
         raise ModelError("superstructure_modes needs a superstructure")
-    w2, phi = _mode_basis(ss)
+    from scipy.linalg import eigh
+
+    w2, phi = eigh(ss.K, np.diag(ss.masses))  # mass-normalised fixed-base modes: ΦᵀMΦ = I
     f = np.array([v[f"f{i + 1}_factor"] for i in range(w2.size)])
     M = np.diag(ss.masses)
     c_modal = np.diag(phi.T @ ss.C @ phi)
@@ -379,10 +376,8 @@ def sensor_model(effects: Sequence[AppliedEffect]) -> tuple[SensorEffect, ...]:
     channel (gain, lag and offset of a channel combined), for a config file."""
     out: dict[str, dict[str, float]] = {}
     for a in effects:
-        if a.effect.sense is None:
-            continue
-        channel = a.effect.name.split(":", 1)[1]
-        out.setdefault(channel, {}).update(a.values)
+        if a.effect.sense is not None:
+            out.setdefault(a.effect.channel, {}).update(a.values)
     return tuple(SensorEffect(c, v.get("gain", 1.0), v.get("lag_s", 0.0), v.get("offset", 0.0)) for c, v in out.items())
 
 
@@ -402,11 +397,11 @@ def sensor_effects(channels: Mapping[str, tuple[str, int]] | Sequence[str]) -> t
             f"gain_lag:{c}", "sensor.gain_lag",
             f"channel {c} reads g times the motion, tau late (calibration error and time lag)",
             (P("gain", "-", 0.7, 1.4, 1.0, f"gain of {c}"), P("lag_s", "s", -0.03, 0.03, 0.0, f"time lag of {c}")),
-            sense=_gain_lag(c)))
+            sense=_gain_lag(c), channel=c))
         r = _OFFSET_RANGE[q]
         out.append(ReleaseEffect(
             f"offset:{c}", "sensor.offset", f"channel {c} reads the motion plus a constant offset",
-            (P("offset", _UNIT[q], -r, r, 0.0, f"offset of {c}"),), sense=_offset(c)))
+            (P("offset", _UNIT[q], -r, r, 0.0, f"offset of {c}"),), sense=_offset(c), channel=c))
     return tuple(out)
 
 

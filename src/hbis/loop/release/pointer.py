@@ -13,7 +13,7 @@ with the channel's own noise floor; what stands above it is located in
 
 The noise floor of a channel is that of its sensor noise, white at the sampling rate: estimated
 from the measured channel itself as the robust spread of its first differences divided by √2
-(:func:`hbis.signal.window.noise_sigma`; at 1 kHz the motion's own differences are far below the
+(:func:`hbis.signal.window.white_noise_sigma`; at 1 kHz the motion's own differences are far below the
 noise of the twins' accelerometers, and the estimate is an upper bound otherwise).
 """
 
@@ -26,7 +26,7 @@ import numpy as np
 
 from hbis.identify.datasets import IsolationData
 from hbis.loop.release.residuals import V_STOP, IsolationForceResidual, measured_channels, state_features
-from hbis.signal.window import noise_sigma
+from hbis.signal.window import white_noise_sigma
 
 __all__ = ["RELEASE_S", "BANDS_HZ", "ChannelExcess", "Pointer", "point_at_residual"]
 
@@ -121,7 +121,7 @@ def point_at_residual(train: Sequence[IsolationData], model: Mapping[str, Mappin
             r = x - m
             if not np.all(np.isfinite(r)):
                 continue
-            sigma2 = (noise_sigma(np.diff(m)) / np.sqrt(2.0)) ** 2
+            sigma2 = white_noise_sigma(m) ** 2
             energy[k] = energy.get(k, 0.0) + float(r @ r)
             noise[k] = noise.get(k, 0.0) + sigma2 * r.size
             spec = np.abs(np.fft.rfft(r)) ** 2

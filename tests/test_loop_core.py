@@ -1,0 +1,96 @@
+"""The diagnosis core's rounds on a problem made by hand: a probe that ends above the model it
+started from is an optimiser failure and is never refitted; the best accepted candidate is added;
+a tie with another family is reported as ambiguous, a clear margin as a runner-up; the split."""
+
+from dataclasses import dataclass
+
+import pytest
+
+from hbis.errors import ConfigError
+from hbis.loop.core import AcceptanceRule, probe_score, run_rounds, split_tests
+
+
+@dataclass(frozen=True)
+class Effect:
+    name: str
+    family: str
+
+
+@dataclass(frozen=True)
+class Fit:
+    sse: float
+    heldout: float
+    effects: tuple = ()
+
+
+class Hand:
+    """Probe outcomes, refits and held-out errors given as tables."""
+
+    def __init__(self, probes, heldout):
+        self.probes, self.held = probes, heldout
+        self.refitted = []
+
+    def candidates(self, current):
+        return [e for e in (Effect("a", "friction.velocity"), Effect("b", "structure.damping"),
+                            Effect("c", "sensor.offset")) if e not in current.effects]
+
+    def probe(self, current, e):
+        return self.probes[e.name], None, {}
+
+    def sse(self, fit):
+        return fit.sse
+
+    def explainable(self, fit):
+        return fit.sse
+
+    def refit(self, current, e, values, probe):
+        self.refitted.append(e.name)
+        return Fit(self.probes[e.name], self.held[e.name], current.effects + (e,))
+
+    def heldout(self, fit):
+        return fit.heldout
+
+    def train_error(self, fit):
+        return fit.sse
+
+    def delta_bic(self, current, fit):
+        return -10.0
+
+    def polish(self, fit):
+        return Fit(fit.sse, fit.heldout, fit.effects)
+
+    def values(self, fit):
+        return {}
+
+
+def test_a_probe_above_its_start_is_an_optimiser_failure_and_is_never_refitted():
+    problem = Hand({"a": 0.5, "b": 1.2, "c": 0.9}, {"a": 8.0, "b": 5.0, "c": 9.9})
+    r = run_rounds(problem, Fit(1.0, 10.0), max_rounds=1)
+    status = {c.name: c.status for c in r.records}
+    assert status["b"] == "optimiser failure" and "b" not in problem.refitted
+    assert [e.name for e in r.added] == ["a"]
+    # c: refitted, but 10.0 -> 9.9 % is short of the 0.3-pp drop the rule asks (3 % of 10)
+    assert status["c"] == "rejected"
+    assert probe_score(1.0, 1.2) == pytest.approx((-0.2, False))
+
+
+def test_a_tie_between_families_is_ambiguous_and_a_clear_margin_a_runner_up():
+    # both accepted; a and c held-out 8.00 and 8.05 (tie margin 1 % of 10 = 0.1 pp)
+    r = run_rounds(Hand({"a": 0.5, "b": 0.9, "c": 0.6}, {"a": 8.0, "b": 9.9, "c": 8.05}), Fit(1.0, 10.0),
+                   max_rounds=1)
+    (amb,) = r.ambiguities
+    assert amb.families == ("friction.velocity", "sensor.offset") and amb.margin_pp == pytest.approx(0.05)
+    r = run_rounds(Hand({"a": 0.5, "b": 0.9, "c": 0.6}, {"a": 8.0, "b": 9.9, "c": 9.0}), Fit(1.0, 10.0),
+                   max_rounds=1, rule=AcceptanceRule())
+    assert r.ambiguities == () and r.runner_up == (("c", pytest.approx(1.0)),)
+
+
+def test_split_checks_the_ids_and_completes_one_list_with_the_rest():
+    ids = ["01", "02", "03"]
+    first = lambda ids: (ids[:1], ids[1:2])  # noqa: E731
+    assert split_tests(ids, None, None, first) == (["01"], ["02"])
+    assert split_tests(ids, ["03"], None, first) == (["03"], ["01", "02"])
+    with pytest.raises(ConfigError, match="unknown"):
+        split_tests(ids, ["04"], None, first)
+    with pytest.raises(ConfigError, match="both"):
+        split_tests(ids, ["01"], ["01"], first)
