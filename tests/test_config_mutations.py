@@ -261,16 +261,17 @@ def test_step_count_limits_name_the_time_keys(monkeypatch):
         check_steps(6.0 / (MAX_STEPS + 10), 6.0)
     with pytest.raises(ConfigError, match="shorter than one step"):
         check_steps(0.01, 0.001)
-    # histories larger than the memory left: 1e7 steps of the example (4 DOFs, 4 device groups)
-    # need 2·8·(1e7 + 1)·(5·4 + 7·4 + 12) bytes = 9.6e9 bytes
+    # histories larger than the memory left: 1e7 steps of the example, 4 DOFs, one rubber group
+    # (one bearing type) and one friction group (its three slider types all on the base, lumped):
+    # 2·8·(1e7 + 1)·(5·4 + 4·1 + 3·1 + 12) bytes = 6.24e9 bytes = 5.8 GiB
     import hbis
     import hbis.config as config
 
     building = hbis.load_config(EXAMPLE).building
-    monkeypatch.setattr(config, "_available_memory_bytes", lambda: 9_000_000_000)
-    with pytest.raises(ConfigError, match=r"duration_s / \[time\] dt_s = 10000000 time steps would need about 8\.9 GiB"):
+    monkeypatch.setattr(config, "_available_memory_bytes", lambda: 6_000_000_000)
+    with pytest.raises(ConfigError, match=r"duration_s / \[time\] dt_s = 10000000 time steps would need about 5\.8 GiB"):
         check_steps(1e-6, 10.0, building)
-    monkeypatch.setattr(config, "_available_memory_bytes", lambda: 10_000_000_000)
+    monkeypatch.setattr(config, "_available_memory_bytes", lambda: 6_500_000_000)
     assert check_steps(1e-6, 10.0, building) == 10_000_000
 
 
@@ -300,4 +301,4 @@ def test_model_classes_reject_overflowing_products_and_strings():
         BilinearBearing(2.0, 1.0, 1e308, 10)  # F_y = 10·1e308·2/(2 − 1)
     with pytest.raises(ModelError, match="must be a number"):
         CoulombSliders("0.01", 100.0)
-    assert CoulombSliders(0.0113, 750.0, 4).F_f0 == pytest.approx(0.0113 * 750.0 * 4, rel=1e-15)
+    assert CoulombSliders(0.0113, 750.0, 4).F_f0 == pytest.approx(33.9, rel=1e-12)  # 0.0113 · 750 kN · 4 by hand

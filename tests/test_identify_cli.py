@@ -126,6 +126,7 @@ def test_synthesis_json(capsys, tmp_path):
     assert set(d["repeat"]) == {"isolation", "superstructure"}
     assert (tmp_path / "09_synthesis_response.png").exists()
     assert (tmp_path / "09_superstructure_modes_energy.png").exists()
+    assert 'href="09_model.toml"' in (tmp_path / "index.html").read_text()  # written before the page
     # the synthesized model as a config: rerun, it reproduces the synthesis' errors against the
     # record (sampled from its own slip onset, as the synthesis does)
     cfg = hbis.load_config(tmp_path / "09_model.toml")

@@ -63,9 +63,7 @@ def report(tmp_path_factory):
     """The ``--report`` folder of a one-record scaled earthquake study (the cheapest report)."""
     out = tmp_path_factory.mktemp("earthquake") / "report"
     argv = ["earthquake", str(CONFIG), str(RECORD), "--tail", "1", "--report", str(out), "--scale-to-code", *SITE]
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(sys, "argv", ["/usr/bin/hbis", *argv])  # the command line the report records
-        assert main(argv) == 0
+    assert main(argv) == 0  # the command line the report records is the argv given to main
     return out
 
 

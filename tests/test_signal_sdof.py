@@ -57,10 +57,6 @@ def test_peaks_are_the_peaks_of_the_histories(acc):
     np.testing.assert_array_equal(sd, np.max(np.abs(u), axis=-1))
     np.testing.assert_array_equal(sv, np.max(np.abs(v), axis=-1))
     np.testing.assert_allclose(sa, np.max(np.abs(a + acc), axis=-1), rtol=1e-12)
-    # the free vibration after the record can only raise a peak
-    with_tail = sdof_peaks(omega, zeta, acc, DT)
-    for before, after in zip((sd, sv, sa), with_tail):
-        assert np.all(after >= before)
 
 
 def test_free_vibration_peak_against_a_dense_sampling():

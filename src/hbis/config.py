@@ -412,9 +412,8 @@ def check_steps(dt: float, duration: float, building: Building | None = None, *,
     if n < 1:
         raise ConfigError(f"{duration_name} = {duration!r} s is shorter than one step {dt_name} = {dt!r} s")
     if building is not None:
-        ndof = building.n_dof
-        groups = len(building.bearings) + len(building.sliders)
-        need = 2 * 8 * (n + 1) * (5 * ndof + 4 * groups + 3 * groups + 12)
+        asm = building.assemble()
+        need = 2 * 8 * (n + 1) * (5 * asm.n_dof + 4 * asm.rubber.k_e.size + 3 * asm.friction.F_f0.size + 12)
         free = _available_memory_bytes()
         if free is not None and need > free:
             raise ConfigError(f"{duration_name} / {dt_name} = {n} time steps would need about {need / 2**30:.1f} GiB, "

@@ -15,6 +15,7 @@ file) — printed as one line naming the file and the problem, without a traceba
 from __future__ import annotations
 
 import argparse
+import shlex
 import importlib
 import sys
 
@@ -49,7 +50,9 @@ def _one_line(exc: BaseException) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the process exit code."""
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    args.command_line = shlex.join(["hbis", *argv])  # shown on the report pages
     try:
         return int(args.func(args) or 0)
     except (HbisError, OSError) as exc:

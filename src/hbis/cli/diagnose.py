@@ -69,14 +69,12 @@ def run(args) -> int:
     out = res.as_dict()
     out["wall_time_s"] = time.perf_counter() - t0
     if args.report:
-        import shlex
-        import sys
 
         from hbis.reports.loop_plots import write_device_report
 
         out["report"] = [str(p) for p in write_device_report(res.diagnosis, list(res.train_cases),
                                                               list(res.validate_cases), out, args.report,
-                                                              command=shlex.join(["hbis", *sys.argv[1:]]))]
+                                                              command=args.command_line)]
     if args.json:
         print(_json.dumps(out, indent=2, default=float))
     else:
@@ -93,15 +91,13 @@ def _run_release(args, folder: Path, t0: float) -> int:
     out = d.as_dict()
     out["wall_time_s"] = time.perf_counter() - t0
     if args.report:
-        import shlex
-        import sys
 
         from hbis.reports.loop_plots import write_release_report
 
         out["model_files"] = _write_release_models(d, folder, Path(args.report))
 
         out["report"] = [str(p) for p in write_release_report(out, args.report,
-                                                               command=shlex.join(["hbis", *sys.argv[1:]]))]
+                                                               command=args.command_line)]
     if args.json:
         print(_json.dumps(out, indent=2, default=float))
     else:

@@ -112,7 +112,7 @@ def run(args) -> int:
     if spectrum is not None:
         out["code_spectrum"] = spectrum.label
     if args.report is not None:
-        _report(args.report, study, spectrum, records, out)
+        _report(args.report, study, spectrum, records, out, args.command_line)
     if args.json:
         print(_json.dumps(out, indent=2))
     else:
@@ -120,14 +120,10 @@ def run(args) -> int:
     return 0
 
 
-def _report(out_dir: Path, study, spectrum, records, out) -> None:
-    import shlex
-    import sys
-
+def _report(out_dir: Path, study, spectrum, records, out, command: str) -> None:
     from hbis.reports.earthquake_plots import write_report
 
-    write_report(out_dir, study, spectrum, [r.name for r in records], out,
-                 command=shlex.join(["hbis", *sys.argv[1:]]))
+    write_report(out_dir, study, spectrum, [r.name for r in records], out, command=command)
 
 
 def _print_table(study, spectrum) -> None:

@@ -341,12 +341,12 @@ def run(args) -> int:
         out, results = _identify(args, pr)
         outputs.append({"test_id": pr.test_id, "stage": args.stage, **out})
         if args.report:
-            import shlex
-            import sys
 
             from hbis.reports.identify_plots import write_report
 
-            command = shlex.join(["hbis", *sys.argv[1:]])
+            command = args.command_line
+            if args.stage == "synthesis":  # before the page, which links it
+                _write_model(Path(args.report) / f"{pr.test_id}_model.toml", results[2], pr, args)
             # the full stage's figures are those of the two-stage model it starts from
             if args.stage == "full":
                 write_report(args.report, "synthesis", pr, results,
@@ -354,8 +354,6 @@ def run(args) -> int:
                              command=command)
             else:
                 write_report(args.report, args.stage, pr, results, outputs[-1], ramp_s=args.ramp, command=command)
-            if args.stage == "synthesis":
-                _write_model(Path(args.report) / f"{pr.test_id}_model.toml", results[2], pr, args)
         if not args.json:
             _print_text(args.stage, pr.test_id, out)
     if args.json:

@@ -304,15 +304,17 @@ def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_l
     nc = len(buildings)
     out = tuple(np.full((nc, n_levels, n_samples), np.nan) for _ in range(3))
     ok = np.zeros(nc, dtype=bool)
-    delay = np.array([release.slip_delay(b) for b in buildings])
+    delay = np.zeros(nc)
     groups: dict[tuple, list[int]] = {}
     for k, a in enumerate(asms):
         groups.setdefault(_topology(a), []).append(k)
     steps = np.arange(n_samples)
     for members in groups.values():
-        d = delay[members]
-        res = simulate_batch(BatchModel.from_buildings([buildings[k] for k in members]), release, dt,
-                             (n_samples + 2) * dt + float(d.max()), threads)
+        batch = BatchModel.from_buildings([buildings[k] for k in members])
+        F_s = batch.F_static
+        P0 = release.pushed_state(batch.m.shape[1], batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, F_s)[3]
+        d = delay[members] = release.delay(P0.sum(axis=-1), F_s.sum(axis=-1))
+        res = simulate_batch(batch, release, dt, (n_samples + 2) * dt + float(d.max()), threads)
         shift = d / dt
         i0 = np.floor(shift).astype(int)
         w = (shift - i0)[:, None, None]

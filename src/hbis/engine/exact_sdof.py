@@ -32,7 +32,7 @@ Events (all located on the closed form, no time step):
 * **slip onset**: the push holds the block at ``u0`` with the friction at ``sign(u0) f`` and
   ``P0 = F_e(u0) + sign(u0) μN``; the load falls linearly over ``ramp_s`` and the block slips
   when ``p − F_e`` reaches ``−sign(u0) f``, at ``Δt = 2 f/|P0/m| · ramp_s``
-  (:func:`hbis.identify.stage1.release_delay`). Never when ``|F_e(u0)| ≤ μN``.
+  (:meth:`hbis.model.loads.Release.slip_delay`). Never when ``|F_e(u0)| ≤ μN``.
 * **velocity zero**: analytic after the ramp (``b1 = 0``): ``ẏ = R e^{−στ} sin(φ − wτ)`` with
   ``R sin φ = ẏ0``, ``R cos φ = (σẏ0 + κy0)/w``, first zero at ``wτ = φ mod π`` (π when the phase
   starts at rest); ``tanh`` and linear forms when over- or critically damped. Inside the ramp

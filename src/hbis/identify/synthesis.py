@@ -169,12 +169,11 @@ def synthesize(isolation: IsolationParameters, superstructure: ModalSuperstructu
         raise ConfigError(f"synthesis: window_s = {window_s} s holds fewer than 2 samples")
     rel_v, rel_a, rel_u = vel[1:] - vel[0], acc[1:] - acc[0], disp[1:] - disp[0]
 
-    def run(lam: float, n_samples: int) -> ReleaseResponse:
-        return simulate_release([full_building(isolation, superstructure, lam, n_bearings)], Release(u0, ramp_s), dt,
-                                n_samples)
+    def run(building: Building, n_samples: int) -> ReleaseResponse:
+        return simulate_release([building], Release(u0, ramp_s), dt, n_samples)
 
     def objective(lam: float) -> float:
-        r = run(lam, n_w)
+        r = run(full_building(isolation, superstructure, lam, n_bearings), n_w)
         return float(superstructure_fitness(rel_v[:, :n_w], rel_a[:, :n_w], r.v[0, 1:] - r.v[0, :1],
                                             r.a_abs[0, 1:] - r.a_abs[0, :1]))
 
@@ -182,8 +181,8 @@ def synthesize(isolation: IsolationParameters, superstructure: ModalSuperstructu
     lam = float(opt.x)
     z = (lam - lo) / (hi - lo)
     on_bound = "lower" if z <= 1e-3 else "upper" if z >= 1 - 1e-3 else None
-    resp = run(lam, n)
     building = full_building(isolation, superstructure, lam, n_bearings)
+    resp = run(building, n)
     u, v, a = resp.u[0], resp.v[0], resp.a_abs[0]
     errors = {
         "disp": nrmse(disp, u), "vel": nrmse(vel, v), "acc": nrmse(acc, a),

@@ -116,9 +116,14 @@ class Release:
         While the push load falls the sliders unload and reverse with the base at rest; the
         base slips once the load has fallen by 2 F_s, so Δt = 2 F_s/|P0| · ``ramp_s``
         (:meth:`push_force`; docs/signal.md). Zero without friction or push."""
-        P0 = self.push_force(building)
-        F_s = float(building.assemble().friction.F_static.sum())
-        return 2.0 * F_s / P0 * self.ramp_s if P0 > 0 else 0.0
+        return float(self.delay(self.push_force(building), building.assemble().friction.F_static.sum()))
+
+    def delay(self, push_force_kN, friction_kN):
+        """Δt = 2 F_s/|P0| · ``ramp_s`` [s] of push forces |P0| and held friction forces F_s [kN]
+        (broadcasts over candidates; 0 where there is no push)."""
+        P0 = np.abs(np.asarray(push_force_kN, dtype=float))
+        return np.where(P0 > 0, 2.0 * np.asarray(friction_kN, dtype=float) / np.where(P0 > 0, P0, 1.0), 0.0) \
+            * self.ramp_s
 
     def mass_scale(self, building: Building, push_force_kN: float) -> float:
         """Factor on every mass and device force of ``building`` that makes its push force at

@@ -110,5 +110,6 @@ class Superstructure:
         # a positive multiple of a valid superstructure is valid: no new checks (hot in the loop)
         out = object.__new__(Superstructure)
         for name, value in (("masses", self.masses * lam), ("K", self.K * lam), ("C", self.C * lam)):
+            value.setflags(write=False)  # frozen like the arrays the checked constructor stores
             object.__setattr__(out, name, value)
         return out

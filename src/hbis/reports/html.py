@@ -63,8 +63,8 @@ class Section:
     tables : sequence of (caption, data)
         ``data`` a mapping or a list of mappings (see the module docstring).
     figures : sequence of path
-        Image files (PNG, SVG, JPEG): absolute, relative to the working directory, or names
-        inside the report folder.
+        Image files (PNG, SVG, JPEG): names inside the report folder, or paths (absolute or
+        relative to the working directory).
     """
 
     title: str
@@ -169,8 +169,8 @@ def write_index(out_dir: str | os.PathLike, title: str, command: str | None, sec
     Parameters
     ----------
     out_dir : path
-        The report folder; a figure path that is neither absolute nor an existing file (relative
-        to the working directory) is taken as a name inside it.
+        The report folder; a figure is looked up inside it first, then as the path given
+        (absolute, or relative to the working directory).
     title : str
         Page title and heading.
     command : str or None
@@ -211,9 +211,8 @@ def write_index(out_dir: str | os.PathLike, title: str, command: str | None, sec
             if data:
                 parts.append(f'<div class="table">{render_table(data, caption)}</div>')
         for fig in s.figures:
-            path = Path(fig)
-            if not (path.is_absolute() or path.exists()):  # a name inside the report folder
-                path = out_dir / fig
+            inside = out_dir / fig
+            path = inside if inside.exists() else Path(fig)
             parts.append(f'<figure><img src="{esc(_img_src(path, out_dir, embed))}" alt="{esc(path.name)}">'
                          f"<figcaption>{esc(path.name)}</figcaption></figure>")
         parts.append("</section>")
