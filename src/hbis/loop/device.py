@@ -228,11 +228,18 @@ class DeviceDiagnosis:
         }
 
 
-def _baselines(train: Sequence[DeviceCase], validate: Sequence[DeviceCase], scales: DataScales, *, seed: int,
+def _baselines(d, train: Sequence[DeviceCase], validate: Sequence[DeviceCase], scales: DataScales, *, seed: int,
                max_evaluations: int, runs: int, say: Callable[[str], None]) -> tuple[BaselineResult, ...]:
+    """The one-state baselines; plain Coulomb is the diagnosis ``d``'s own base model (the same fit
+    with the same seed and budget, cross-validated and validated there already)."""
     by_name = {e.name: e for e in DEVICE_EFFECTS}
     out = []
     for names in BASELINES:
+        if not names:
+            label = d.base.model.label()
+            out.append(BaselineResult(d.base, d.validate_errors.get(label, {}), d.validate_errors_unloaded.get(label, {}),
+                                      d.validate_states.get(label, {}), d.train_errors[label]))
+            continue
         model = DeviceModel(tuple(by_name[n] for n in names)).for_scales(scales)
         say(f"baseline {model.label()}")
         fit = fit_device_model(model, train, scales, seed=seed, runs=runs, max_evaluations=max_evaluations)
@@ -299,7 +306,7 @@ def diagnose_device_dataset(folder, train: Sequence[str] | None = None, validate
         bar, say = _progress(progress)
     try:
         d = diagnose_device(tr, va, seed=seed, max_evaluations=max_evaluations, runs=runs, progress=say)
-        base_rows = _baselines(tr, va, d.scales, seed=seed, max_evaluations=max_evaluations, runs=runs, say=say)
+        base_rows = _baselines(d, tr, va, d.scales, seed=seed, max_evaluations=max_evaluations, runs=runs, say=say)
         measured = None
         if measured_inputs and aux:
             say("measured-input model")

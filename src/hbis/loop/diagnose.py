@@ -478,12 +478,6 @@ def loo_cv(fit: Fit, cases: Sequence[DeviceCase], scales: DataScales) -> Fit:
     return replace(fit, cv_errors=errors, cv_states=states)
 
 
-@dataclass(frozen=True)
-class _Probe:
-    values: dict[str, float]
-    sse: float
-
-
 def probe_effect(fit: Fit, effect: Effect, cases: Sequence[DeviceCase], scales: DataScales, *,
                  n_points: int = 32, seed: int = 0) -> tuple[float, dict[str, float]]:
     """(sse [kN²] over the fitted samples, new parameter values) of ``effect`` probed on ``fit``.
@@ -535,6 +529,7 @@ class DeviceProblem:
         self.train, self.scales, self.library = tuple(train), scales, tuple(library)
         self.seed, self.runs, self.max_evaluations = seed, runs, max_evaluations
         self._round = 0
+        self._n_eff: dict[int, tuple[Fit, float]] = {}  # id -> (the fit, kept alive; its n_eff)
         self.accepted: list[Fit] = []
 
     def base(self, model: DeviceModel | None = None) -> Fit:
@@ -574,9 +569,13 @@ class DeviceProblem:
 
     def n_eff(self, fit: Fit) -> float:
         """Independent residual samples: per record n over the residual's correlation length (records
-        are independent, so theirs add), times its fitted fraction."""
-        return sum(effective_samples(force_residual(fit.model, fit.params, c)) * c.fit_mask.mean()
-                   for c in self.train)
+        are independent, so theirs add), times its fitted fraction; computed once per fit (every
+        candidate of a round is judged against the same current fit)."""
+        key = id(fit)
+        if key not in self._n_eff:
+            self._n_eff[key] = (fit, sum(effective_samples(force_residual(fit.model, fit.params, c))
+                                         * c.fit_mask.mean() for c in self.train))
+        return self._n_eff[key][1]
 
     def delta_bic(self, current: Fit, fit: Fit) -> float:
         n_eff = self.n_eff(current)

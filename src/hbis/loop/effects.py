@@ -179,8 +179,6 @@ class Effect:
     uses_measured_input : bool
         True if the effect reads a measured channel besides the stroke; such models are
         reported apart from the stroke-only ones.
-    excludes : tuple of str
-        Names of effects it cannot be combined with (the LuGre core has no backlash).
     """
 
     name: str
@@ -190,7 +188,6 @@ class Effect:
     family: str = "friction.presliding"
     core: str | None = None
     uses_measured_input: bool = False
-    excludes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.family not in loop_core.FAMILIES:
@@ -421,23 +418,16 @@ class DeviceModel:
     def has(self, effect: Effect) -> bool:
         return any(e.name == effect.name for e in self.effects)
 
-    def contains_all_parameters_of(self, effect: Effect) -> bool:
-        return set(effect.parameter_names) <= set(self.names)
-
     def accepts(self, effect: Effect) -> bool:
-        """Whether ``effect`` nests in this model: not in it yet, of its core (or of none when the
-        model has none), and not excluded by an effect already in."""
+        """Whether ``effect`` nests in this model: not in it yet, and of its core (or of none when
+        the model has none)."""
         if self.has(effect) or effect.uses_measured_input and self.uses_measured_input:
             return False
-        if effect.core is not None and self.core not in (None, effect.core):
-            return False
-        names = {e.name for e in self.effects}
-        return not (names & set(effect.excludes) or any(effect.name in e.excludes for e in self.effects))
+        return effect.core is None or self.core in (None, effect.core)
 
     def with_effect(self, effect: Effect) -> "DeviceModel":
         """This model plus ``effect``; effects of another core are dropped (core replaced)."""
-        keep = tuple(e for e in self.effects
-                     if (effect.core is None or e.core in (None, effect.core)) and e.name not in effect.excludes)
+        keep = tuple(e for e in self.effects if effect.core is None or e.core in (None, effect.core))
         return DeviceModel(keep + (effect,), self.base, self.simulate_fn, self.rigid_transition_m)
 
     def for_scales(self, scales: DataScales) -> "DeviceModel":
