@@ -116,8 +116,9 @@ def test_records_without_floor_channels_and_missing_dataset(capsys, tmp_path):
 @pytest.mark.slow
 def test_synthesis_json(capsys, tmp_path):
     code, out, err = run_cli(capsys, str(twin09_path()), "--test", "09", "--stage", "synthesis",
-                             "--runs", "1", "--scheduler", "sync", "--json", "--report", str(tmp_path))
+                             "--runs", "1", "--scheduler", "sync", "--json", "--report", str(tmp_path / "new" / "report"))
     assert code == 0, err
+    tmp_path = tmp_path / "new" / "report"  # a folder that did not exist: the command makes it
     d = json.loads(out)
     assert {"isolation", "superstructure", "lambda", "base_mass"} <= set(d["parameters"])
     assert d["parameters"]["base_mass"] + d["parameters"]["superstructure_mass"] == pytest.approx(

@@ -346,6 +346,7 @@ def run(args) -> int:
 
             command = args.command_line
             if args.stage == "synthesis":  # before the page, which links it
+                Path(args.report).mkdir(parents=True, exist_ok=True)
                 _write_model(Path(args.report) / f"{pr.test_id}_model.toml", results[2], pr, args)
             # the full stage's figures are those of the two-stage model it starts from
             if args.stage == "full":
