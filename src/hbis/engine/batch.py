@@ -308,7 +308,6 @@ def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_l
     groups: dict[tuple, list[int]] = {}
     for k, a in enumerate(asms):
         groups.setdefault(_topology(a), []).append(k)
-    steps = np.arange(n_samples)
     for members in groups.values():
         batch = BatchModel.from_buildings([buildings[k] for k in members])
         F_s = batch.F_static
@@ -317,12 +316,15 @@ def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_l
         res = simulate_batch(batch, release, dt, (n_samples + 2) * dt + float(d.max()), threads)
         shift = d / dt
         i0 = np.floor(shift).astype(int)
-        w = (shift - i0)[:, None, None]
-        idx = i0[:, None] + steps[None, :]
-        rows = np.arange(len(members))[:, None]
-        for dest, x in zip(out, (res.u, res.v, res.a_abs)):
-            y = (1 - w) * x[rows, idx, :n_levels] + w * x[rows, idx + 1, :n_levels]  # (m, n_samples, levels)
-            y[~res.ok] = np.nan
-            dest[members] = y.transpose(0, 2, 1)
+        w = shift - i0
+        for row, k in enumerate(members):
+            if not res.ok[row]:
+                continue
+            i, wk = i0[row], w[row]
+            for dest, x in zip(out, (res.u, res.v, res.a_abs)):
+                # contiguous slices of the candidate's history: a gather over all candidates
+                # at once costs more than the simulation's own Python set-up
+                y = x[row, i:i + n_samples, :n_levels]
+                dest[k] = ((1 - wk) * y + wk * x[row, i + 1:i + 1 + n_samples, :n_levels]).T
         ok[members] = res.ok
     return ReleaseResponse(*out, ok, delay, float(dt))

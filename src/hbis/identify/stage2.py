@@ -294,15 +294,13 @@ class RelativeResponse:
 
 
 def _batched_response(masses, omegas, zetas, modes, base_acc, dt):
-    """Relative (u, v, a) of floors for batched models; arrays (..., N) and modes (..., N, N)."""
+    """Modal histories of batched models (arrays (..., N), modes (..., N, N)): ``(W, gamma, q,
+    q̇, q̈)`` with the floors' relative response ``W @ q`` etc. and the participations ``gamma``
+    (each caller forms only what it uses: the fitness needs velocities and accelerations)."""
     q, qd, qdd = sdof_histories(omegas, zetas, base_acc, dt)
     Mn = np.einsum("...in,...i,...in->...n", modes, masses, modes)
     gamma = np.einsum("...in,...i->...n", modes, masses) / Mn
-    W = modes * gamma[..., None, :]
-    u = W @ q
-    v = W @ qd
-    a = W @ qdd
-    return u, v, a, gamma[..., :, None] * q, gamma[..., :, None] * qd
+    return modes * gamma[..., None, :], gamma, q, qd, qdd
 
 
 def relative_response(model: ModalSuperstructure, base_acc: np.ndarray, dt: float) -> RelativeResponse:
@@ -322,8 +320,8 @@ def relative_response(model: ModalSuperstructure, base_acc: np.ndarray, dt: floa
         Exact (to round-off) for a piecewise-linear a_b, starting from rest.
     """
     a_b = _check_signal(base_acc, dt)
-    u, v, a, q, qd = _batched_response(model.masses, model.omegas, model.damping, model.modes, a_b, dt)
-    return RelativeResponse(u=u, v=v, a=a, q=q, q_dot=qd, dt=float(dt))
+    W, gamma, q, qd, qdd = _batched_response(model.masses, model.omegas, model.damping, model.modes, a_b, dt)
+    return RelativeResponse(u=W @ q, v=W @ qd, a=W @ qdd, q=gamma[:, None] * q, q_dot=gamma[:, None] * qd, dt=float(dt))
 
 
 @dataclass(frozen=True)
@@ -504,7 +502,8 @@ class SuperstructureFitness:
         n = self.n_floors
         masses, total, periods, zetas, phi1 = _split(np.asarray(X, dtype=float), n, "m_s" in self.names)
         modes = complete_modes(masses, phi1)
-        _, v, a, _, _ = _batched_response(masses, 2 * np.pi / periods, zetas, modes, self.base_acc, self.dt)
+        W, _, _, qd, qdd = _batched_response(masses, 2 * np.pi / periods, zetas, modes, self.base_acc, self.dt)
+        v, a = W @ qd, W @ qdd
         m_s = total if total is not None else self.total_mass
         return superstructure_fitness(self.rel_vel, self.rel_acc, v, a, masses=masses, total_mass=m_s)
 

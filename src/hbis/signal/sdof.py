@@ -130,19 +130,23 @@ def _step(a00, a01, a10, a11, b0q, b0v, b1q, b1v, qk, vk, pk, pn):  # pragma: no
 
 
 @numba.njit(cache=True)
-def _histories(A, B0, B1, p, q, v):  # pragma: no cover - compiled
+def _histories(A, B0, B1, c, k2, p, q, v, a):  # pragma: no cover - compiled
+    """q, v and the relative acceleration a = p − c v − k2 q of each series (c = 2ζω, k2 = ω²)."""
     n_series, n_t = q.shape
     for s in range(n_series):
         a00, a01, a10, a11 = A[s, 0, 0], A[s, 0, 1], A[s, 1, 0], A[s, 1, 1]
         b0q, b0v, b1q, b1v = B0[s, 0], B0[s, 1], B1[s, 0], B1[s, 1]
+        cs, ks = c[s], k2[s]
         qk = 0.0
         vk = 0.0
         q[s, 0] = 0.0
         v[s, 0] = 0.0
+        a[s, 0] = p[0]
         for k in range(n_t - 1):
             qn, vn = _step(a00, a01, a10, a11, b0q, b0v, b1q, b1v, qk, vk, p[k], p[k + 1])
             q[s, k + 1] = qn
             v[s, k + 1] = vn
+            a[s, k + 1] = p[k + 1] - cs * vn - ks * qn
             qk = qn
             vk = vn
 
@@ -200,14 +204,12 @@ def sdof_histories(omega, zeta, acc: np.ndarray, dt: float):
     shape = omega.shape
     n_t = acc.size
     S = int(np.prod(shape))
-    q = np.empty((S, n_t))
-    v = np.empty((S, n_t))
+    q, v, a = (np.empty((S, n_t)) for _ in range(3))
     p = -np.ascontiguousarray(acc, dtype=float)
-    _histories(A.reshape(S, 2, 2), B0.reshape(S, 2), B1.reshape(S, 2), p, q, v)
-    q = q.reshape(shape + (n_t,))
-    v = v.reshape(shape + (n_t,))
-    a = p - 2 * (zeta * omega)[..., None] * v - (omega**2)[..., None] * q
-    return q, v, a
+    c = np.broadcast_to(2 * (zeta * omega), shape).reshape(S)
+    k2 = np.broadcast_to(omega**2, shape).reshape(S)
+    _histories(A.reshape(S, 2, 2), B0.reshape(S, 2), B1.reshape(S, 2), c, k2, p, q, v, a)
+    return q.reshape(shape + (n_t,)), v.reshape(shape + (n_t,)), a.reshape(shape + (n_t,))
 
 
 def sdof_peaks(omega, zeta, acc: np.ndarray, dt: float, free_vibration: bool = True):
