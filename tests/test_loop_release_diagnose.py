@@ -58,6 +58,22 @@ def test_clean_synthetic_data_gets_nothing():
     assert d.amplitude["slope_log_k0_log_u0"] < 0
 
 
+def test_a_fit_reevaluated_from_its_own_isolation_gives_its_own_error():
+    # breakaway: the push holds the sliders at their static limit, where a mass rescaled by
+    # round-off gives another slip onset; a fitted mass is kept (BaseModel.scaled is idempotent)
+    from hbis.loop.release.diagnose import fit_model
+    from hbis.loop.release.effects import AppliedEffect, model_effects, superstructure_scale
+
+    base, data, start, _ = synthetic("friction.breakaway", "medium", 3)
+    brk = next(e for e in model_effects() if e.name == "breakaway_friction")
+    effects = (AppliedEffect(superstructure_scale(), {"scale": 1.0}), AppliedEffect(brk, {"mu_static_ratio": 1.6}))
+    fit = fit_model(base, data[:1], effects, start, max_evaluations=60)
+    again = fit_model(base, data[:1], fit.effects, fit.isolation, max_evaluations=0)
+    assert again.total_sse == fit.total_sse
+    iso = fit.isolation[data[0].test_id]
+    assert base.scaled(iso, fit.effects, data[0]) is iso
+
+
 def test_default_split_trains_on_the_largest_push():
     u0 = {"09": 0.1011, "05": 0.1088, "06": 0.1166}
     assert default_split(u0, None, None) == (["06"], ["05"])

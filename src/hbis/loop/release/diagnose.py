@@ -95,6 +95,8 @@ RATIOS = ("k0_m", "k1_m", "Q_m", "muN_m", "zeta")
 _WALL = 1e3
 #: Largest share of a test's mass the floors may take (:meth:`BaseModel.lam_for`).
 FLOOR_SHARE_MAX = 0.95
+#: Relative push-force mismatch below which a test's mass is kept (:meth:`BaseModel.scaled`).
+MASS_SCALE_RTOL = 1e-9
 #: Smallest share of the misfit a probe score is measured against (a model at the noise floor
 #: would otherwise make any change look large).
 EXPLAINABLE_MIN = 0.1
@@ -139,8 +141,13 @@ class BaseModel:
                ) -> IsolationParameters:
         """``iso`` with the mass that makes the model's push force at release equal the measured
         one (the model's own friction held by the push, :meth:`hbis.engine.Release.mass_scale`;
-        every isolation force scales with m at fixed ratios)."""
+        every isolation force scales with m at fixed ratios). Idempotent: a mass that gives the
+        measured push force to :data:`MASS_SCALE_RTOL` is kept, since rescaling it would move it by
+        round-off only, and a slider held at its breakaway limit by the push turns that into
+        another slip onset (a fit re-evaluated from its own isolation would not give its error)."""
         scale = Release(data.u0, self.ramp_s).mass_scale(self.building(iso, effects), data.push_force_kN)
+        if abs(scale - 1.0) <= MASS_SCALE_RTOL:
+            return iso
         return dataclasses.replace(iso, m=iso.m * scale)
 
 
