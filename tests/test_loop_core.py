@@ -1,6 +1,7 @@
 """The diagnosis core's rounds on a problem made by hand: a probe that ends above the model it
 started from is an optimiser failure and is never refitted; the best accepted candidate is added;
-a tie with another family is reported as ambiguous, a clear margin as a runner-up; the split."""
+a tie with another family is reported as ambiguous, a clear margin as a runner-up; a candidate
+whose signature the residual lacks is set aside, whatever its score; the split."""
 
 from dataclasses import dataclass
 
@@ -26,8 +27,8 @@ class Fit:
 class Hand:
     """Probe outcomes, refits and held-out errors given as tables."""
 
-    def __init__(self, probes, heldout):
-        self.probes, self.held = probes, heldout
+    def __init__(self, probes, heldout, absent=()):
+        self.probes, self.held, self.absent = probes, heldout, set(absent)
         self.refitted = []
 
     def candidates(self, current):
@@ -42,6 +43,9 @@ class Hand:
 
     def explainable(self, fit):
         return fit.sse
+
+    def signature(self, current, e, values):
+        return f"{e.name}: not in the residual" if e.name in self.absent else None
 
     def refit(self, current, e, values, probe):
         self.refitted.append(e.name)
@@ -83,6 +87,16 @@ def test_a_tie_between_families_is_ambiguous_and_a_clear_margin_a_runner_up():
     r = run_rounds(Hand({"a": 0.5, "b": 0.9, "c": 0.6}, {"a": 8.0, "b": 9.9, "c": 9.0}), Fit(1.0, 10.0),
                    max_rounds=1, rule=AcceptanceRule())
     assert r.ambiguities == () and r.runner_up == (("c", pytest.approx(1.0)),)
+
+
+def test_a_candidate_without_its_signature_is_set_aside_whatever_its_score():
+    # c removes most of the misfit (score 0.6) and would win on held-out, but its signature is absent
+    problem = Hand({"a": 0.5, "b": 0.9, "c": 0.4}, {"a": 8.0, "b": 9.9, "c": 7.0}, absent={"c"})
+    r = run_rounds(problem, Fit(1.0, 10.0), max_rounds=1)
+    (c,) = [rec for rec in r.records if rec.name == "c"]
+    assert c.status == "signature absent" and c.reason == "c: not in the residual"
+    assert c.score == pytest.approx(0.6) and "c" not in problem.refitted
+    assert [e.name for e in r.added] == ["a"]
 
 
 def test_split_checks_the_ids_and_completes_one_list_with_the_rest():

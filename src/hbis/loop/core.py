@@ -17,7 +17,8 @@ Vocabulary
 * **ambiguity**: accepted candidates of different families whose held-out errors are within the
   tie margin are reported together ("A or B", :class:`Ambiguity`) with what would separate them.
 
-Rounds (:func:`run_rounds`): probe every candidate → refit the ``top_k`` leaders → accept on the
+Rounds (:func:`run_rounds`): probe every candidate (a probe whose effect's signature the residual
+lacks is set aside) → refit the ``top_k`` leaders → accept on the
 held-out error and the BIC → add the best, polish it → repeat until none is accepted. A problem
 (release tests, device tests) implements :class:`Problem`, the few operations the rounds need.
 """
@@ -183,7 +184,7 @@ class EffectParameter:
 
 
 #: Statuses of a candidate record.
-STATUSES = ("accepted", "runner-up", "rejected", "not refitted", "optimiser failure")
+STATUSES = ("accepted", "runner-up", "rejected", "not refitted", "optimiser failure", "signature absent")
 
 
 @dataclass(frozen=True)
@@ -320,6 +321,12 @@ class Problem(Protocol):
         """The part of a fit's misfit above the records' noise: the denominator of the probe
         scores (the misfit itself where the noise is not estimated)."""
 
+    def signature(self, current: Any, effect: Any, values: Mapping[str, float]) -> str | None:
+        """Why the residual of ``current`` lacks what ``effect`` at its probed ``values`` must
+        show (a sentence with the numbers), or None when it shows it or nothing is checked. A
+        candidate whose signature is absent is recorded and not ranked: its probe score came
+        from absorbing a residual of another shape."""
+
     def refit(self, current: Any, effect: Any, values: Mapping[str, float], probe: Any) -> Any:
         """The full refit of ``current`` plus ``effect`` from the probe's values."""
 
@@ -391,6 +398,11 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
                                                f"the probe ended above the model it started from "
                                                f"(score {score:.3g}): not ranked", parameters=values))
+                continue
+            absent = problem.signature(current, e, values)
+            if absent:
+                records.append(CandidateRecord(e.name, e.family, rnd, score, "signature absent", absent,
+                                               parameters=values))
                 continue
             probes.append((max(score, 0.0), e, values, probe))
         probes.sort(key=lambda p: -p[0])

@@ -554,6 +554,10 @@ class DeviceProblem:
         """The whole misfit: the device records' force noise is not subtracted."""
         return fit.sse_fit
 
+    def signature(self, current: Fit, effect: Effect, values) -> None:
+        """No signature check on device records (every effect acts on the one force channel)."""
+        return None
+
     def refit(self, current: Fit, effect: Effect, values: Mapping[str, float], probe) -> Fit:
         model = current.model.with_effect(effect)
         start = {n: v for n, v in {**current.params, **values}.items() if n in model.names}

@@ -69,7 +69,7 @@ from hbis.loop.release.effects import (
     superstructure_modes,
     superstructure_scale,
 )
-from hbis.loop.release.pointer import Pointer, point_at_residual
+from hbis.loop.release.pointer import Pointer, phases, point_at_residual
 from hbis.loop.release.residuals import (
     IsolationForceResidual,
     compared_channels,
@@ -97,6 +97,9 @@ _WALL = 1e3
 FLOOR_SHARE_MAX = 0.95
 #: Relative push-force mismatch below which a test's mass is kept (:meth:`BaseModel.scaled`).
 MASS_SCALE_RTOL = 1e-9
+#: Share of a probed channel offset that the current residual's mean must reach, with its sign,
+#: in every phase of every training record (:meth:`ReleaseProblem.signature`).
+OFFSET_PHASE_SHARE = 0.5
 #: Smallest share of the misfit a probe score is measured against (a model at the noise floor
 #: would otherwise make any change look large).
 EXPLAINABLE_MIN = 0.1
@@ -521,6 +524,24 @@ class ReleaseProblem:
     def explainable(self, fit: ModelFit) -> float:
         """The misfit above the noise floor, at least :data:`EXPLAINABLE_MIN` of the misfit."""
         return max(fit.total_sse - self._noise_sse, EXPLAINABLE_MIN * fit.total_sse)
+
+    def signature(self, current: ModelFit, e: ReleaseEffect, values: Mapping[str, float]) -> str | None:
+        """A sensor offset is a constant: the current residual (measured − model) of its channel
+        must show it in every phase of every training record (release, sliding, after the stop),
+        its mean there at least :data:`OFFSET_PHASE_SHARE` of the probed offset, same sign. A
+        model error that an offset absorbs sits in some phases only: a wrong residual
+        displacement after the stop leaves the release, which starts from the measured push,
+        clean. Other families are not checked here (None)."""
+        if e.family != "sensor.offset" or values["offset"] == 0:
+            return None
+        c, o = e.channel, values["offset"]
+        for d in self.train:
+            r = measured_channels(d)[c] - _channels(self.base, d, [current.isolation[d.test_id]], [current.effects])[c][0]
+            for phase, mask in phases(d.vel[0], d.dt).items():
+                if mask.any() and not np.mean(r[mask]) / o >= OFFSET_PHASE_SHARE:
+                    return (f"an offset of {o:.3g} on {c} is not in the residual: its mean over the {phase} "
+                            f"of test {d.test_id} is {np.mean(r[mask]):.3g} (a constant shows in every phase)")
+        return None
 
     def probe(self, current: ModelFit, e: ReleaseEffect):
         st = self.settings

@@ -28,7 +28,7 @@ from hbis.identify.datasets import IsolationData
 from hbis.loop.release.residuals import V_STOP, IsolationForceResidual, measured_channels, state_features
 from hbis.signal.window import white_noise_sigma
 
-__all__ = ["RELEASE_S", "BANDS_HZ", "ChannelExcess", "Pointer", "point_at_residual"]
+__all__ = ["RELEASE_S", "BANDS_HZ", "ChannelExcess", "Pointer", "phases", "point_at_residual"]
 
 #: Length of the release phase after the slip onset [s].
 RELEASE_S = 0.25
@@ -93,7 +93,10 @@ class Pointer:
                 "text": self.text}
 
 
-def _phases(v_base: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+def phases(v_base: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+    """Masks of the phases of a release record over its samples (time 0 = slip onset): the
+    release (the first :data:`RELEASE_S`), the sliding (until the measured base velocity
+    ``v_base`` [m/s] last exceeds ``V_STOP``), and after the stop."""
     n = v_base.size
     t = np.arange(n) * dt
     moving = np.flatnonzero(np.abs(v_base) > V_STOP)
@@ -114,7 +117,7 @@ def point_at_residual(train: Sequence[IsolationData], model: Mapping[str, Mappin
     phase_n: dict[str, dict[str, float]] = {}
     for d in train:
         meas = measured_channels(d)
-        ph = _phases(d.vel[0], d.dt)
+        ph = phases(d.vel[0], d.dt)
         f = np.fft.rfftfreq(d.disp.shape[1], d.dt)
         for k, m in meas.items():
             x = np.asarray(model[d.test_id][k], dtype=float).reshape(-1)
