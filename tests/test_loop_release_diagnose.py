@@ -28,9 +28,9 @@ def _no_negative_probe(d):
 
 
 #: Families whose medium-size injection the loop names today; the others (velocity friction of
-#: a two-speed law, three rubber groups, two Maxwell branches, extra bearing damping, a
-#: displacement offset) are measured in docs/loop_release.md by solvers_bench/loop_injection.py.
-NAMED_TODAY = ("friction.breakaway", "sensor.gain_lag", "structure.dof")
+#: a two-speed law, two Maxwell branches, extra bearing damping, a displacement offset) are
+#: measured in docs/loop_release.md by solvers_bench/loop_injection.py.
+NAMED_TODAY = ("friction.breakaway", "rubber.smooth_hysteresis", "sensor.gain_lag", "structure.dof")
 
 
 @pytest.mark.slow

@@ -451,6 +451,9 @@ class ReleaseSettings:
     ----------
     top_k, min_score, max_rounds
         Refit the ``top_k`` best probes scoring at least ``min_score``; at most ``max_rounds``.
+        The probe is a screen on the training misfit, the held-out error decides: an effect that
+        fits one test's particulars (an added DOF) can out-score the right one on the screen, so
+        the screen passes several (docs/loop_release.md, Refits per round).
     rule : AcceptanceRule
     probe_scan : int
         Sobol points of a probe's scan of the effect's own parameters.
@@ -464,7 +467,7 @@ class ReleaseSettings:
         Dask scheduler of the loop's CMA-ES generations (None: in this process).
     """
 
-    top_k: int = 2
+    top_k: int = 5
     min_score: float = 0.02
     max_rounds: int = 3
     rule: AcceptanceRule = AcceptanceRule()
