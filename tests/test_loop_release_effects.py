@@ -74,13 +74,17 @@ def test_effects_change_the_response():
         assert np.sqrt(np.mean((got[key] - ref[key]) ** 2)) > 1e-3 * np.sqrt(np.mean(ref[key] ** 2)), name
 
 
-def test_second_rubber_keeps_the_elastic_and_post_yield_stiffness():
+def test_second_rubber_keeps_the_stiffnesses_and_the_strength():
     b = _building()
     aug = augmented_building(b, [AppliedEffect(EFFECTS["second_rubber"], {"fraction": 0.3, "uy_ratio": 2.0})])
     main, second = aug.bearings
-    assert main.k0 + second.k0 == pytest.approx(b.bearings[0].k0, rel=1e-12)
-    assert main.k1 + second.k1 == pytest.approx(b.bearings[0].k1, rel=1e-12)
-    assert second.u_y == pytest.approx(2.0 * b.bearings[0].u_y, rel=1e-12)
+    (one,) = b.bearings
+    assert main.k0 + second.k0 == pytest.approx(one.k0, rel=1e-12)
+    assert main.k1 + second.k1 == pytest.approx(one.k1, rel=1e-12)
+    assert main.Q + second.Q == pytest.approx(one.Q, rel=1e-12)
+    assert second.u_y == pytest.approx(2.0 * main.u_y, rel=1e-12)
+    # by hand: the rest yields at u_y / (1 - f + f r) = u_y / 1.3, the second group at twice that
+    assert main.u_y == pytest.approx(one.u_y / 1.3, rel=1e-12)
 
 
 @pytest.mark.parametrize("level", [0, 2, 3])

@@ -20,8 +20,11 @@ on the base, and the λ-scaled superstructure. Library (:func:`release_library`)
 ``bearing_viscosity`` (structure.damping)
     Extra linear viscous damping in the bearings, c = 2 ζ_b √(n k0 m): parameter ζ_b [-].
 ``second_rubber`` (rubber.smooth_hysteresis)
-    A gradual yield: a fraction f of the rubber (k0, k1 and Q scaled by f) in a second parallel
-    elasto-plastic group whose yield displacement is r·u_y: parameters f [-], r [-].
+    A gradual yield: a fraction f of the rubber (k0 and k1 scaled by f) in a second parallel
+    elasto-plastic group that yields at r times the displacement of the rest, the total
+    characteristic strength Q kept (so the backbone at large displacement is the base model's,
+    which the isolation ratios have fitted, and only the shape of the yield changes): parameters
+    f [-], r [-].
 ``maxwell_rubber`` (rubber.viscoelastic)
     A Maxwell branch in the rubber: a spring k_M = κ·k1 (all bearings) in series with a dashpot
     c_M = τ·k_M, through an internal node of negligible mass (10⁻⁵ of the building): parameters
@@ -191,8 +194,9 @@ def _second_rubber(building: Building, v: Mapping[str, float]) -> Building:
     f, r = v["fraction"], v["uy_ratio"]
     if r == 1.0:  # the same yield: one bilinear group, the base model itself
         return building
-    main = BilinearBearing(b.k0 * (1 - f), b.k1 * (1 - f), b.Q * (1 - f), b.count, b.dof)
-    second = BilinearBearing(b.k0 * f, b.k1 * f, r * b.u_y * (b.k0 - b.k1) * f, b.count, b.dof)
+    keep = 1.0 / (1 - f + f * r)  # the two groups' strengths add up to Q
+    main = BilinearBearing(b.k0 * (1 - f), b.k1 * (1 - f), b.Q * (1 - f) * keep, b.count, b.dof)
+    second = BilinearBearing(b.k0 * f, b.k1 * f, r * b.Q * f * keep, b.count, b.dof)
     return dataclasses.replace(building, bearings=(main, second) + building.bearings[1:])
 
 
@@ -340,9 +344,11 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             augment=_bearing_viscosity, feature=lambda u, v, p: v),
         ReleaseEffect(
             "second_rubber", "rubber.smooth_hysteresis",
-            "gradual yield: a fraction f of the rubber yields at r u_y in a second parallel elasto-plastic group",
+            "gradual yield: a fraction f of the rubber in a second parallel elasto-plastic group yields at r "
+            "times the displacement of the rest, the total strength Q kept",
             (P("fraction", "-", 0.02, 0.6, None, "share of the rubber in the second group"),
-             P("uy_ratio", "-", 0.1, 10.0, 1.0, "its yield displacement over u_y (null: the same yield)", log=True)),
+             P("uy_ratio", "-", 0.1, 10.0, 1.0, "its yield displacement over the rest's (null: the same yield)",
+               log=True)),
             augment=_second_rubber),
         ReleaseEffect(
             "maxwell_rubber", "rubber.viscoelastic",
