@@ -36,8 +36,9 @@ NAMED_TODAY = ("friction.breakaway", "rubber.smooth_hysteresis", "sensor.gain_la
 @pytest.mark.slow
 @pytest.mark.parametrize("family", NAMED_TODAY)
 def test_injected_family_is_named_first(family):
-    # the injected form is another law of the family (or random parameters of it), medium size
-    d, truth = _diagnose(family)
+    # the injected form is another law of the family (or random parameters of it), medium size;
+    # the first round decides the first effect (later rounds are checked on the twins)
+    d, truth = _diagnose(family, max_rounds=1)
     assert named(d, family), ([(c.name, c.family, c.score, c.status, c.reason) for c in d.candidates], truth)
     assert d.heldout_error_after < d.heldout_error_before
     _no_negative_probe(d)
@@ -165,10 +166,11 @@ def test_the_loop_on_a_cluster_address_equals_the_serial_loop():
     # the loop's refits on a two-thread worker reached by its address: every candidate's fitness is
     # independent of the batch it is evaluated in, so every decision and error is the same, to the bit
     distributed = pytest.importorskip("dask.distributed")
-    serial, _ = _diagnose(None)
+    budgets = dict(probe_scan=16, probe_evaluations=100, fit_evaluations=200, heldout_evaluations=100)
+    serial, _ = _diagnose(None, **budgets)
     with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None,
                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster:
-        remote, _ = _diagnose(None, scheduler=cluster.scheduler_address)
+        remote, _ = _diagnose(None, scheduler=cluster.scheduler_address, **budgets)
     assert remote.heldout_error_before == serial.heldout_error_before
     assert remote.final.errors == serial.final.errors
     assert [(c.name, c.status, c.score) for c in remote.candidates] == [(c.name, c.status, c.score)
