@@ -75,6 +75,33 @@ def test_a_fit_reevaluated_from_its_own_isolation_gives_its_own_error():
     assert base.scaled(iso, fit.effects, data[0]) is iso
 
 
+def test_an_offset_must_show_in_every_phase_of_the_record():
+    # a clean synthetic test and the base model fitted to it; a 5 mm u_b offset added to the
+    # record over its whole length passes the check, the same offset after the stop only does not
+    # (the release phase is clean), and other families are not checked
+    import dataclasses
+
+    from hbis.loop.release.diagnose import ReleaseProblem, fit_model
+    from hbis.loop.release.effects import AppliedEffect, release_library, superstructure_scale
+    from hbis.loop.release.pointer import phases
+    from hbis.loop.release.residuals import compared_channels
+
+    base, data, start, _ = synthetic(None, "medium", 3)
+    d = data[0]
+    offset = next(e for e in release_library(compared_channels(d)) if e.name == "offset:u_b")
+    fit = fit_model(base, [d], (AppliedEffect(superstructure_scale(), {"scale": 1.0}),), start, max_evaluations=400)
+    after = phases(d.vel[0], d.dt)["after the stop"]
+    for where, expected in ((np.ones_like(after), None), (after, "release")):
+        disp = d.disp.copy()
+        disp[0] += 0.005 * where
+        shifted = dataclasses.replace(d, disp=disp)
+        problem = ReleaseProblem(base, [shifted], [], start, (offset,), ReleaseSettings(), fit, {})
+        why = problem.signature(fit, offset, {"offset": 0.005})
+        assert (why is None) if expected is None else (expected in why), why
+        assert problem.signature(fit, next(e for e in release_library(compared_channels(d))
+                                           if e.name == "gain_lag:u_b"), {"gain": 1.1, "lag_s": 0.0}) is None
+
+
 def test_default_split_trains_on_the_largest_push():
     u0 = {"09": 0.1011, "05": 0.1088, "06": 0.1166}
     assert default_split(u0, None, None) == (["06"], ["05"])

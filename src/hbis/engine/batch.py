@@ -322,9 +322,7 @@ def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_l
                 continue
             i, wk = i0[row], w[row]
             for dest, x in zip(out, (res.u, res.v, res.a_abs)):
-                # contiguous slices of the candidate's history: a gather over all candidates
-                # at once costs more than the simulation's own Python set-up
-                y = x[row, i:i + n_samples, :n_levels]
+                y = x[row, i:i + n_samples, :n_levels]  # contiguous slices, no gather over all rows
                 dest[k] = ((1 - wk) * y + wk * x[row, i + 1:i + 1 + n_samples, :n_levels]).T
         ok[members] = res.ok
     return ReleaseResponse(*out, ok, delay, float(dt))

@@ -206,8 +206,7 @@ def sdof_histories(omega, zeta, acc: np.ndarray, dt: float):
     S = int(np.prod(shape))
     q, v, a = (np.empty((S, n_t)) for _ in range(3))
     p = -np.ascontiguousarray(acc, dtype=float)
-    c = np.broadcast_to(2 * (zeta * omega), shape).reshape(S)
-    k2 = np.broadcast_to(omega**2, shape).reshape(S)
+    c, k2 = (2 * (zeta * omega)).reshape(S), (omega**2).reshape(S)
     _histories(A.reshape(S, 2, 2), B0.reshape(S, 2), B1.reshape(S, 2), c, k2, p, q, v, a)
     return q.reshape(shape + (n_t,)), v.reshape(shape + (n_t,)), a.reshape(shape + (n_t,))
 

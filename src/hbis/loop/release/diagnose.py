@@ -491,7 +491,19 @@ class ReleaseProblem:
         self.start, self.library, self.settings = dict(start), tuple(library), settings
         self.base_fit, self.n_eff = base_fit, dict(n_eff)
         self.n_floors = base.superstructure.n_floors
-        self._held: dict[int, tuple[dict, dict]] = {}
+        # per fit, keyed by id and holding the fit itself (so that its id cannot be reused)
+        self._held: dict[int, tuple[ModelFit, tuple[dict, dict]]] = {}
+        self._residuals: dict[int, tuple[ModelFit, list]] = {}
+
+    def _current(self, fit: ModelFit) -> list[tuple[IsolationData, dict, dict]]:
+        """(training test, measured channels, model channels) of ``fit``, simulated once per fit:
+        every sensor probe and signature check of a round reads them."""
+        hit = self._residuals.get(id(fit))
+        if hit is None:
+            hit = self._residuals[id(fit)] = (fit, [
+                (d, measured_channels(d), _channels(self.base, d, [fit.isolation[d.test_id]], [fit.effects]))
+                for d in self.train])
+        return hit[1]
 
     # --- what a fit of a candidate starts from -------------------------------------------------
     def _with_effect(self, current: ModelFit, e: ReleaseEffect, values: Mapping[str, float]
@@ -538,12 +550,13 @@ class ReleaseProblem:
         if e.family != "sensor.offset" or values["offset"] == 0:
             return None
         c, o = e.channel, values["offset"]
-        for d in self.train:
-            r = measured_channels(d)[c] - _channels(self.base, d, [current.isolation[d.test_id]], [current.effects])[c][0]
+        for d, meas, model in self._current(current):
+            r = meas[c] - model[c][0]
             for phase, mask in phases(d.vel[0], d.dt).items():
-                if mask.any() and not np.mean(r[mask]) / o >= OFFSET_PHASE_SHARE:
+                mean = float(np.mean(r[mask])) if mask.any() else o
+                if not mean / o >= OFFSET_PHASE_SHARE:
                     return (f"an offset of {o:.3g} on {c} is not in the residual: its mean over the {phase} "
-                            f"of test {d.test_id} is {np.mean(r[mask]):.3g} (a constant shows in every phase)")
+                            f"of test {d.test_id} is {mean:.3g} (a constant shows in every phase)")
         return None
 
     def probe(self, current: ModelFit, e: ReleaseEffect):
@@ -560,8 +573,7 @@ class ReleaseProblem:
         a bounded Powell search from the null values, kept only if it improves on them."""
         from scipy.optimize import minimize as local
 
-        chans = [(d, measured_channels(d), _channels(self.base, d, [current.isolation[d.test_id]], [current.effects]))
-                 for d in self.train]
+        chans = self._current(current)
 
         def total(x) -> float:
             values = dict(zip(e.names, map(float, x)))
@@ -587,17 +599,18 @@ class ReleaseProblem:
 
     def heldout_detail(self, fit: ModelFit) -> tuple[dict, dict]:
         """(validation test → channel → NRMSE [%], validation test → IsolationParameters)."""
-        key = id(fit)
-        if key not in self._held:
+        hit = self._held.get(id(fit))
+        if hit is None:
             # starts: the stage-1 ratios times the change the effects caused on the training tests,
             # and the base model's own held-out optimum
-            base_iso = self._held[id(self.base_fit)][1] if id(self.base_fit) in self._held else {}
+            base_hit = self._held.get(id(self.base_fit))
+            base_iso = base_hit[1][1] if base_hit else {}
             hs = {d.test_id: [_transfer(fit, self.base_fit, self.start[d.test_id])]
                   + ([base_iso[d.test_id]] if d.test_id in base_iso else []) for d in self.validate}
-            self._held[key] = heldout_errors(self.base, fit, self.validate, hs,
-                                             max_evaluations=self.settings.heldout_evaluations, seed=self.settings.seed,
-                                             scheduler=self.settings.scheduler)
-        return self._held[key]
+            hit = self._held[id(fit)] = (fit, heldout_errors(
+                self.base, fit, self.validate, hs, max_evaluations=self.settings.heldout_evaluations,
+                seed=self.settings.seed, scheduler=self.settings.scheduler))
+        return hit[1]
 
     def heldout(self, fit: ModelFit) -> float | None:
         if not self.validate:
