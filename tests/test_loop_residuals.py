@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from hbis.loop.diagnose import effective_samples, information_criteria, sparse_structure
+from hbis.loop.diagnose import effective_samples, information_criteria
 from hbis.loop.residuals import (
     aux_correlation,
     binned_residual,
-    generic_features,
     residual_spectrum,
     reversal_state,
 )
@@ -52,20 +51,6 @@ def test_aux_correlation_is_pearson():
     rho = aux_correlation(r, {"a": a, "b": rng.normal(size=a.size)})
     assert rho["a"] == pytest.approx(np.corrcoef(a, r)[0, 1], abs=1e-12)
     assert abs(rho["b"]) < 0.05
-
-
-def test_sparse_regression_recovers_a_known_combination():
-    t = np.arange(0, 8, DT)
-    u = 0.01 * np.sin(2 * np.pi * 0.5 * t) * (1 + 0.3 * np.sin(0.7 * t))
-    names, Theta = generic_features(reversal_state(u, DT))
-    coef = np.zeros(len(names))
-    coef[names.index("v")] = 1.5
-    coef[names.index("u^3")] = -0.7
-    r = Theta @ coef + 0.01 * np.random.default_rng(3).normal(size=t.size)
-    s = sparse_structure(names, Theta, r)
-    assert set(s.terms) == {"v", "u^3"}
-    assert s.terms["v"] == pytest.approx(1.5, rel=0.02)
-    assert s.explained > 0.99
 
 
 def test_effective_samples_and_bic():

@@ -60,8 +60,6 @@ __all__ = [
     "DeviceProblem",
     "information_criteria",
     "effective_samples",
-    "SparseStructure",
-    "sparse_structure",
     "Diagnosis",
     "diagnose_device",
 ]
@@ -411,51 +409,6 @@ def information_criteria(sse: float, n: int, k: int, n_eff: float) -> tuple[floa
     """
     ll = n_eff * np.log(sse / n)
     return float(ll + 2 * k), float(ll + k * np.log(n_eff))
-
-
-@dataclass(frozen=True)
-class SparseStructure:
-    """Sparse regression of a residual on generic state features (STLSQ).
-
-    Attributes
-    ----------
-    terms : dict[str, float]
-        Non-zero coefficients [kN per unit-RMS feature], largest first.
-    explained : float
-        Fraction of the residual variance the terms explain.
-    """
-
-    terms: dict[str, float]
-    explained: float
-
-
-def sparse_structure(names: Sequence[str], Theta: np.ndarray, residual: np.ndarray, *,
-                     threshold: float = 0.1, iterations: int = 10) -> SparseStructure:
-    """Sequentially thresholded least squares (the SINDy regression) of ``residual`` on ``Theta``.
-
-    Coefficients below ``threshold`` times the residual's RMS are dropped and the rest refitted,
-    until the support stops changing. Columns of ``Theta`` should have unit RMS.
-    """
-    r = np.asarray(residual, dtype=float)
-    scale = float(np.sqrt(np.mean(r**2))) or 1.0
-    active = np.ones(Theta.shape[1], dtype=bool)
-    coef = np.zeros(Theta.shape[1])
-    for _ in range(iterations):
-        coef[:] = 0.0
-        if not active.any():
-            break
-        coef[active] = np.linalg.lstsq(Theta[:, active], r, rcond=None)[0]
-        keep = np.abs(coef) >= threshold * scale
-        if np.array_equal(keep, active):
-            break
-        active = keep
-    coef[~active] = 0.0
-    left = r - Theta @ coef
-    order = np.argsort(-np.abs(coef))
-    terms = {names[i]: float(coef[i]) for i in order if coef[i] != 0}
-    return SparseStructure(terms, float(1 - (left @ left) / (r @ r)) if r @ r > 0 else 0.0)
-
-
 
 
 def loo_cv(fit: Fit, cases: Sequence[DeviceCase], scales: DataScales) -> Fit:

@@ -2,9 +2,8 @@
 
 A residual is ``measured − model`` (here the device force, kN). This module computes the state
 variables a missing effect shows up in — displacement, velocity, time and distance travelled
-since the last reversal —, the residual binned against each of them, its spectrum, its
-correlation with measured auxiliary inputs, and a dictionary of generic state features for a
-sparse regression (:func:`hbis.loop.diagnose.sparse_structure`). Nothing here knows a dataset.
+since the last reversal —, the residual binned against each of them, its spectrum and its
+correlation with measured auxiliary inputs. Nothing here knows a dataset.
 """
 
 from __future__ import annotations
@@ -24,7 +23,6 @@ __all__ = [
     "binned_residual",
     "residual_spectrum",
     "aux_correlation",
-    "generic_features",
 ]
 
 
@@ -167,40 +165,3 @@ def aux_correlation(residual: np.ndarray, aux: Mapping[str, np.ndarray]) -> dict
     return out
 
 
-def generic_features(state: ReversalState, length_scales_m: tuple[float, ...] | None = None,
-                     ) -> tuple[tuple[str, ...], np.ndarray]:
-    """Dictionary of generic state features for a sparse regression of a force residual.
-
-    Powers and signs of displacement and velocity, their products, and exponential memories of
-    the distance travelled since the last reversal (``sgn·exp(−s/λ)`` for a few λ), each scaled
-    to unit RMS so that a threshold means the same for all.
-
-    Parameters
-    ----------
-    state : ReversalState
-    length_scales_m : tuple of float, optional
-        λ values [m]; by default 2, 10 and 40 % of the largest stroke excursion.
-
-    Returns
-    -------
-    names : tuple of str
-    Theta : ndarray, shape (n, n_features)
-        Unit-RMS columns.
-    """
-    u, v, d = state.u, state.v, state.direction
-    sv = np.sign(v)
-    scale = float(np.max(np.abs(u - np.median(u)))) or 1.0
-    lam = length_scales_m or tuple(f * scale for f in (0.02, 0.1, 0.4))
-    cols = {
-        "1": np.ones_like(u), "u": u, "u^2": u**2, "u^3": u**3,
-        "sgn(v)": sv, "v": v, "v|v|": v * np.abs(v), "u sgn(v)": u * sv, "|u| sgn(v)": np.abs(u) * sv,
-        "dir": d,
-    }
-    for lm in lam:
-        cols[f"dir exp(-s/{lm * 1e3:.2g}mm)"] = d * np.exp(-state.distance_since / lm)
-    cols["dir exp(-t/0.05s)"] = d * np.exp(-state.time_since / 0.05)
-    names = tuple(cols)
-    Theta = np.column_stack([cols[n] for n in names])
-    rms = np.sqrt(np.mean(Theta**2, axis=0))
-    rms[rms == 0] = 1.0
-    return names, Theta / rms
