@@ -17,7 +17,8 @@ import pytest
 from engine_cases import TEST9, augusta_config
 
 import hbis
-from hbis.cli import _json, main
+from hbis.cli import main
+from hbis.io import strict_json
 from hbis.cli.simulate import summary_data
 
 
@@ -38,7 +39,7 @@ def test_non_finite_values_become_null_everywhere():
         "array": np.array([[1.0, np.nan], [np.inf, -2.0]]), "tuple": (np.nan, 2, "s"),
         "nested": {"deeper": [{"x": np.nan}]}, np.int64(7): "numpy key",
     }
-    text = _json.dumps(obj, indent=1)
+    text = strict_json.dumps(obj, indent=1)
     assert strict_loads(text) == {
         "nan": None, "inf": None, "-inf": None, "ok": 1.5, "np64": None, "np32": None, "int": 3, "flag": True,
         "array": [[1.0, None], [None, -2.0]], "tuple": [None, 2, "s"], "nested": {"deeper": [{"x": None}]},
@@ -50,16 +51,16 @@ def test_default_hook_results_are_made_strict_too():
     class Odd:
         pass
 
-    text = _json.dumps({"a": Odd(), "b": [Odd()]}, default=lambda o: float("nan"))
+    text = strict_json.dumps({"a": Odd(), "b": [Odd()]}, default=lambda o: float("nan"))
     assert strict_loads(text) == {"a": None, "b": [None]}
     with pytest.raises(TypeError):
-        _json.dumps({"a": Odd()})  # no hook: an unknown object is an error, as in json.dumps
+        strict_json.dumps({"a": Odd()})  # no hook: an unknown object is an error, as in json.dumps
 
 
 def test_nan_in_a_simulation_result_becomes_null():
     res = hbis.simulate(augusta_config(), duration=0.5)
     broken = replace(res, max_kkt_residual=float("nan"), wall_s=float("inf"))
-    data = strict_loads(_json.dumps(summary_data(broken)))
+    data = strict_loads(strict_json.dumps(summary_data(broken)))
     assert data["max_kkt_residual"] is None and data["wall_s"] is None
     assert data["energy_balance_error"] == res.energy_balance_error  # finite values unchanged
 
@@ -112,7 +113,7 @@ def test_simulate_json_from_the_command_line_parses_strictly():
 
 def test_cli_modules_write_json_only_through_the_strict_helper():
     cli = Path(hbis.__file__).parent / "cli"
-    direct = {p.name: n for p in cli.glob("*.py") if p.name != "_json.py"
+    direct = {p.name: n for p in cli.glob("*.py") if p.name != "strict_json.py"
               if (n := len(re.findall(r"(?<![\w.])json\.dumps\(", p.read_text())))}
     assert direct == {}
 

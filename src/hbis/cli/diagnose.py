@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from hbis.cli import _json
+from hbis.io import strict_json
 
 
 def register(subparsers) -> None:
@@ -76,7 +76,7 @@ def run(args) -> int:
                                                               list(res.validate_cases), out, args.report,
                                                               command=args.command_line)]
     if args.json:
-        print(_json.dumps(out, indent=2, default=float))
+        print(strict_json.dumps(out, indent=2, default=float))
     else:
         _print(out)
     return 0
@@ -99,7 +99,7 @@ def _run_release(args, folder: Path, t0: float) -> int:
         out["report"] = [str(p) for p in write_release_report(out, args.report,
                                                                command=args.command_line)]
     if args.json:
-        print(_json.dumps(out, indent=2, default=float))
+        print(strict_json.dumps(out, indent=2, default=float))
     else:
         print(f"effects added: {', '.join(e['name'] + ' (' + e['family'] + ')' for e in out['effects']) or 'none'}")
         for a in out["ambiguous"]:

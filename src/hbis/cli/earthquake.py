@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hbis.cli import _json
+from hbis.io import strict_json
 from hbis.errors import ConfigError
 
 __all__ = ["register"]
@@ -114,7 +114,7 @@ def run(args) -> int:
     if args.report is not None:
         _report(args.report, study, spectrum, records, out, args.command_line)
     if args.json:
-        print(_json.dumps(out, indent=2))
+        print(strict_json.dumps(out, indent=2))
     else:
         _print_table(study, spectrum)
     return 0

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hbis.cli import _json
+from hbis.io import strict_json
 from hbis.errors import ConfigError
 from hbis.model import Superstructure
 
@@ -358,5 +358,5 @@ def run(args) -> int:
         if not args.json:
             _print_text(args.stage, pr.test_id, out)
     if args.json:
-        print(_json.dumps(outputs[0] if len(outputs) == 1 else outputs, indent=2))
+        print(strict_json.dumps(outputs[0] if len(outputs) == 1 else outputs, indent=2))
     return 0

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hbis.cli import _json
+from hbis.io import strict_json
 from hbis.errors import ConfigError, RecordError
 from hbis.io.records import load_dataset, load_test
 
@@ -103,7 +103,7 @@ def run(args) -> int:
         raise RecordError(f"{source}: no such file or directory")
     tests = [process_test(r, story_heights_m=heights, lowcut_hz=args.lowcut) for r in records]
     if args.json:
-        print(_json.dumps([summary(p) for p in tests], indent=2))
+        print(strict_json.dumps([summary(p) for p in tests], indent=2))
     else:
         print(f"{'test':>6} {'t1 (s)':>9} {'td base (s)':>11} {'u0 (m)':>8} {'u_res (m)':>9} "
               f"{'e2 (%)':>8} {'peak v_b (m/s)':>14}")

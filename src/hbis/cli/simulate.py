@@ -48,9 +48,9 @@ def run(args: argparse.Namespace) -> int:
         plot_simulation(res, args.plot, title=str(args.config.name))
         wrote.append(args.plot)
     if as_json:
-        from hbis.cli import _json
+        from hbis.io import strict_json
 
-        print(_json.dumps({**summary_data(res), "wrote": [str(p) for p in wrote]}, indent=2))
+        print(strict_json.dumps({**summary_data(res), "wrote": [str(p) for p in wrote]}, indent=2))
     else:
         for path in wrote:
             print(f"wrote {path}")

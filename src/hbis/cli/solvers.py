@@ -23,9 +23,9 @@ def run(args: argparse.Namespace) -> int:
 
     infos = [describe(name) for name in available_backends()]
     if getattr(args, "json", False):
-        from hbis.cli import _json
+        from hbis.io import strict_json
 
-        print(_json.dumps([asdict(info) for info in infos], indent=2))
+        print(strict_json.dumps([asdict(info) for info in infos], indent=2))
         return 0
     for b in infos:
         kind = "exact" if b.exact else "iterative"

@@ -1,1 +1,1 @@
-"""Record input/output: units, release-test records, device tests, ground motions."""
+"""Record input/output: units, release-test records, device tests, ground motions, strict JSON."""

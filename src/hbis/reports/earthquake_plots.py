@@ -182,7 +182,7 @@ def write_report(out_dir: str | Path, study: "StudyResult", spectrum: "ElasticSp
     figure embedded, tables of the peak demands and the study settings, and ``command``, the
     command line that made the report.
     """
-    from hbis.cli import _json as strict_json
+    from hbis.io import strict_json
     from hbis.reports.html import Section, write_index
 
     out_dir = Path(out_dir)

@@ -278,7 +278,7 @@ def write_report(out_dir, stage: str, pr: ProcessedRecord, results: tuple, summa
     command : str, optional
         The command line that made the report, shown on ``index.html``.
     """
-    from hbis.cli import _json as strict_json
+    from hbis.io import strict_json
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -225,7 +225,7 @@ def write_release_report(out: dict, folder, command: str | None = None) -> list[
     ``index.html`` of its effects, errors (NRMSE %, mean over channels), candidates and
     identified isolation parameters into ``folder``; return the paths. ``command``, the command
     line that made the report, is shown on ``index.html``."""
-    from hbis.cli import _json as strict_json
+    from hbis.io import strict_json
     from hbis.reports.html import Section, summary_tables, write_index
 
     folder = Path(folder)

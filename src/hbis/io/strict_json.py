@@ -1,4 +1,4 @@
-"""Strict JSON for the command line.
+"""Strict JSON for the command line and the reports.
 
 ``json.dumps`` writes NaN and ±inf as the bare words ``NaN`` and ``Infinity``,
 which are not JSON: strict parsers (JavaScript's ``JSON.parse``, jq, most other
