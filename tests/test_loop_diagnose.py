@@ -9,6 +9,8 @@ probe starts from the effect's null value, so no probe may end above the model i
 and the validation record never enters a decision.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -130,3 +132,20 @@ def test_split_given_train_validates_the_rest_even_the_least_periodic_stroke():
     assert split_tests(records, None, None) == (["sine"], ["noise"])
     assert split_tests(records, ["noise"], None) == (["noise"], ["sine"])
     assert split_tests(records, None, ["sine"]) == (["noise"], ["sine"])
+
+
+def test_a_record_of_another_operating_condition_is_a_finding():
+    """A training record at a tenth of the others' force (another band tension) is predicted ten
+    times too strong by the model fitted to the others: a finding naming it, with its force level
+    0.1 of the model's (least squares; tolerance 0.02 for the 3 % noise and a fit it barely
+    weighs); the records of the one condition give none."""
+    train, validate = synthetic(BASE, seed=5)
+    c = train[1]
+    low = DeviceCase("weak", c.inp, 0.1 * c.force, c.fit_mask)
+    d = diagnose_device([*train, low], validate, runs=1, max_evaluations=600, top_k=2, max_rounds=1)
+    assert [f.what for f in d.findings] == ["weak"]
+    assert d.findings[0].stage == "records"
+    gain = float(re.search(r"its force is ([0-9.]+) times", d.findings[0].detail).group(1))
+    assert gain == pytest.approx(0.1, abs=0.02)
+    clean = diagnose_device(train, validate, runs=1, max_evaluations=600, top_k=2, max_rounds=1)
+    assert clean.findings == ()

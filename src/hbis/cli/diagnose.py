@@ -154,6 +154,8 @@ def _print(out: dict) -> None:
     for b in out["baselines"]:
         print(f"baseline {b['model']}: train {_fmt(b['error'])}, leave-one-record-out {_fmt(b['cv_error'])}, "
               f"held-out {_fmt(b['heldout_error'])}")
+    for f in out["findings"]:
+        print(f"finding ({f['stage']}): {f['detail']}")
     for note in out["correlated_inputs"]:
         print(note)
     if "measured_input_model" in out:

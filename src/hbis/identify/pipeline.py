@@ -46,7 +46,8 @@ class Finding:
     Attributes
     ----------
     stage : str
-        ``"isolation"``, ``"superstructure"``, ``"synthesis"`` or ``"refinement"``.
+        ``"isolation"``, ``"superstructure"``, ``"synthesis"`` or ``"refinement"``; ``"records"``
+        for a device-test record outside the model (:func:`hbis.loop.diagnose.record_findings`).
     what : str
         The parameter or check concerned (e.g. ``"zeta"``, ``"lambda"``, ``"T3"``).
     detail : str

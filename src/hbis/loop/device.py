@@ -216,6 +216,7 @@ class DeviceDiagnosis:
             },
             "candidates": cands,
             "ambiguities": [a.as_dict() for a in d.ambiguities],
+            "findings": [x.as_dict() for x in d.findings],
             "train_errors": d.train_errors,
             "validate_errors": d.validate_errors,
             "baselines": [b.as_dict(d.scales) for b in self.baselines],

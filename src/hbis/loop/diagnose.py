@@ -38,6 +38,7 @@ from scipy.stats import qmc
 
 from hbis.errors import ConfigError
 from hbis.identify.cmaes import ParameterSpace, minimize
+from hbis.identify.pipeline import Finding
 from hbis.loop import core as loop_core
 from hbis.loop.device_models import DeviceInput, device_input
 from hbis.loop.effects import DataScales, DeviceModel, Effect, device_library
@@ -60,6 +61,8 @@ __all__ = [
     "DeviceProblem",
     "information_criteria",
     "effective_samples",
+    "OUTSIDE_NRMSE",
+    "record_findings",
     "Diagnosis",
     "diagnose_device",
 ]
@@ -551,6 +554,37 @@ class DeviceProblem:
         return {n: fit.params[n] for n in last.parameter_names if n in fit.params}
 
 
+#: NRMSE [%] from which a scored record is outside the model: predicted no better than by zero force.
+OUTSIDE_NRMSE = 100.0
+
+
+def record_findings(fit: Fit, errors: Mapping[str, float], cases: Sequence[DeviceCase],
+                    states: Mapping[str, Mapping[str, float]], kind: str, scales: DataScales,
+                    leave_out: bool) -> list[Finding]:
+    """A finding for each of ``cases`` whose NRMSE in ``errors`` is at least :data:`OUTSIDE_NRMSE`.
+
+    Such a record is not the device the model was fitted to under the same conditions: the finding
+    gives its force as a multiple of the model's (least-squares gain, initial state from
+    ``states``; with ``leave_out`` — ``cases`` are the training records — the model refitted
+    without the record, as in :func:`loo_cv`), the mark of another normal force, band tension or
+    temperature. ``kind`` names the error ('leave-one-record-out', 'held-out').
+    """
+    out = []
+    for c in cases:
+        e = errors.get(c.name)
+        if e is None or not e >= OUTSIDE_NRMSE:
+            continue
+        f = local_refit(fit, [o for o in cases if o is not c], scales) if leave_out else fit
+        x = {n: np.array([v]) for n, v in {**f.params, **states.get(c.name, {})}.items()}
+        F = f.model.simulate(x, c.inp)[0]
+        gain = float(F @ c.force / (F @ F)) if F @ F > 0 else float("nan")
+        out.append(Finding("records", c.name, (
+            f"record {c.name}: {kind} NRMSE {e:.0f} %, no better than zero force; its force is {gain:.2f} times "
+            f"the model's (least squares): another operating condition (normal force, band tension, "
+            f"temperature) than the other records; fit records of one condition, or model the condition")))
+    return out
+
+
 @dataclass(frozen=True)
 class Diagnosis:
     """Outcome of :func:`diagnose_device`.
@@ -578,6 +612,8 @@ class Diagnosis:
         fixed it; the estimated states.
     scales : DataScales
     wall_time_s : float
+    findings : tuple of hbis.identify.pipeline.Finding
+        Records the final model predicts no better than zero force (:func:`record_findings`).
     """
 
     base: Fit
@@ -598,6 +634,7 @@ class Diagnosis:
     validate_states: dict[str, dict[str, dict[str, float]]]
     scales: DataScales
     wall_time_s: float
+    findings: tuple[Finding, ...] = ()
 
     @property
     def effects(self) -> tuple[Effect, ...]:
@@ -682,6 +719,11 @@ def diagnose_device(train: Sequence[DeviceCase], validate: Sequence[DeviceCase] 
     say("validate")
     train_errors = {f.model.label(): case_errors(f.model, f.params, train) for f in history}
     checks = {f.model.label(): validate_fit(f, validate, scales) for f in history} if validate else {}
+    final = checks.get(fit.model.label())
+    findings = record_findings(fit, fit.cv_errors or {}, train, fit.cv_states or {}, "leave-one-record-out",
+                               scales, leave_out=True)
+    if final is not None:
+        findings += record_findings(fit, final.errors, validate, final.states, "held-out", scales, leave_out=False)
     return Diagnosis(
         base=base, final=fit, history=tuple(history), candidates=tuple(records), ambiguities=rounds.ambiguities,
         error_before=_mean(train_errors[base.model.label()]), error_after=_mean(train_errors[fit.model.label()]),
@@ -692,5 +734,5 @@ def diagnose_device(train: Sequence[DeviceCase], validate: Sequence[DeviceCase] 
         validate_errors_unloaded={k: v.errors_unloaded for k, v in checks.items()},
         validate_errors_after_window={k: v.errors_after_window for k, v in checks.items()},
         validate_states={k: v.states for k, v in checks.items()},
-        scales=scales, wall_time_s=time.perf_counter() - t0,
+        scales=scales, wall_time_s=time.perf_counter() - t0, findings=tuple(findings),
     )
