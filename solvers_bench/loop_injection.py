@@ -6,6 +6,7 @@ the family first (or as one of an ambiguous pair), what it added, the held-out e
 the number of optimiser failures and the wall time. ``--sizes medium`` runs one size.
 
     python solvers_bench/loop_injection.py [--sizes small,medium,large] [--families a,b] [--seed 3]
+                                           [--specimen augusta|light]
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from loop_injection import FAMILIES, SIZES, named, synthetic  # noqa: E402
+from loop_injection import FAMILIES, SIZES, SPECIMENS, named, synthetic  # noqa: E402
 
 from hbis.loop.release.diagnose import diagnose_release_data  # noqa: E402
 
@@ -27,6 +28,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default=",".join(SIZES))
     ap.add_argument("--families", default=",".join([*FAMILIES, "none"]))
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--specimen", choices=sorted(SPECIMENS), default="augusta",
+                    help="the building the tests are made on (loop_injection.SPECIMENS)")
     args = ap.parse_args(argv)
     print("| family | size | named | added | held-out before → after % | failures | wall s |")
     print("|---|---|---|---|---|---|---|")
@@ -34,7 +37,8 @@ def main(argv=None) -> int:
         family = None if fam == "none" else fam
         for size in (args.sizes.split(",") if family else ["-"]):
             t = time.perf_counter()
-            base, data, start, truth = synthetic(family, size if family else "medium", args.seed)
+            base, data, start, truth = synthetic(family, size if family else "medium", args.seed,
+                                                 SPECIMENS[args.specimen])
             d = diagnose_release_data(base, data[:1], data[1:], start)
             wall = time.perf_counter() - t
             ok = named(d, family) if family else not d.effects

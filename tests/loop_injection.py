@@ -25,15 +25,55 @@ from hbis.loop.release.effects import simulate_channels, with_node
 from hbis.model import BilinearBearing, VelocityDependentSliders, ViscousDamper
 from hbis.model.sensors import SensorEffect
 
-#: Declared superstructure of the Augusta twins (truth.json "declared_model", at 2400 t).
-SS = ModalSuperstructure(np.array([733.3, 589.5, 279.6]), np.array([4.1, 12.8, 19.9]),
-                         np.array([0.0352, 0.0697, 0.028]),
-                         np.array([[0.452, -0.713, 0.638], [0.812, -0.09, -1.026], [1.0, 1.0, 1.0]]))
+@dataclasses.dataclass(frozen=True)
+class Specimen:
+    """A building the synthetic tests are made on.
+
+    Attributes
+    ----------
+    superstructure : ModalSuperstructure
+        At the building mass ``mass_t`` (λ = 1).
+    mass_t : float
+        Building mass [t].
+    slider_load_kN : float
+        Total axial load on the sliders [kN].
+    tests : tuple
+        Two tests: (id, u0 [m], k0, k1 [kN/m per bearing], Q [kN], μ, ζ).
+    """
+
+    superstructure: ModalSuperstructure
+    mass_t: float
+    slider_load_kN: float
+    tests: tuple
+
+
+def _shear_frame(masses_t, storey_kN_per_m, damping) -> ModalSuperstructure:
+    """Modal superstructure of a shear frame (fixed-base modes, roof-normalised)."""
+    from scipy.linalg import eigh
+
+    k = np.asarray(storey_kN_per_m, dtype=float)
+    n = k.size
+    K = np.diag(k + np.append(k[1:], 0.0)) - np.diag(k[1:], 1) - np.diag(k[1:], -1)
+    w2, phi = eigh(K, np.diag(masses_t))
+    return ModalSuperstructure(np.asarray(masses_t, dtype=float), np.sqrt(w2) / (2 * math.pi),
+                               np.asarray(damping, dtype=float), phi / phi[n - 1])
+
+
+#: The Augusta twins' declared model (truth.json "declared_model", 2400 t) and their test matrix.
+AUGUSTA = Specimen(
+    ModalSuperstructure(np.array([733.3, 589.5, 279.6]), np.array([4.1, 12.8, 19.9]),
+                        np.array([0.0352, 0.0697, 0.028]),
+                        np.array([[0.452, -0.713, 0.638], [0.812, -0.09, -1.026], [1.0, 1.0, 1.0]])),
+    2400.0, 13_900.0,
+    (("A", 0.105, 2116.0, 600.0, 40.2, 0.0113, 0.005), ("B", 0.09, 2350.0, 640.0, 38.0, 0.0105, 0.005)))
+#: Another building, for the generalisation runs: half the mass, a softer frame (3.0, 6.8, 9.5 Hz),
+#: a larger floor share (74 %), other rubber, friction and pushes.
+LIGHT = Specimen(
+    _shear_frame([380.0, 300.0, 170.0], [5.0e5, 3.9e5, 2.3e5], [0.03, 0.05, 0.04]),
+    1150.0, 6_000.0,
+    (("A", 0.13, 1100.0, 260.0, 17.0, 0.0085, 0.004), ("B", 0.075, 1250.0, 300.0, 15.5, 0.0095, 0.006)))
+SPECIMENS = {"augusta": AUGUSTA, "light": LIGHT}
 CHANNELS = ("GFL-25X", "1FL-25X", "2FL-25X", "3FL-X")
-N = 13_900.0
-#: Two tests: (id, u0 [m], k0, k1 [kN/m per bearing], Q [kN], mu, zeta) at m = 2400 t.
-TESTS = (("A", 0.105, 2116.0, 600.0, 40.2, 0.0113, 0.005), ("B", 0.09, 2350.0, 640.0, 38.0, 0.0105, 0.005))
-M = 2400.0
 DT = 0.002
 SAMPLES = 1600
 SIZES = ("small", "medium", "large")
@@ -143,15 +183,16 @@ FAMILIES = {
 }
 
 
-def synthetic(family: str | None, size: str = "medium", seed: int = 3):
+def synthetic(family: str | None, size: str = "medium", seed: int = 3, specimen: Specimen = AUGUSTA):
     """(base model, [IsolationData A, B], stage-1 starts, truth) with one injected effect of
-    ``family`` (None: declared effects only)."""
+    ``family`` (None: declared effects only) on ``specimen``'s two tests."""
     rng = np.random.default_rng(seed)
     inject, truth = (FAMILIES[family](rng, size) if family else (None, {}))
-    base = BaseModel(SS, 1.0)
+    base = BaseModel(specimen.superstructure, 1.0)
+    M, N = specimen.mass_t, specimen.slider_load_kN
     data, start = [], {}
     names = {"disp0": "u_b", "vel0": "v_b", **{f"acc{i}": c for i, c in enumerate(CHANNELS)}}
-    for tid, u0, k0, k1, Q, mu, zeta in TESTS:
+    for tid, u0, k0, k1, Q, mu, zeta in specimen.tests:
         iso = IsolationParameters(k0 / M, k1 / M, Q / M, mu * N / M, zeta, m=M)
         b = base.building(iso)
         if inject is not None and not isinstance(inject, SensorEffect):

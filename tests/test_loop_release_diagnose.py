@@ -13,11 +13,11 @@ from hbis.identify.datasets import isolation_data, load_processed
 from hbis.loop.core import FAMILIES
 from hbis.loop.release.diagnose import ReleaseSettings, default_split, diagnose_release, diagnose_release_data
 from hbis.loop.release.export import config_errors, model_configs
-from loop_injection import named, synthetic
+from loop_injection import AUGUSTA, SPECIMENS, named, synthetic
 
 
-def _diagnose(family, size="medium", seed=3, **settings):
-    base, data, start, truth = synthetic(family, size, seed)
+def _diagnose(family, size="medium", seed=3, specimen=AUGUSTA, **settings):
+    base, data, start, truth = synthetic(family, size, seed, specimen)
     return diagnose_release_data(base, data[:1], data[1:], start, settings=ReleaseSettings(**settings)), truth
 
 
@@ -47,13 +47,17 @@ def test_injected_family_is_named_first(family):
 
 
 @pytest.mark.slow
-def test_clean_synthetic_data_gets_nothing():
-    d, _ = _diagnose(None)
+@pytest.mark.parametrize("specimen", sorted(SPECIMENS))
+def test_clean_synthetic_data_gets_nothing(specimen):
+    # the Augusta twins' building, and another one (half the mass, a softer frame, other rubber,
+    # friction and pushes): nothing in the loop may be set for the first
+    spec = SPECIMENS[specimen]
+    d, _ = _diagnose(None, specimen=spec)
     assert [a.effect.name for a in d.effects] == [], [(c.name, c.status, c.reason) for c in d.candidates]
     _no_negative_probe(d)
-    # the per-test rubber stiffness of the two tests (declared 2116 and 2350 kN/m per bearing at
-    # 2400 t): recovered within 1 %, and it falls with the amplitude here (A pushed further)
-    k0 = {"A": 2116.0 / 2400.0, "B": 2350.0 / 2400.0}
+    # the per-test rubber stiffness of the two tests (declared per bearing, over the building
+    # mass): recovered within 1 %, and it falls with the amplitude here (A pushed further)
+    k0 = {tid: k / spec.mass_t for tid, _, k, *_ in spec.tests}
     for tid, value in zip(d.amplitude["tests"], d.amplitude["k0_m"]):
         assert value == pytest.approx(k0[tid], rel=0.01)
     assert d.amplitude["slope_log_k0_log_u0"] < 0
