@@ -79,7 +79,8 @@ class DeviceCase:
     force : ndarray, shape (n,)
         Measured force [kN].
     fit_mask : ndarray of bool, shape (n,)
-        Samples the fit may use; the others are the held-out windows of the decisions.
+        Samples the fits may use (the others are scored only, with ``which='all'``); the cases
+        :func:`device_case` makes fit every sample.
     """
 
     name: str
@@ -107,12 +108,11 @@ def holdout_mask(n: int, n_blocks: int = 6, held: Sequence[int] = (1, 4)) -> np.
     return ~np.isin(block, list(held))
 
 
-def device_case(record, aux_channels: Sequence[str] = (), *, hold_out: bool = False) -> DeviceCase:
-    """DeviceCase of a :class:`hbis.io.records.DeviceTestRecord`; windows held out if ``hold_out``
-    (the loop cross-validates over records and fits whole records by default)."""
+def device_case(record, aux_channels: Sequence[str] = ()) -> DeviceCase:
+    """DeviceCase of a :class:`hbis.io.records.DeviceTestRecord`, every sample fitted (the loop
+    cross-validates over records)."""
     inp = device_input(record, tuple(aux_channels))
-    mask = holdout_mask(inp.n) if hold_out else np.ones(inp.n, dtype=bool)
-    return DeviceCase(record.test_id, inp, record.force_kN, mask)
+    return DeviceCase(record.test_id, inp, record.force_kN, np.ones(inp.n, dtype=bool))
 
 
 def _rows(names: Sequence[str], X: np.ndarray) -> dict[str, np.ndarray]:
@@ -131,10 +131,10 @@ def _space(model: DeviceModel, scales: DataScales, start: Mapping[str, float] | 
 
 def _sse(model: DeviceModel, x: Mapping[str, np.ndarray], cases: Sequence[DeviceCase], which: str
          ) -> tuple[np.ndarray, float]:
-    """Squared error summed over the cases' ``which`` samples ('fit', 'held', 'all'), and the energy."""
+    """Squared error summed over the cases' ``which`` samples ('fit' or 'all'), and the energy."""
     sse, energy = 0.0, 0.0
     for c in cases:
-        m = c.fit_mask if which == "fit" else ~c.fit_mask if which == "held" else slice(None)
+        m = c.fit_mask if which == "fit" else slice(None)
         F = model.simulate(x, c.inp)
         sse = sse + np.sum((F[:, m] - c.force[m]) ** 2, axis=1)
         energy += float(np.sum(c.force[m] ** 2))
@@ -149,8 +149,8 @@ class Fit:
     ----------
     model : DeviceModel
     params : dict[str, float]
-    fit_error, held_error : float
-        Pooled NRMSE [%] over the fitted and over the held-out windows of the training records.
+    fit_error : float
+        Pooled NRMSE [%] over the fitted samples of the training records.
     sse_fit : float
         Squared error over the fitted windows [kN²].
     n_fit : int
@@ -164,7 +164,6 @@ class Fit:
     model: DeviceModel
     params: dict[str, float]
     fit_error: float
-    held_error: float
     sse_fit: float
     n_fit: int
     evaluations: int
@@ -199,10 +198,8 @@ class _Objective:
 def _finish(model: DeviceModel, params: dict[str, float], cases: Sequence[DeviceCase], evaluations: int) -> Fit:
     x = {n: np.array([v]) for n, v in params.items()}
     sse_fit, e_fit = _sse(model, x, cases, "fit")
-    sse_held, e_held = _sse(model, x, cases, "held")
     n_fit = int(sum(c.fit_mask.sum() for c in cases))
-    held = 100 * float(np.sqrt(sse_held[0] / e_held)) if e_held > 0 else float("nan")
-    return Fit(model, params, 100 * float(np.sqrt(sse_fit[0] / e_fit)), held, float(sse_fit[0]), n_fit, evaluations)
+    return Fit(model, params, 100 * float(np.sqrt(sse_fit[0] / e_fit)), float(sse_fit[0]), n_fit, evaluations)
 
 
 def fit_device_model(model: DeviceModel, cases: Sequence[DeviceCase], scales: DataScales, *,
@@ -299,7 +296,7 @@ def local_refit(fit: Fit, cases: Sequence[DeviceCase], scales: DataScales, *, it
 def case_errors(model: DeviceModel, params: Mapping[str, float], cases: Sequence[DeviceCase],
                 which: str = "all", states: Mapping[str, Mapping[str, float]] | None = None
                 ) -> dict[str, float]:
-    """NRMSE [%] of the force, per case, over its ``which`` samples ('all', 'fit' or 'held').
+    """NRMSE [%] of the force, per case, over its ``which`` samples ('all' or 'fit').
 
     ``states[case.name]`` optionally gives the initial state (:data:`STATE_PARAMETERS`) of a case.
     """
