@@ -96,3 +96,10 @@ def test_diagnose_rejects_unknown_ids_and_broken_release_datasets(dataset, tmp_p
     (tmp_path / "r.json").write_text(json.dumps({"test_id": "01", "kind": "release"}))
     assert main(["diagnose", str(tmp_path)]) == 1
     assert "r.csv.gz: file not found" in capsys.readouterr().err
+    # a folder of other records (a ground motion: no kind) is refused before anything is read
+    other = tmp_path / "motion"
+    other.mkdir()
+    (other / "gm.json").write_text(json.dumps({"test_id": "gm", "dt_s": 0.01}))
+    assert main(["diagnose", str(other)]) == 1
+    err = capsys.readouterr().err
+    assert "not a dataset hbis diagnose reads" in err and "'release'" in err and "'device'" in err

@@ -292,8 +292,10 @@ def diagnose_device_dataset(folder, train: Sequence[str] | None = None, validate
     t0 = time.perf_counter()
     found = device_sidecars(Path(folder))
     kinds = {k for _, k in found.values()}
-    if kinds - {"device", None}:
-        raise ConfigError(f"{folder}: not a device-test dataset (kinds {sorted(map(str, kinds))})")
+    if kinds != {"device"}:
+        said = ", ".join(sorted("none given" if k is None else repr(k) for k in kinds))
+        raise ConfigError(f"{folder}: not a dataset hbis diagnose reads: the kind of its sidecars is {said}, "
+                          f"where release tests say 'release' and device tests 'device' (shared/DATA_FORMAT.md)")
     records = {i: load_device_test(p) for i, (p, _) in found.items()}
     tr_ids, va_ids = split_tests(records, None if train is None else list(train),
                                  None if validate is None else list(validate))
