@@ -2,6 +2,7 @@
 nothing (synthetic data, :mod:`loop_injection`), no probe ever scores below zero, the public twins
 name their family with the truth's parameters, and the exported model reruns from its file."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -206,3 +207,20 @@ def test_the_loop_on_a_cluster_address_equals_the_serial_loop():
     assert remote.final.errors == serial.final.errors
     assert [(c.name, c.status, c.score) for c in remote.candidates] == [(c.name, c.status, c.score)
                                                                       for c in serial.candidates]
+
+
+def test_floors_heavier_than_a_tests_mass_are_cut_and_reported():
+    # a synthesis λ of 1.6 puts 1.6 × 1602.4 t on the floors of a building whose push forces give
+    # about 2400 t: the loop does not stop, it cuts λ per test to 95 % of that test's mass over the
+    # floors (by hand: 0.95 × 2328 / 1602.4 = 1.380 at the stage-1 start of 0.97 × 2400 t) and
+    # reports it as a finding of the synthesis
+    base, data, start, _ = synthetic(None, "medium", 3)
+    heavy = dataclasses.replace(base, lam=1.6)
+    d = diagnose_release_data(heavy, data[:1], data[1:], start,
+                              settings=ReleaseSettings(max_rounds=0, fit_evaluations=40, heldout_evaluations=40))
+    cuts = [f for f in d.findings if (f.stage, f.what) == ("synthesis", "lambda")]
+    assert len(cuts) == len(data)
+    expected = 0.95 * 0.97 * 2400.0 / (733.3 + 589.5 + 279.6)
+    for f in cuts:
+        assert f"λ cut to {expected:.4g}" in f.detail, f.detail
+    assert np.isfinite(d.heldout_error_after)
