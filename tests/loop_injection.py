@@ -15,6 +15,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy.linalg import eigh
 
 from hbis.engine import Release
 from hbis.identify.datasets import IsolationData
@@ -49,8 +50,6 @@ class Specimen:
 
 def _shear_frame(masses_t, storey_kN_per_m, damping) -> ModalSuperstructure:
     """Modal superstructure of a shear frame (fixed-base modes, roof-normalised)."""
-    from scipy.linalg import eigh
-
     k = np.asarray(storey_kN_per_m, dtype=float)
     n = k.size
     K = np.diag(k + np.append(k[1:], 0.0)) - np.diag(k[1:], 1) - np.diag(k[1:], -1)

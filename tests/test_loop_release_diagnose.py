@@ -12,8 +12,18 @@ from conftest import shared_path
 from hbis.config import load_config
 from hbis.identify.datasets import isolation_data, load_processed
 from hbis.loop.core import FAMILIES
-from hbis.loop.release.diagnose import ReleaseSettings, default_split, diagnose_release, diagnose_release_data
+from hbis.loop.release.diagnose import (
+    ReleaseProblem,
+    ReleaseSettings,
+    default_split,
+    diagnose_release,
+    diagnose_release_data,
+    fit_model,
+)
+from hbis.loop.release.effects import AppliedEffect, model_effects, release_library, superstructure_scale
 from hbis.loop.release.export import config_errors, model_configs
+from hbis.loop.release.pointer import phases
+from hbis.loop.release.residuals import compared_channels
 from loop_injection import AUGUSTA, SPECIMENS, named, synthetic
 
 
@@ -67,9 +77,6 @@ def test_clean_synthetic_data_gets_nothing(specimen):
 def test_a_fit_reevaluated_from_its_own_isolation_gives_its_own_error():
     # breakaway: the push holds the sliders at their static limit, where a mass rescaled by
     # round-off gives another slip onset; a fitted mass is kept (BaseModel.scaled is idempotent)
-    from hbis.loop.release.diagnose import fit_model
-    from hbis.loop.release.effects import AppliedEffect, model_effects, superstructure_scale
-
     base, data, start, _ = synthetic("friction.breakaway", "medium", 3)
     brk = next(e for e in model_effects() if e.name == "breakaway_friction")
     effects = (AppliedEffect(superstructure_scale(), {"scale": 1.0}), AppliedEffect(brk, {"mu_static_ratio": 1.6}))
@@ -84,13 +91,6 @@ def test_an_offset_must_show_in_every_phase_of_the_record():
     # a clean synthetic test and the base model fitted to it; a 5 mm u_b offset added to the
     # record over its whole length passes the check, the same offset after the stop only does not
     # (the release phase is clean), and other families are not checked
-    import dataclasses
-
-    from hbis.loop.release.diagnose import ReleaseProblem, fit_model
-    from hbis.loop.release.effects import AppliedEffect, release_library, superstructure_scale
-    from hbis.loop.release.pointer import phases
-    from hbis.loop.release.residuals import compared_channels
-
     base, data, start, _ = synthetic(None, "medium", 3)
     d = data[0]
     offset = next(e for e in release_library(compared_channels(d)) if e.name == "offset:u_b")
@@ -100,7 +100,7 @@ def test_an_offset_must_show_in_every_phase_of_the_record():
         disp = d.disp.copy()
         disp[0] += 0.005 * where
         shifted = dataclasses.replace(d, disp=disp)
-        problem = ReleaseProblem(base, [shifted], [], start, (offset,), ReleaseSettings(), fit, {})
+        problem = ReleaseProblem(base, [shifted], [], start, (offset,), ReleaseSettings(), fit)
         why = problem.signature(fit, offset, {"offset": 0.005})
         assert (why is None) if expected is None else (expected in why), why
         assert problem.signature(fit, next(e for e in release_library(compared_channels(d))

@@ -156,9 +156,10 @@ class Fit:
     n_fit : int
         Number of fitted samples.
     evaluations : int
-    cv_errors, cv_states : dict or None
-        Leave-one-record-out NRMSE [%] of each training record and the initial state estimated
-        for it (:func:`loo_cv`); None until computed.
+    cv_errors, cv_states, cv_params : dict or None
+        Leave-one-record-out NRMSE [%] of each training record, the initial state estimated for it
+        and the parameters it was scored with, refitted without it (:func:`loo_cv`); None until
+        computed.
     """
 
     model: DeviceModel
@@ -169,6 +170,7 @@ class Fit:
     evaluations: int
     cv_errors: dict[str, float] | None = None
     cv_states: dict[str, dict[str, float]] | None = None
+    cv_params: dict[str, dict[str, float]] | None = None
 
     @property
     def cv_error(self) -> float | None:
@@ -420,15 +422,15 @@ def loo_cv(fit: Fit, cases: Sequence[DeviceCase], scales: DataScales) -> Fit:
     parameters it is scored with. With a single case there is nothing to leave out: None.
     """
     if len(cases) < 2:
-        return replace(fit, cv_errors=None, cv_states=None)
-    errors, states = {}, {}
+        return replace(fit, cv_errors=None, cv_states=None, cv_params=None)
+    errors, states, params = {}, {}, {}
     for c in cases:
         others = [o for o in cases if o is not c]
         f = local_refit(fit, others, scales)
         st = estimate_initial_state(f.model, f.params, c, scales.stroke_m)
         errors[c.name] = case_errors(f.model, f.params, [c], states={c.name: st})[c.name]
-        states[c.name] = st
-    return replace(fit, cv_errors=errors, cv_states=states)
+        states[c.name], params[c.name] = st, f.params
+    return replace(fit, cv_errors=errors, cv_states=states, cv_params=params)
 
 
 def probe_effect(fit: Fit, effect: Effect, cases: Sequence[DeviceCase], scales: DataScales, *,
@@ -555,25 +557,23 @@ class DeviceProblem:
 OUTSIDE_NRMSE = 100.0
 
 
-def record_findings(fit: Fit, errors: Mapping[str, float], cases: Sequence[DeviceCase],
-                    states: Mapping[str, Mapping[str, float]], kind: str, scales: DataScales,
-                    leave_out: bool) -> list[Finding]:
+def record_findings(model: DeviceModel, errors: Mapping[str, float], cases: Sequence[DeviceCase],
+                    params: Mapping[str, Mapping[str, float]], states: Mapping[str, Mapping[str, float]],
+                    kind: str) -> list[Finding]:
     """A finding for each of ``cases`` whose NRMSE in ``errors`` is at least :data:`OUTSIDE_NRMSE`.
 
     Such a record is not the device the model was fitted to under the same conditions: the finding
-    gives its force as a multiple of the model's (least-squares gain, initial state from
-    ``states``; with ``leave_out`` — ``cases`` are the training records — the model refitted
-    without the record, as in :func:`loo_cv`), the mark of another normal force, band tension or
-    temperature. ``kind`` names the error ('leave-one-record-out', 'held-out').
+    gives its force as a multiple of the model's (least-squares gain of ``model`` at the record's
+    ``params`` and initial state ``states``, those it was scored with), the mark of another normal
+    force, band tension or temperature. ``kind`` names the error ('leave-one-record-out', 'held-out').
     """
     out = []
     for c in cases:
         e = errors.get(c.name)
         if e is None or not e >= OUTSIDE_NRMSE:
             continue
-        f = local_refit(fit, [o for o in cases if o is not c], scales) if leave_out else fit
-        x = {n: np.array([v]) for n, v in {**f.params, **states.get(c.name, {})}.items()}
-        F = f.model.simulate(x, c.inp)[0]
+        x = {n: np.array([v]) for n, v in {**params[c.name], **states.get(c.name, {})}.items()}
+        F = model.simulate(x, c.inp)[0]
         gain = float(F @ c.force / (F @ F)) if F @ F > 0 else float("nan")
         out.append(Finding("records", c.name, (
             f"record {c.name}: {kind} NRMSE {e:.0f} %, no better than zero force; its force is {gain:.2f} times "
@@ -717,10 +717,11 @@ def diagnose_device(train: Sequence[DeviceCase], validate: Sequence[DeviceCase] 
     train_errors = {f.model.label(): case_errors(f.model, f.params, train) for f in history}
     checks = {f.model.label(): validate_fit(f, validate, scales) for f in history} if validate else {}
     final = checks.get(fit.model.label())
-    findings = record_findings(fit, fit.cv_errors or {}, train, fit.cv_states or {}, "leave-one-record-out",
-                               scales, leave_out=True)
+    findings = record_findings(fit.model, fit.cv_errors or {}, train, fit.cv_params or {}, fit.cv_states or {},
+                               "leave-one-record-out")
     if final is not None:
-        findings += record_findings(fit, final.errors, validate, final.states, "held-out", scales, leave_out=False)
+        findings += record_findings(fit.model, final.errors, validate, {c.name: fit.params for c in validate},
+                                    final.states, "held-out")
     return Diagnosis(
         base=base, final=fit, history=tuple(history), candidates=tuple(records), ambiguities=rounds.ambiguities,
         error_before=_mean(train_errors[base.model.label()]), error_after=_mean(train_errors[fit.model.label()]),

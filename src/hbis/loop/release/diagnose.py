@@ -486,18 +486,26 @@ class ReleaseProblem:
 
     def __init__(self, base: BaseModel, train: Sequence[IsolationData], validate: Sequence[IsolationData],
                  start: Mapping[str, IsolationParameters], library: Sequence[ReleaseEffect],
-                 settings: ReleaseSettings, base_fit: ModelFit, n_eff: Mapping[str, float]):
+                 settings: ReleaseSettings, base_fit: ModelFit):
         self.base, self.train, self.validate = base, list(train), list(validate)
         self.start, self.library, self.settings = dict(start), tuple(library), settings
-        self.base_fit, self.n_eff = base_fit, dict(n_eff)
+        self.base_fit = base_fit
         self.n_floors = base.superstructure.n_floors
         # per fit, keyed by id and holding the fit itself (so that its id cannot be reused)
         self._held: dict[int, tuple[ModelFit, tuple[dict, dict]]] = {}
         self._residuals: dict[int, tuple[ModelFit, list]] = {}
+        # independent samples of each channel's base residual, summed over the training tests (BIC)
+        self.n_eff: dict[str, float] = {}
+        for _, meas, model in self.channels(base_fit):
+            for k, m in meas.items():
+                r = model[k][0] - m
+                self.n_eff[k] = self.n_eff.get(k, 0.0) + (effective_samples(r) if np.all(np.isfinite(r))
+                                                          else float(r.size))
 
-    def _current(self, fit: ModelFit) -> list[tuple[IsolationData, dict, dict]]:
+    def channels(self, fit: ModelFit) -> list[tuple[IsolationData, dict, dict]]:
         """(training test, measured channels, model channels) of ``fit``, simulated once per fit:
-        every sensor probe and signature check of a round reads them."""
+        the BIC's sample counts, every sensor probe and signature check of a round and the
+        pointer read them."""
         hit = self._residuals.get(id(fit))
         if hit is None:
             hit = self._residuals[id(fit)] = (fit, [
@@ -550,7 +558,7 @@ class ReleaseProblem:
         if e.family != "sensor.offset" or values["offset"] == 0:
             return None
         c, o = e.channel, values["offset"]
-        for d, meas, model in self._current(current):
+        for d, meas, model in self.channels(current):
             r = meas[c] - model[c][0]
             for phase, mask in phases(d.vel[0], d.dt).items():
                 mean = float(np.mean(r[mask])) if mask.any() else o
@@ -573,7 +581,7 @@ class ReleaseProblem:
         a bounded Powell search from the null values, kept only if it improves on them."""
         from scipy.optimize import minimize as local
 
-        chans = self._current(current)
+        chans = self.channels(current)
 
         def total(x) -> float:
             values = dict(zip(e.names, map(float, x)))
@@ -858,13 +866,7 @@ def diagnose_release_data(
     say("base refit")
     base_fit = fit_model(base, train, neutral, start, max_evaluations=st.fit_evaluations, seed=st.seed,
                          scheduler=st.scheduler)
-    n_eff = {}
-    for d in train:
-        ch = _channels(base, d, [base_fit.isolation[d.test_id]], [base_fit.effects])
-        for k, m in measured_channels(d).items():
-            r = ch[k][0] - m
-            n_eff[k] = n_eff.get(k, 0.0) + (effective_samples(r) if np.all(np.isfinite(r)) else float(r.size))
-    problem = ReleaseProblem(base, train, validate, start, library, st, base_fit, n_eff)
+    problem = ReleaseProblem(base, train, validate, start, library, st, base_fit)
     held_base, held_iso_base = problem.heldout_detail(base_fit) if validate else ({}, {})
     rounds = run_rounds(problem, base_fit, rule=st.rule, top_k=st.top_k, min_score=st.min_score,
                         max_rounds=st.max_rounds, progress=say)
@@ -872,8 +874,7 @@ def diagnose_release_data(
     held_final, held_iso = problem.heldout_detail(final) if validate else ({}, {})
     force_after = _force_residuals(base, final, train)
     say("pointer")
-    pointer = point_at_residual(train, {d.test_id: _channels(base, d, [final.isolation[d.test_id]], [final.effects])
-                                        for d in train}, force_after)
+    pointer = point_at_residual(train, {d.test_id: model for d, _, model in problem.channels(final)}, force_after)
     every = {**final.isolation, **held_iso}
     u0 = {d.test_id: abs(d.u0) for d in (*train, *validate)}
     ids = sorted(every, key=lambda t: u0[t])
