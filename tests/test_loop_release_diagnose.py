@@ -27,9 +27,10 @@ from hbis.loop.release.residuals import compared_channels
 from loop_injection import AUGUSTA, SPECIMENS, named, synthetic
 
 
-def _diagnose(family, size="medium", seed=3, specimen=AUGUSTA, **settings):
+def _diagnose(family, size="medium", seed=3, specimen=AUGUSTA, library=None, **settings):
     base, data, start, truth = synthetic(family, size, seed, specimen)
-    return diagnose_release_data(base, data[:1], data[1:], start, settings=ReleaseSettings(**settings)), truth
+    return diagnose_release_data(base, data[:1], data[1:], start, library=library,
+                                 settings=ReleaseSettings(**settings)), truth
 
 
 def _no_negative_probe(d):
@@ -197,12 +198,16 @@ def test_twin_without_missing_effect_gets_nothing_through_the_cli(tmp_path, caps
 def test_the_loop_on_a_cluster_address_equals_the_serial_loop():
     # the loop's refits on a two-thread worker reached by its address: every candidate's fitness is
     # independent of the batch it is evaluated in, so every decision and error is the same, to the bit
+    # (for any budget and candidates: one isolation effect, one added DOF, one sensor effect)
     distributed = pytest.importorskip("dask.distributed")
+    names = {"breakaway_friction", "dof:roof", "gain_lag:3FL-X"}
+    library = [e for e in release_library(compared_channels(synthetic(None)[1][0])) if e.name in names]
+    assert {e.name for e in library} == names
     budgets = dict(probe_scan=16, probe_evaluations=100, fit_evaluations=200, heldout_evaluations=100)
-    serial, _ = _diagnose(None, **budgets)
+    serial, _ = _diagnose(None, library=library, **budgets)
     with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None,
                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster:
-        remote, _ = _diagnose(None, scheduler=cluster.scheduler_address, **budgets)
+        remote, _ = _diagnose(None, scheduler=cluster.scheduler_address, library=library, **budgets)
     assert remote.heldout_error_before == serial.heldout_error_before
     assert remote.final.errors == serial.final.errors
     assert [(c.name, c.status, c.score) for c in remote.candidates] == [(c.name, c.status, c.score)
