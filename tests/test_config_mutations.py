@@ -275,6 +275,23 @@ def test_step_count_limits_name_the_time_keys(monkeypatch):
     assert check_steps(1e-6, 10.0, building) == 10_000_000
 
 
+def test_step_count_is_checked_on_the_duration_that_runs(tmp_path, capsys):
+    """A file whose own [time] asks for too many steps still runs with a short ``--duration``, and
+    is refused, naming the file and the key, without it: 1e6 s / 0.001 s = 1e9 steps > 1e8."""
+    cfg = tomllib.loads(EXAMPLE.read_text())
+    cfg["time"]["duration_s"] = 1e6
+    path = tmp_path / "long.toml"
+    path.write_text(to_toml(cfg))
+    out = tmp_path / "res.npz"
+    assert main(["simulate", str(path), "--duration", "0.05", "--out", str(out)]) == 0
+    with np.load(out) as z:
+        assert z["time"].size == 51  # 0.05 s / 0.001 s steps, and the initial state
+    capsys.readouterr()
+    assert main(["simulate", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert str(path) in err and "[time] duration_s / [time] dt_s = 1000000.0 / 0.001 = 1e+09 time steps" in err
+
+
 def test_non_finite_result_is_refused_before_writing():
     import dataclasses
 

@@ -62,11 +62,12 @@ Schema (units in the key names; every key not listed here is an error)::
 
 Every number is checked where it is read (:func:`parse_config`): a TOML number, finite, inside
 its range in :data:`RANGES`; the products the engine forms from them stay below
-:data:`MAX_DERIVED`, and ``duration_s / dt_s`` below :data:`MAX_STEPS` steps and the memory
-available.  The solver names are checked when the config is simulated
-(:func:`hbis.engine.simulate`: an unknown or uninstalled backend is a :class:`ConfigError` naming
-the file and the key), so that reading a config imports no backend; the simulation also refuses
-a result holding NaN or inf.
+:data:`MAX_DERIVED`.  What depends on the run is checked when the config is simulated
+(:func:`hbis.engine.simulate`): the step count ``duration / dt`` below :data:`MAX_STEPS` and the
+memory available, with the values that will run (a ``--dt`` or ``--duration`` given on the
+command line replaces the file's before the check), and the solver names (an unknown or
+uninstalled backend is a :class:`ConfigError` naming the file and the key), so that reading a
+config imports no backend; the simulation also refuses a result holding NaN or inf.
 """
 
 from __future__ import annotations
@@ -450,7 +451,8 @@ def parse_config(data: Mapping, path: Path | None = None) -> Config:
 
     Every number is checked where it is read: a number (not a string or a boolean), finite,
     inside :data:`RANGES`; products of them that the engine uses must stay below
-    :data:`MAX_DERIVED`; the step count below :data:`MAX_STEPS` and the available memory.
+    :data:`MAX_DERIVED`. The step count is the run's (:func:`check_steps` in
+    :func:`hbis.engine.simulate`), whose time step and duration may replace the file's.
     """
     _keys(data, {"model", "load", "time", "solver", "sensors"}, "config")
     model = _table(data, "model", "config")
@@ -466,7 +468,6 @@ def parse_config(data: Mapping, path: Path | None = None) -> Config:
     _keys(tt, {"dt_s", "duration_s"}, "[time]")
     dt = _value(tt, "dt_s", "[time]")
     duration = _value(tt, "duration_s", "[time]", getattr(load, "duration", ...))
-    check_steps(dt, duration, building)
     solver, fallback, options = _solver(_table(data, "solver", "config", required=False))
     return Config(building, load, dt, duration, solver, fallback, options, tuple(map(float, heights)), path,
                   _sensors(data))
