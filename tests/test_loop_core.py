@@ -89,6 +89,26 @@ def test_a_tie_between_families_is_ambiguous_and_a_clear_margin_a_runner_up():
     assert r.ambiguities == () and r.runner_up == (("c", pytest.approx(1.0)),)
 
 
+class NoHeldout(Hand):
+    """No validation data: the BIC alone ranks (ΔBIC given per candidate)."""
+
+    def __init__(self, probes, dbic):
+        super().__init__(probes, {n: None for n in probes})
+        self.dbic = dbic
+
+    def delta_bic(self, current, fit):
+        return self.dbic[fit.effects[-1].name]
+
+
+def test_without_heldout_data_the_bic_ranks_and_the_margin_is_in_bic():
+    r = run_rounds(NoHeldout({"a": 0.5, "b": 0.9, "c": 0.6}, {"a": -30.0, "b": 4.0, "c": -12.0}),
+                   Fit(1.0, None), max_rounds=1)
+    assert [e.name for e in r.added] == ["a"] and r.ambiguities == ()
+    assert r.runner_up == (("c", pytest.approx(18.0)),)
+    (c,) = [c for c in r.records if c.name == "c"]
+    assert c.status == "runner-up" and c.reason.startswith("accepted, 18.00 in BIC behind a")
+
+
 def test_a_candidate_without_its_signature_is_set_aside_whatever_its_score():
     # c removes most of the misfit (score 0.6) and would win on held-out, but its signature is absent
     problem = Hand({"a": 0.5, "b": 0.9, "c": 0.4}, {"a": 8.0, "b": 9.9, "c": 7.0}, absent={"c"})

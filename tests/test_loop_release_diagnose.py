@@ -229,3 +229,13 @@ def test_floors_heavier_than_a_tests_mass_are_cut_and_reported():
     for f in cuts:
         assert f"λ cut to {expected:.4g}" in f.detail, f.detail
     assert np.isfinite(d.heldout_error_after)
+
+
+def test_a_diagnosis_without_a_heldout_test_says_that_the_bic_alone_decides():
+    base, data, start, _ = synthetic(None, "medium", 3)
+    settings = ReleaseSettings(max_rounds=0, fit_evaluations=40, heldout_evaluations=40)
+    alone = diagnose_release_data(base, data[:1], [], start, settings=settings)
+    assert alone.heldout_error_after is None
+    assert [f.what for f in alone.findings if f.stage == "split"] == ["no held-out test"]
+    held = diagnose_release_data(base, data[:1], data[1:], start, settings=settings)
+    assert not [f for f in held.findings if f.stage == "split"]

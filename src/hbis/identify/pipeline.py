@@ -47,7 +47,8 @@ class Finding:
     ----------
     stage : str
         ``"isolation"``, ``"superstructure"``, ``"synthesis"`` or ``"refinement"``; ``"records"``
-        for a device-test record outside the model (:func:`hbis.loop.diagnose.record_findings`).
+        for a device-test record outside the model (:func:`hbis.loop.diagnose.record_findings`);
+        ``"split"`` for a release-test diagnosis without a held-out test.
     what : str
         The parameter or check concerned (e.g. ``"zeta"``, ``"lambda"``, ``"T3"``).
     detail : str

@@ -362,7 +362,8 @@ class Rounds:
     ambiguities : tuple of Ambiguity
         One per round where the chosen candidate's runner-up of another family tied.
     runner_up : tuple of (str, float) or ()
-        Per round, the best rejected or tied alternative and its held-out margin [pp].
+        Per round, the best rejected or tied alternative and its margin: held-out error [pp], or
+        the BIC's when the problem has no held-out data.
     """
 
     final: Any
@@ -431,11 +432,12 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
             break
         accepted.sort(key=lambda a: a[0])
         key, chosen, effect, _ = accepted[0]
+        unit = "pp" if held is not None else "in BIC"  # without held-out data the BIC ranks
         for other_key, _, other, idx in accepted[1:]:
             rec = records[idx]
             margin = float(other_key - key)
             records[idx] = CandidateRecord(rec.name, rec.family, rec.round, rec.score, "runner-up",
-                                           f"accepted, {margin:.2f} pp behind {effect.name}: " + rec.reason,
+                                           f"accepted, {margin:.2f} {unit} behind {effect.name}: " + rec.reason,
                                            rec.train_error, rec.heldout_error, rec.delta_bic, rec.parameters)
         if len(accepted) > 1:
             other_key, _, other, _ = accepted[1]

@@ -727,7 +727,8 @@ class Diagnosis:
         Training test → IsolationForceResidual [kN].
     ambiguities : tuple of Ambiguity
     runner_up : tuple
-        Per round with several accepted candidates: (name, held-out margin [pp]).
+        Per round with several accepted candidates: (name, margin): the held-out error's [pp], or
+        without held-out data the BIC's.
     findings : tuple of Finding
         What the identification and the loop could not fit as the model assumes.
     pointer : Pointer
@@ -780,7 +781,8 @@ class Diagnosis:
             "effects": [a.as_dict() for a in self.effects],
             "families": [a.effect.family for a in self.effects],
             "ambiguous": [a.as_dict() for a in self.ambiguities],
-            "runner_up": [{"name": n, "margin_pp": m} for n, m in self.runner_up],
+            "runner_up": [{"name": n, "margin": m, "margin_unit": "pp" if self.heldout_error_before is not None
+                           else "BIC (no held-out data)"} for n, m in self.runner_up],
             "error_before": self.error_before,
             "error_after": self.error_after,
             "heldout_error_before": self.heldout_error_before,
@@ -860,6 +862,10 @@ def diagnose_release_data(
                     release_library(compared_channels(train[0]), base.superstructure.n_floors))
     neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
     found = list(findings) + _base_findings(base, start)
+    if not validate:
+        found.append(Finding("split", "no held-out test", "no validation test: a candidate is accepted on "
+                             "the BIC of the training fit alone, which a wrong family that lowers the "
+                             "training misfit can pass; a second test of the building, held out, decides"))
     say("identified model")
     identified = {d.test_id: fit_model(base, [d], neutral, start, max_evaluations=0).errors[d.test_id]
                   for d in (*train, *validate)}
