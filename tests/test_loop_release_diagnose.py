@@ -19,6 +19,7 @@ from hbis.loop.release.diagnose import (
     diagnose_release,
     diagnose_release_data,
     fit_model,
+    identify_base,
 )
 from hbis.loop.release.effects import AppliedEffect, model_effects, release_library, superstructure_scale
 from hbis.loop.release.export import config_errors, model_configs
@@ -239,3 +240,39 @@ def test_a_diagnosis_without_a_heldout_test_says_that_the_bic_alone_decides():
     assert [f.what for f in alone.findings if f.stage == "split"] == ["no held-out test"]
     held = diagnose_release_data(base, data[:1], data[1:], start, settings=settings)
     assert not [f for f in held.findings if f.stage == "split"]
+
+
+def _decimated(src, folder, factor):
+    """The tests of ``src`` sampled ``factor`` times more coarsely (every ``factor``-th sample, as a
+    slower logger records them), in the same record format."""
+    import gzip
+
+    folder.mkdir()
+    for sidecar in sorted(src.glob("[0-9]*.json")):
+        meta = json.loads(sidecar.read_text())
+        with gzip.open(sidecar.with_suffix(".csv.gz"), "rt") as f:
+            header = f.readline()
+            rows = np.loadtxt(f, delimiter=",")[::factor]
+        with gzip.open(folder / f"{sidecar.stem}.csv.gz", "wt") as f:
+            f.write(header)
+            np.savetxt(f, rows, delimiter=",", fmt="%.9g")
+        meta["sampling_rate_hz"] = meta["sampling_rate_hz"] / factor
+        (folder / sidecar.name).write_text(json.dumps(meta))
+    return folder
+
+
+def test_a_stage1_start_stuck_on_its_bounds_is_searched_again(tmp_path):
+    # the breakaway twin at 250 Hz: one IPOP run of stage 1 on test 10 ends at k0 = 5413 kN/m,
+    # Q = 7.7 kN, m = 1160 t (on their bounds, misfit 0.72 against 0.017); the loop repeats it and
+    # starts within 5 % of the truth on every parameter (the loosest stage-1 target of the
+    # identification, k0's; docs/identification.md)
+    src = shared_path("augusta-twin-breakaway")
+    truth = json.loads((src / "truth.json").read_text())["tests"]["10"]["params"]
+    records = {pr.test_id: pr for pr in load_processed(_decimated(src, tmp_path / "250hz", 4))}
+    _, start, found = identify_base([records["06"], records["10"]])
+    assert [f.what for f in found if f.detail.startswith("test 10: stage 1 with 1 run")] == ["restart"]
+    p = start["10"]
+    got = {"m": p.m, "k0": p.k0_m * p.m, "k1": p.k1_m * p.m, "Q": p.Q_m * p.m, "mu_pct": 100 * p.muN_m * p.m / p.N}
+    want = {k: truth["m_total" if k == "m" else k] for k in got}
+    for k in got:
+        assert got[k] == pytest.approx(want[k], rel=0.05), (k, got[k], want[k])

@@ -913,7 +913,9 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
     records : sequence of ProcessedRecord
         The first is used for the superstructure (a training test).
     runs : int
-        IPOP-CMA-ES runs of stage 1 (only a warm start: the loop refits the isolation).
+        IPOP-CMA-ES runs of stage 1 (only a warm start: the loop refits the isolation); a test
+        whose stage 1 ends with a parameter other than ζ on a bound is repeated with
+        :data:`RETRY_RUNS` runs (reported as a finding).
     superstructure_runs : int
         IPOP-CMA-ES runs of stage 2 (docs/loop_release.md: fewer runs can leave the third mode
         on its bound).
@@ -927,18 +929,50 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
     for pr in records:
         if isolation_data(pr).push_force_kN is None:
             raise ConfigError(f"{pr.record.path}: the diagnosis needs the push force (mass scale) of every test")
-    first = identify_building(records[0], isolation_runs=runs, superstructure_runs=superstructure_runs, refine=False,
-                              seed=seed, scheduler=scheduler, progress=False)
+
+    def building(n: int):
+        return identify_building(records[0], isolation_runs=n, superstructure_runs=superstructure_runs,
+                                 refine=False, seed=seed, scheduler=scheduler, progress=False)
+
+    first = building(runs)
+    found = []
+    if _stuck(first.isolation.on_bound, runs):
+        found.append(_retried(first.test_id, first.isolation.on_bound, runs))
+        first = building(RETRY_RUNS)
     start = {first.test_id: first.isolation.parameters}
-    found = list(first.findings)
+    found += first.findings
     for pr in records[1:]:
         d = isolation_data(pr)
-        r1 = identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=runs, seed=seed,
-                                scheduler=scheduler, progress=False)
+        r1 = _stage1(d, runs, seed, scheduler)
+        if _stuck(r1.on_bound, runs):
+            found.append(_retried(d.test_id, r1.on_bound, runs))
+            r1 = _stage1(d, RETRY_RUNS, seed, scheduler)
         start[d.test_id] = r1.parameters
         found += [Finding("isolation", name, f"test {d.test_id}: stage 1's {name} ended on its {side} bound")
                   for name, side in r1.on_bound.items()]
     return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
+
+
+#: IPOP-CMA-ES runs of stage 1 when the loop's first runs end with a parameter other than ζ on a
+#: bound of the search (ζ at zero is a common optimum): such a warm start is a local optimum that
+#: the loop's warm refits cannot leave (a 250-Hz record: k0, Q and m on their bounds, misfit 0.72
+#: against 0.017; docs/loop_release.md).
+RETRY_RUNS = 4
+
+
+def _stage1(d: IsolationData, runs: int, seed: int, scheduler):
+    return identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=runs, seed=seed,
+                              scheduler=scheduler, progress=False)
+
+
+def _stuck(on_bound: Mapping[str, str], runs: int) -> bool:
+    return runs < RETRY_RUNS and bool(set(on_bound) - {"zeta"})
+
+
+def _retried(test_id: str, on_bound: Mapping[str, str], runs: int) -> Finding:
+    where = ", ".join(f"{k} ({side})" for k, side in on_bound.items())
+    return Finding("isolation", "restart", f"test {test_id}: stage 1 with {runs} run(s) ended on the bounds of "
+                                           f"{where}; repeated with {RETRY_RUNS} runs, the best kept")
 
 
 def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
