@@ -56,7 +56,7 @@ from hbis.identify.pipeline import Finding, identify_building
 from hbis.identify.stage1 import IsolationParameters, identify_isolation
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.identify.synthesis import full_building
-from hbis.model import Superstructure
+from hbis.model import Building, Superstructure
 from hbis.signal.window import white_noise_sigma
 from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds, split_tests
 from hbis.loop.diagnose import effective_samples
@@ -148,10 +148,18 @@ class BaseModel:
         measured push force to :data:`MASS_SCALE_RTOL` is kept, since rescaling it would move it by
         round-off only, and a slider held at its breakaway limit by the push turns that into
         another slip onset (a fit re-evaluated from its own isolation would not give its error)."""
-        scale = Release(data.u0, self.ramp_s).mass_scale(self.building(iso, effects), data.push_force_kN)
+        return self.scaled_building(iso, effects, data)[0]
+
+    def scaled_building(self, iso: IsolationParameters, effects: Sequence[AppliedEffect], data: IsolationData
+                        ) -> tuple[IsolationParameters, Building]:
+        """(:meth:`scaled` ``iso``, its augmented building): the building the push force was
+        computed on when the mass is kept, so that a candidate is built once."""
+        building = self.building(iso, effects)
+        scale = Release(data.u0, self.ramp_s).mass_scale(building, data.push_force_kN)
         if abs(scale - 1.0) <= MASS_SCALE_RTOL:
-            return iso
-        return dataclasses.replace(iso, m=iso.m * scale)
+            return iso, building
+        iso = dataclasses.replace(iso, m=iso.m * scale)
+        return iso, self.building(iso, effects)
 
 
 @dataclass(frozen=True)
@@ -209,7 +217,7 @@ def _channels(base: BaseModel, data: IsolationData, isos: Sequence[IsolationPara
     buildings = []
     for i, e in zip(isos, effects):
         try:
-            buildings.append(base.building(base.scaled(i, e, data), e))
+            buildings.append(base.scaled_building(i, e, data)[1])
         except (ConfigError, ModelError):
             buildings.append(None)
     ok = [k for k, b in enumerate(buildings) if b is not None]
