@@ -3,12 +3,14 @@ nothing (synthetic data, :mod:`loop_injection`), no probe ever scores below zero
 name their family with the truth's parameters, and the exported model reruns from its file."""
 
 import dataclasses
+import gzip
 import json
 
 import numpy as np
 import pytest
 
 from conftest import shared_path
+from hbis.cli import main
 from hbis.config import load_config
 from hbis.identify.datasets import isolation_data, load_processed
 from hbis.loop.core import FAMILIES
@@ -179,7 +181,6 @@ def test_twin_model_reruns_from_its_config_file(twin, tmp_path):
 def test_twin_without_missing_effect_gets_nothing_through_the_cli(tmp_path, capsys):
     # the command a user runs: strict JSON, nothing added, the split echoed, each test's model
     # written as a config whose rerun gives the base model's own errors (0.1 pp)
-    from hbis.cli import main
 
     report = tmp_path / "report"
     assert main(["diagnose", str(shared_path("augusta-twin")), "--json", "--report", str(report)]) == 0
@@ -245,8 +246,6 @@ def test_a_diagnosis_without_a_heldout_test_says_that_the_bic_alone_decides():
 def _decimated(src, folder, factor):
     """The tests of ``src`` sampled ``factor`` times more coarsely (every ``factor``-th sample, as a
     slower logger records them), in the same record format."""
-    import gzip
-
     folder.mkdir()
     for sidecar in sorted(src.glob("[0-9]*.json")):
         meta = json.loads(sidecar.read_text())
