@@ -39,7 +39,8 @@ class Specimen:
     slider_load_kN : float
         Total axial load on the sliders [kN].
     tests : tuple
-        Two tests: (id, u0 [m], k0, k1 [kN/m per bearing], Q [kN], μ, ζ).
+        Two tests: (id, u0 [m], k0, k1 [kN/m per bearing], Q [kN], μ, ζ); ζ = 0 as in the twins'
+        declared model, whose isolation has no viscous damper.
     """
 
     superstructure: ModalSuperstructure
@@ -64,13 +65,13 @@ AUGUSTA = Specimen(
                         np.array([0.0352, 0.0697, 0.028]),
                         np.array([[0.452, -0.713, 0.638], [0.812, -0.09, -1.026], [1.0, 1.0, 1.0]])),
     2400.0, 13_900.0,
-    (("A", 0.105, 2116.0, 600.0, 40.2, 0.0113, 0.005), ("B", 0.09, 2350.0, 640.0, 38.0, 0.0105, 0.005)))
+    (("A", 0.105, 2116.0, 600.0, 40.2, 0.0113, 0.0), ("B", 0.09, 2350.0, 640.0, 38.0, 0.0105, 0.0)))
 #: Another building, for the generalisation runs: half the mass, a softer frame (3.0, 6.8, 9.5 Hz),
 #: a larger floor share (74 %), other rubber, friction and pushes.
 LIGHT = Specimen(
     _shear_frame([380.0, 300.0, 170.0], [5.0e5, 3.9e5, 2.3e5], [0.03, 0.05, 0.04]),
     1150.0, 6_000.0,
-    (("A", 0.13, 1100.0, 260.0, 17.0, 0.0085, 0.004), ("B", 0.075, 1250.0, 300.0, 15.5, 0.0095, 0.006)))
+    (("A", 0.13, 1100.0, 260.0, 17.0, 0.0085, 0.0), ("B", 0.075, 1250.0, 300.0, 15.5, 0.0095, 0.0)))
 SPECIMENS = {"augusta": AUGUSTA, "light": LIGHT}
 CHANNELS = ("GFL-25X", "1FL-25X", "2FL-25X", "3FL-X")
 DT = 0.002

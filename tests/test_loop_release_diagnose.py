@@ -42,18 +42,21 @@ def _no_negative_probe(d):
         assert c.score is None or c.score >= 0, (c.name, c.score)
 
 
-#: Families whose medium-size injection the loop names today; the others (velocity friction of
-#: a two-speed law, two Maxwell branches, extra bearing damping, a displacement offset) are
-#: measured in docs/loop_release.md by solvers_bench/loop_injection.py.
-NAMED_TODAY = ("friction.breakaway", "rubber.smooth_hysteresis", "sensor.gain_lag", "structure.dof")
+#: (family, size) of injections the loop names today on the Augusta building: every family at the
+#: medium size but two Maxwell branches, linear bearing damping (named at the large size) and a
+#: displacement offset; the whole table is measured in docs/loop_release.md by
+#: solvers_bench/loop_injection.py.
+NAMED_TODAY = (("friction.velocity", "medium"), ("friction.breakaway", "medium"),
+               ("rubber.smooth_hysteresis", "medium"), ("sensor.gain_lag", "medium"), ("structure.dof", "medium"),
+               ("structure.damping", "large"))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("family", NAMED_TODAY)
-def test_injected_family_is_named_first(family):
-    # the injected form is another law of the family (or random parameters of it), medium size;
-    # the first round decides the first effect (later rounds are checked on the twins)
-    d, truth = _diagnose(family, max_rounds=1)
+@pytest.mark.parametrize("family, size", NAMED_TODAY)
+def test_injected_family_is_named_first(family, size):
+    # the injected form is another law of the family (or random parameters of it); the first
+    # round decides the first effect (later rounds are checked on the twins)
+    d, truth = _diagnose(family, size, max_rounds=1)
     assert named(d, family), ([(c.name, c.family, c.score, c.status, c.reason) for c in d.candidates], truth)
     assert d.heldout_error_after < d.heldout_error_before
     _no_negative_probe(d)

@@ -134,9 +134,11 @@ def test_modes_retune_scales_each_fixed_base_frequency():
     w_ref = np.sqrt(eigh(b.superstructure.K, np.diag(b.superstructure.masses), eigvals_only=True))
     w = np.sqrt(eigh(aug.superstructure.K, np.diag(aug.superstructure.masses), eigvals_only=True))
     np.testing.assert_allclose(w / w_ref, [1.1, 0.9, 1.0], rtol=1e-10)
+    # at its null the building itself, to the bit: a probe's start is then exactly the model it
+    # probes (through the modes, round-off could flip a stick-slip event and score it negative)
     at_null = augmented_building(b, [AppliedEffect(e, e.start())])
-    np.testing.assert_allclose(at_null.superstructure.K, b.superstructure.K, rtol=1e-10,
-                               atol=1e-10 * np.abs(b.superstructure.K).max())
+    assert np.array_equal(at_null.superstructure.K, b.superstructure.K)
+    assert np.array_equal(at_null.superstructure.C, b.superstructure.C)
 
 
 def test_superstructure_scale_keeps_total_mass():

@@ -92,6 +92,10 @@ __all__ = [
 ]
 
 RATIOS = ("k0_m", "k1_m", "Q_m", "muN_m", "zeta")
+#: The ratios a fit searches per test. ζ is held at the start's: the loop starts from ζ = 0, the
+#: declared isolation without a viscous damper, and linear damping in the bearings is the candidate
+#: ``bearing_viscosity`` (one ζ_b for all tests), which a per-test ζ would absorb (docs/loop_release.md).
+SEARCHED = RATIOS[:4]
 _WALL = 1e3
 #: Largest share of a test's mass the floors may take (:meth:`BaseModel.lam_for`).
 FLOOR_SHARE_MAX = 0.95
@@ -191,7 +195,7 @@ class ModelFit:
 
     @property
     def n_parameters(self) -> int:
-        return sum(len(a.effect.parameters) for a in self.effects) + len(RATIOS) * len(self.isolation)
+        return sum(len(a.effect.parameters) for a in self.effects) + len(SEARCHED) * len(self.isolation)
 
     @property
     def added(self) -> tuple[AppliedEffect, ...]:
@@ -207,7 +211,8 @@ class ModelFit:
 
 
 def _with(iso: IsolationParameters, ratios: Sequence[float]) -> IsolationParameters:
-    return IsolationParameters(*map(float, ratios), m=iso.m, N=iso.N)
+    """``iso`` with the searched ratios (:data:`SEARCHED`) of ``ratios``; its own ζ and mass."""
+    return IsolationParameters(*map(float, ratios[:len(SEARCHED)]), iso.zeta, m=iso.m, N=iso.N)
 
 
 def _channels(base: BaseModel, data: IsolationData, isos: Sequence[IsolationParameters],
@@ -255,22 +260,22 @@ class _Layout:
     @property
     def names(self) -> tuple[str, ...]:
         eff = tuple(f"{e.name}.{p.name}" for e in self.effects for p in e.parameters)
-        return eff + tuple(f"{t}.{r}" for t in self.tests for r in RATIOS)
+        return eff + tuple(f"{t}.{r}" for t in self.tests for r in SEARCHED)
 
     def split(self, x: np.ndarray) -> tuple[list[AppliedEffect], dict[str, np.ndarray]]:
         applied, j = [], 0
         for e in self.effects:
             applied.append(AppliedEffect(e, {p.name: float(x[j + i]) for i, p in enumerate(e.parameters)}))
             j += len(e.parameters)
-        return applied, {t: x[j + 5 * i:j + 5 * i + 5] for i, t in enumerate(self.tests)}
+        n = len(SEARCHED)
+        return applied, {t: x[j + n * i:j + n * i + n] for i, t in enumerate(self.tests)}
 
 
 def _ratio_bounds(r: Sequence[float]) -> tuple[list[float], list[float], list[float]]:
-    """Search box around ratios: stiffnesses ×/÷ 2, friction ×/÷ 3, ζ in [0, max(0.1, 2ζ)]."""
-    x = [max(float(v), 1e-9) for v in r[:4]] + [float(r[4])]
-    lo = [x[0] / 2, x[1] / 2, x[2] / 2, x[3] / 3, 0.0]
-    hi = [x[0] * 2, x[1] * 2, x[2] * 2, x[3] * 3, max(0.1, 2 * x[4])]
-    x[4] = min(max(x[4], 0.0), hi[4])
+    """Search box around the searched ratios: stiffnesses ×/÷ 2, friction ×/÷ 3."""
+    x = [max(float(v), 1e-9) for v in r[:4]]
+    lo = [x[0] / 2, x[1] / 2, x[2] / 2, x[3] / 3]
+    hi = [x[0] * 2, x[1] * 2, x[2] * 2, x[3] * 3]
     return x, lo, hi
 
 
@@ -290,8 +295,8 @@ def _space(layout: _Layout, start_eff: Sequence[AppliedEffect], start_iso: Mappi
         x0 += x
         lo += l
         hi += h
-        logs += [True, True, True, True, False]
-        sig += [sigma0] * 5
+        logs += [True, True, True, True]
+        sig += [sigma0] * 4
     return ParameterSpace(layout.names, tuple(x0), tuple(lo), tuple(hi), sigma0=tuple(sig), log_scale=tuple(logs))
 
 
@@ -469,7 +474,8 @@ class ReleaseSettings:
         CMA-ES budgets of a probe, a full refit, a held-out isolation refit, and the small-step
         refit of an accepted model.
     warm_sigma0 : float
-        Initial step of the isolation ratios in probes and refits (fraction of their box).
+        Initial step of the isolation ratios in probes and refits (fraction of their box); a probe
+        also runs at twice it and keeps the better.
     seed : int
     scheduler
         Dask scheduler of the loop's CMA-ES generations (None: in this process).
@@ -579,9 +585,12 @@ class ReleaseProblem:
         st = self.settings
         if e.sense is not None:
             return self._probe_sensor(current, e)
-        fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
-                        max_evaluations=st.probe_evaluations, sigma0=st.warm_sigma0, seed=st.seed,
-                        scan=st.probe_scan, scheduler=st.scheduler)
+        # two steps of the ratios: a probe stopped by its budget may need to move them further (the
+        # breakaway twin) or stay near the start (a second rubber group); the better is kept
+        fits = [fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
+                          max_evaluations=st.probe_evaluations, sigma0=s, seed=st.seed,
+                          scan=st.probe_scan, scheduler=st.scheduler) for s in (st.warm_sigma0, 2 * st.warm_sigma0)]
+        fit = min(fits, key=lambda f: f.total_sse)
         return fit.total_sse, fit, dict(fit.effects[-1].values)
 
     def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):
@@ -877,6 +886,7 @@ def diagnose_release_data(
     say("identified model")
     identified = {d.test_id: fit_model(base, [d], neutral, start, max_evaluations=0).errors[d.test_id]
                   for d in (*train, *validate)}
+    start = {t: dataclasses.replace(p, zeta=0.0) for t, p in start.items()}  # SEARCHED: ζ held at 0
     say("base refit")
     base_fit = fit_model(base, train, neutral, start, max_evaluations=st.fit_evaluations, seed=st.seed,
                          scheduler=st.scheduler)

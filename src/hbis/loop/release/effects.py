@@ -9,8 +9,9 @@ effect). At its null values every effect is the base model (tested); an added DO
 smallest mass, a DOF the sensors do not see.
 
 The base model is the identified full building of :func:`hbis.identify.synthesis.full_building`:
-one lumped bilinear rubber group, one Coulomb slider group, a linear viscous damper (stage-1 ζ)
-on the base, and the λ-scaled superstructure. Library (:func:`release_library`):
+one lumped bilinear rubber group, one Coulomb slider group and the λ-scaled superstructure, without
+stage 1's viscous damper (the loop holds ζ at 0: linear damping in the isolation is the candidate
+``bearing_viscosity``, which a per-test ζ would absorb). Library (:func:`release_library`):
 
 ``velocity_friction`` (friction.velocity)
     μ(v) = μ_max − (μ_max − μ_min)·exp(−|v|/v_ref), the PTFE–steel law, with the identified μ as
@@ -18,7 +19,7 @@ on the base, and the λ-scaled superstructure. Library (:func:`release_library`)
 ``breakaway_friction`` (friction.breakaway)
     Static coefficient μ_s above the sliding μ: parameter μ_s/μ [-].
 ``bearing_viscosity`` (structure.damping)
-    Extra linear viscous damping in the bearings, c = 2 ζ_b √(n k0 m): parameter ζ_b [-].
+    Linear viscous damping in the bearings, c = 2 ζ_b √(n k0 m) on every test: parameter ζ_b [-].
 ``second_rubber`` (rubber.smooth_hysteresis)
     A gradual yield: a fraction f of the rubber (k0 and k1 scaled by f) in a second parallel
     elasto-plastic group that yields at r times the displacement of the rest, the total
@@ -265,10 +266,12 @@ def _retune_modes(building: Building, v: Mapping[str, float]) -> Building:
     ss = building.superstructure
     if ss is None:
         raise ModelError("superstructure_modes needs a superstructure")
+    f = np.array([v[f"f{i + 1}_factor"] for i in range(ss.n_floors)])
+    if np.all(f == 1.0):  # the null: the building itself, not its round-off through the modes
+        return building
     from scipy.linalg import eigh
 
     w2, phi = eigh(ss.K, np.diag(ss.masses))  # mass-normalised fixed-base modes: ΦᵀMΦ = I
-    f = np.array([v[f"f{i + 1}_factor"] for i in range(w2.size)])
     M = np.diag(ss.masses)
     c_modal = np.diag(phi.T @ ss.C @ phi)
     K = M @ phi @ np.diag(w2 * f**2) @ phi.T @ M
@@ -339,8 +342,8 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             augment=_breakaway_friction),
         ReleaseEffect(
             "bearing_viscosity", "structure.damping",
-            "extra linear viscous damping in the bearings, c = 2 zeta_b sqrt(n k0 m)",
-            (P("zeta_b", "-", 0.0, 0.05, 0.0, "added damping ratio on the elastic stiffness"),),
+            "linear viscous damping in the bearings, c = 2 zeta_b sqrt(n k0 m)",
+            (P("zeta_b", "-", 0.0, 0.05, 0.0, "damping ratio on the elastic stiffness"),),
             augment=_bearing_viscosity, feature=lambda u, v, p: v),
         ReleaseEffect(
             "second_rubber", "rubber.smooth_hysteresis",
