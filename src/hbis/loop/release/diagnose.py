@@ -1,7 +1,8 @@
 """The loop on release tests: residual → candidate effect → augmented model → error before/after.
 
-Model. Each test has its own isolation (stage-1 ratios k0/m, k1/m, Q/m, μN/m, ζ with the mass
-from the push force; the rubber depends on the amplitude), all tests share the superstructure
+Model. Each test has its own isolation (stage-1 ratios k0/m, k1/m, Q/m, μN/m with the mass
+from the push force, ζ held at 0 — linear bearing damping is a candidate; the rubber depends on
+the amplitude), all tests share the superstructure
 (stage 2, scale λ from the synthesis) and the effects' parameters. Every model is refitted on the
 compared channels (:func:`hbis.loop.release.residuals.compared_channels`) by warm-started
 CMA-ES on Σ_tests Σ_channels SSE_c/Σ measured_c² (the NRMSE of every channel squared), the
