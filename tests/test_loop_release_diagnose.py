@@ -184,7 +184,6 @@ def test_twin_model_reruns_from_its_config_file(twin, tmp_path):
 def test_twin_without_missing_effect_gets_nothing_through_the_cli(tmp_path, capsys):
     # the command a user runs: strict JSON, nothing added, the split echoed, each test's model
     # written as a config whose rerun gives the base model's own errors (0.1 pp)
-
     report = tmp_path / "report"
     assert main(["diagnose", str(shared_path("augusta-twin")), "--json", "--report", str(report)]) == 0
     out = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))

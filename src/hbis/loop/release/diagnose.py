@@ -274,7 +274,7 @@ class _Layout:
 
 def _ratio_bounds(r: Sequence[float]) -> tuple[list[float], list[float], list[float]]:
     """Search box around the searched ratios: stiffnesses ×/÷ 2, friction ×/÷ 3."""
-    x = [max(float(v), 1e-9) for v in r[:4]]
+    x = [max(float(v), 1e-9) for v in r[:len(SEARCHED)]]
     lo = [x[0] / 2, x[1] / 2, x[2] / 2, x[3] / 3]
     hi = [x[0] * 2, x[1] * 2, x[2] * 2, x[3] * 3]
     return x, lo, hi
@@ -296,13 +296,14 @@ def _space(layout: _Layout, start_eff: Sequence[AppliedEffect], start_iso: Mappi
         x0 += x
         lo += l
         hi += h
-        logs += [True, True, True, True]
-        sig += [sigma0] * 4
+        logs += [True] * len(SEARCHED)
+        sig += [sigma0] * len(SEARCHED)
     return ParameterSpace(layout.names, tuple(x0), tuple(lo), tuple(hi), sigma0=tuple(sig), log_scale=tuple(logs))
 
 
 def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence[AppliedEffect],
-              start: Mapping[str, IsolationParameters], *, max_evaluations: int = 1200, sigma0: float = 0.1,
+              start: Mapping[str, IsolationParameters], *, max_evaluations: int = 1200,
+              sigma0: float | Sequence[float] = 0.1,
               sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0, scheduler: Any = None) -> ModelFit:
     """Refit a model's effect parameters and every training test's ratios (warm start).
 
@@ -318,7 +319,8 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         CMA-ES budget (one run); 0 evaluates the start point only.
     sigma0, sigma0_effects : float
         Initial CMA-ES steps (fractions of the box) of the ratios (warm: small) and of the
-        effects' parameters (new ones start from their null values: large).
+        effects' parameters (new ones start from their null values: large). Several steps of the
+        ratios: one CMA-ES run each from the same scan, the fit of lowest misfit kept.
     scan : int
         Sobol points of the last effect's parameters (the rest at the start) evaluated in one
         batch before the CMA-ES, which then starts from the best of them and the start.
@@ -345,29 +347,37 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
                 f[idx] += sum(_normalised_sse(meas[d.test_id], ch).values())
         return f
 
-    space = _space(layout, effects, {t: start[t].ratios for t in layout.tests}, sigma0, sigma0_effects)
-    n_eval = 0
+    steps = (sigma0,) if np.ndim(sigma0) == 0 else tuple(sigma0)
+    ratios = {t: start[t].ratios for t in layout.tests}
+    space = _space(layout, effects, ratios, steps[0], sigma0_effects)
+    n_scan = 0
     if scan > 0 and effects and effects[-1].effect.parameters:
-        space, n_eval = _scanned(space, evaluate, len(effects[-1].effect.parameters), layout, scan, seed)
-    if max_evaluations > 0 and len(space.names):
-        res = minimize(evaluate, space, runs=1, seed=seed, options={"maxfevals": max_evaluations},
+        space, n_scan = _scanned(space, evaluate, len(effects[-1].effect.parameters), layout, scan, seed)
+
+    def search(sp: ParameterSpace) -> tuple[np.ndarray, int]:
+        x0 = np.asarray(sp.x0)
+        if not (max_evaluations > 0 and len(sp.names)):
+            return x0, 1
+        res = minimize(evaluate, sp, runs=1, seed=seed, options={"maxfevals": max_evaluations},
                        scheduler=scheduler, progress=False)
-        x, n_eval = np.asarray(res.best_x), n_eval + sum(r.evaluations for r in res.runs)
-        x0 = np.asarray(space.x0)
-        if evaluate(x0[None])[0] < evaluate(x[None])[0]:
-            x = x0
-    else:
-        x, n_eval = np.asarray(space.x0), n_eval + 1
-    applied, rat = layout.split(x)
-    by_id = {d.test_id: d for d in train}
-    isolation = {t: base.scaled(_with(start[t], rat[t]), applied, by_id[t]) for t in layout.tests}
-    errors, sse = {}, {}
-    for d in train:
-        ch = _channels(base, d, [isolation[d.test_id]], [applied])
-        errors[d.test_id] = {k: float(nrmse_pct(m, ch[k][0])) for k, m in meas[d.test_id].items()}
-        for k, v in _normalised_sse(meas[d.test_id], ch).items():
-            sse[k] = sse.get(k, 0.0) + float(v[0])
-    return ModelFit(tuple(applied), isolation, errors, sse, n_eval)
+        x = np.asarray(res.best_x)
+        return (x0 if evaluate(x0[None])[0] < evaluate(x[None])[0] else x), sum(r.evaluations for r in res.runs)
+
+    def fitted(x: np.ndarray, n_eval: int) -> ModelFit:
+        applied, rat = layout.split(x)
+        by_id = {d.test_id: d for d in train}
+        isolation = {t: base.scaled(_with(start[t], rat[t]), applied, by_id[t]) for t in layout.tests}
+        errors, sse = {}, {}
+        for d in train:
+            ch = _channels(base, d, [isolation[d.test_id]], [applied])
+            errors[d.test_id] = {k: float(nrmse_pct(m, ch[k][0])) for k, m in meas[d.test_id].items()}
+            for k, v in _normalised_sse(meas[d.test_id], ch).items():
+                sse[k] = sse.get(k, 0.0) + float(v[0])
+        return ModelFit(tuple(applied), isolation, errors, sse, n_scan + n_eval)
+
+    spaces = [space] + [dataclasses.replace(_space(layout, effects, ratios, s, sigma0_effects), x0=space.x0)
+                        for s in steps[1:]]
+    return min((fitted(*search(sp)) for sp in spaces), key=lambda f: f.total_sse)
 
 
 def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, seed: int
@@ -588,10 +598,9 @@ class ReleaseProblem:
             return self._probe_sensor(current, e)
         # two steps of the ratios: a probe stopped by its budget may need to move them further (the
         # breakaway twin) or stay near the start (a second rubber group); the better is kept
-        fits = [fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
-                          max_evaluations=st.probe_evaluations, sigma0=s, seed=st.seed,
-                          scan=st.probe_scan, scheduler=st.scheduler) for s in (st.warm_sigma0, 2 * st.warm_sigma0)]
-        fit = min(fits, key=lambda f: f.total_sse)
+        fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
+                        max_evaluations=st.probe_evaluations, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
+                        seed=st.seed, scan=st.probe_scan, scheduler=st.scheduler)
         return fit.total_sse, fit, dict(fit.effects[-1].values)
 
     def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):
@@ -949,23 +958,17 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
         if isolation_data(pr).push_force_kN is None:
             raise ConfigError(f"{pr.record.path}: the diagnosis needs the push force (mass scale) of every test")
 
-    def building(n: int):
-        return identify_building(records[0], isolation_runs=n, superstructure_runs=superstructure_runs,
-                                 refine=False, seed=seed, scheduler=scheduler, progress=False)
-
-    first = building(runs)
-    found = []
-    if _stuck(first.isolation.on_bound, runs):
-        found.append(_retried(first.test_id, first.isolation.on_bound, runs))
-        first = building(RETRY_RUNS)
+    found: list[Finding] = []
+    first = _retrying(lambda n: identify_building(records[0], isolation_runs=n, superstructure_runs=superstructure_runs,
+                                                  refine=False, seed=seed, scheduler=scheduler, progress=False),
+                      lambda r: r.isolation.on_bound, records[0].test_id, runs, found)
     start = {first.test_id: first.isolation.parameters}
     found += first.findings
     for pr in records[1:]:
         d = isolation_data(pr)
-        r1 = _stage1(d, runs, seed, scheduler)
-        if _stuck(r1.on_bound, runs):
-            found.append(_retried(d.test_id, r1.on_bound, runs))
-            r1 = _stage1(d, RETRY_RUNS, seed, scheduler)
+        r1 = _retrying(lambda n: identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=n,
+                                                    seed=seed, scheduler=scheduler, progress=False),
+                       lambda r: r.on_bound, d.test_id, runs, found)
         start[d.test_id] = r1.parameters
         found += [Finding("isolation", name, f"test {d.test_id}: stage 1's {name} ended on its {side} bound")
                   for name, side in r1.on_bound.items()]
@@ -979,19 +982,18 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
 RETRY_RUNS = 4
 
 
-def _stage1(d: IsolationData, runs: int, seed: int, scheduler):
-    return identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=runs, seed=seed,
-                              scheduler=scheduler, progress=False)
-
-
-def _stuck(on_bound: Mapping[str, str], runs: int) -> bool:
-    return runs < RETRY_RUNS and bool(set(on_bound) - {"zeta"})
-
-
-def _retried(test_id: str, on_bound: Mapping[str, str], runs: int) -> Finding:
-    where = ", ".join(f"{k} ({side})" for k, side in on_bound.items())
-    return Finding("isolation", "restart", f"test {test_id}: stage 1 with {runs} run(s) ended on the bounds of "
-                                           f"{where}; repeated with {RETRY_RUNS} runs, the best kept")
+def _retrying(search, on_bound, test_id: str, runs: int, found: list):
+    """``search(runs)``, repeated with :data:`RETRY_RUNS` runs (a finding appended to ``found``)
+    when ``on_bound(result)`` holds a stage-1 parameter other than ζ."""
+    result = search(runs)
+    bounds = on_bound(result)
+    if runs < RETRY_RUNS and set(bounds) - {"zeta"}:
+        where = ", ".join(f"{k} ({side})" for k, side in bounds.items())
+        found.append(Finding("isolation", "restart", f"test {test_id}: stage 1 with {runs} run(s) ended on "
+                                                     f"the bounds of {where}; repeated with {RETRY_RUNS} runs, "
+                                                     "the best kept"))
+        result = search(RETRY_RUNS)
+    return result
 
 
 def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
