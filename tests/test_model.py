@@ -111,6 +111,44 @@ def test_modal_construction_reproduces_frequencies():
     np.testing.assert_allclose(w2 / w**2 - 1, est, rtol=1e-2)
 
 
+def test_retuned_superstructure_moves_each_frequency_and_keeps_modes_and_modal_damping():
+    # independent reference: scipy's generalised eigensolver on the original and retuned K, M
+    from scipy.linalg import eigh
+
+    ss = augusta_config().building.superstructure
+    f = np.array([1.2, 0.8, 1.05])
+    new = ss.retuned(f)
+    w2, phi = eigh(ss.K, np.diag(ss.masses))
+    w2n, phin = eigh(new.K, np.diag(new.masses))
+    order = np.argsort(np.sqrt(w2) * f)  # the retuned modes in ascending frequency
+    np.testing.assert_allclose(np.sqrt(w2n), (np.sqrt(w2) * f)[order], rtol=1e-10)
+    # mode shapes (up to sign) and modal damping coefficients φᵀCφ kept
+    for j, i in enumerate(order):
+        assert abs(phin[:, j] @ np.diag(ss.masses) @ phi[:, i]) == pytest.approx(1.0, abs=1e-9)
+        assert phin[:, j] @ new.C @ phin[:, j] == pytest.approx(phi[:, i] @ ss.C @ phi[:, i] * f[i], rel=1e-9)
+    # valid by construction: the checked constructor accepts it unchanged
+    again = Superstructure(new.masses, new.K, new.C)
+    assert np.array_equal(again.K, new.K)
+    with pytest.raises(ModelError, match="frequency_factors"):
+        ss.retuned([1.0, 0.0, 1.0])
+
+
+def test_superstructure_with_node_links_it_to_its_level():
+    ss = augusta_config().building.superstructure
+    new = ss.with_node(2, 5.0, 1e4, 20.0)
+    assert new.masses[-1] == 5.0 and new.masses[1] == pytest.approx(ss.masses[1] - 5.0, rel=1e-12)
+    # the link's strain energy ½k(x₄ − x₂)² and nothing else added (by hand)
+    x = np.array([0.1, -0.2, 0.3, 0.7])
+    dK = x @ new.K @ x - x[:3] @ ss.K @ x[:3]
+    assert dK == pytest.approx(1e4 * (0.7 + 0.2) ** 2, rel=1e-12)
+    assert x @ new.C @ x - x[:3] @ ss.C @ x[:3] == pytest.approx(20.0 * 0.81, rel=1e-12)
+    Superstructure(new.masses, new.K, new.C)  # valid by construction
+    with pytest.raises(ModelError, match="exceeds the mass of level 1"):
+        ss.with_node(1, float(ss.masses[0]) + 1.0, 1e4, 0.0)
+    with pytest.raises(ModelError, match="outside 0..3"):
+        ss.with_node(4, 1.0, 1e4, 0.0)
+
+
 def test_sliders_on_one_dof_are_lumped_and_bearings_too():
     asm = augusta_config().building.assemble()
     assert asm.friction.F_f0 == pytest.approx([0.0113 * 13900])

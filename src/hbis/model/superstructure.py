@@ -43,7 +43,9 @@ class Superstructure:
         K = check.array(name, "K", self.K, (n, n))
         C = check.array(name, "C", self.C, (n, n))
         for field, A in (("K", K), ("C", C)):
-            if not np.allclose(A, A.T, rtol=1e-10, atol=1e-12 * np.abs(A).max()):
+            # np.allclose(A, A.T, rtol=1e-10, atol=1e-12 max|A|) written out: this check runs
+            # for every candidate building of the loop, where allclose's overhead dominated
+            if not np.all(np.abs(A - A.T) <= 1e-12 * np.abs(A).max() + 1e-10 * np.abs(A.T)):
                 raise ModelError(f"{name}.{field} must be symmetric")
             if np.linalg.eigvalsh(A).min() < -1e-9 * max(np.abs(A).max(), 1e-300):
                 raise ModelError(f"{name}.{field} must be positive semi-definite")
@@ -107,9 +109,64 @@ class Superstructure:
         superstructure mass scale λ (Sec 4.7.1).
         """
         lam = check.positive(type(self).__name__, "factor", factor)
-        # a positive multiple of a valid superstructure is valid: no new checks (hot in the loop)
-        out = object.__new__(Superstructure)
-        for name, value in (("masses", self.masses * lam), ("K", self.K * lam), ("C", self.C * lam)):
-            value.setflags(write=False)  # frozen like the arrays the checked constructor stores
-            object.__setattr__(out, name, value)
-        return out
+        return _derived(self.masses * lam, self.K * lam, self.C * lam)
+
+    def retuned(self, frequency_factors) -> "Superstructure":
+        """Return the superstructure with each fixed-base modal frequency times a factor; masses,
+        mode shapes and modal damping coefficients kept (so each modal damping ratio falls by
+        the factor).
+
+        With the mass-normalised modes Φ (ΦᵀMΦ = I, ω² from K φ = ω² M φ),
+        K' = MΦ diag(f² ω²) ΦᵀM and C' = MΦ diag(f ΦᵀCΦ) ΦᵀM.
+
+        Parameters
+        ----------
+        frequency_factors : array_like, shape (N,)
+            Factor > 0 on the frequency of each mode, lowest mode first.
+        """
+        f = check.array(type(self).__name__, "frequency_factors", frequency_factors, (self.n_floors,))
+        if np.any(f <= 0):
+            raise ModelError(f"{type(self).__name__}.frequency_factors must be > 0, got {f!r}")
+        s = 1.0 / np.sqrt(self.masses)
+        w2, v = np.linalg.eigh(s[:, None] * self.K * s)  # the symmetric form of K φ = ω² M φ
+        phi = s[:, None] * v
+        c_modal = np.einsum("in,ij,jn->n", phi, self.C, phi)
+        Mphi = self.masses[:, None] * phi
+        K = (Mphi * (np.maximum(w2, 0.0) * f**2)) @ Mphi.T
+        C = (Mphi * (np.maximum(c_modal, 0.0) * f)) @ Mphi.T
+        return _derived(self.masses, 0.5 * (K + K.T), 0.5 * (C + C.T))
+
+    def with_node(self, level: int, mass: float, k: float, c: float) -> "Superstructure":
+        """Return the superstructure with one more DOF of ``mass`` [t] linked to floor ``level``
+        (1..N; 0 = the base slab, the origin of these relative coordinates) by a spring ``k``
+        [kN/m] and a dashpot ``c`` [kN·s/m]; the mass is taken from that floor (level 0: the
+        caller takes it from the base). The new DOF is the last one."""
+        name = type(self).__name__
+        n = self.n_floors
+        if not 0 <= level <= n:
+            raise ModelError(f"{name}.with_node: level {level} outside 0..{n}")
+        mass = check.positive(name, "with_node mass", mass)
+        k, c = check.non_negative(name, "with_node k", k), check.non_negative(name, "with_node c", c)
+        masses = np.append(self.masses, mass)
+        if level > 0:
+            masses[level - 1] -= mass
+            if not masses[level - 1] > 0:
+                raise ModelError(f"an added DOF of {mass:.1f} t exceeds the mass of level {level}")
+        link = np.zeros(n + 1)  # the node against the level
+        link[n] = 1.0
+        if level > 0:
+            link[level - 1] = -1.0
+        K, C = np.zeros((n + 1, n + 1)), np.zeros((n + 1, n + 1))
+        K[:n, :n], C[:n, :n] = self.K, self.C
+        return _derived(masses, K + k * np.outer(link, link), C + c * np.outer(link, link))
+
+
+def _derived(masses: np.ndarray, K: np.ndarray, C: np.ndarray) -> Superstructure:
+    """A superstructure derived from a checked one by an operation that keeps it valid (positive
+    masses, symmetric positive semi-definite K and C by construction), built without the
+    constructor's checks: the loop derives one for every candidate building."""
+    out = object.__new__(Superstructure)
+    for name, value in (("masses", masses), ("K", K), ("C", C)):
+        value.setflags(write=False)  # frozen like the arrays the checked constructor stores
+        object.__setattr__(out, name, value)
+    return out

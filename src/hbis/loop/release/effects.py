@@ -208,30 +208,14 @@ def with_node(building: Building, level: int, mass: float, k: float, c_link: flo
     ss = building.superstructure
     if ss is None:
         raise ModelError("an added DOF needs a superstructure")
-    n = ss.n_floors
-    if not 0 <= level <= n:
-        raise ModelError(f"an added DOF on level {level}: the building has levels 0..{n}")
-    masses = np.append(ss.masses, mass)
+    node = ss.with_node(level, mass, k, c_link)
     base = building.base_mass
     if level == 0:
         base -= mass
         if not base > 0:
             raise ModelError(f"an added DOF of {mass:.1f} t exceeds the base mass {building.base_mass:.1f} t")
-    else:
-        masses[level - 1] -= mass
-        if not masses[level - 1] > 0:
-            raise ModelError(f"an added DOF of {mass:.1f} t exceeds the mass of level {level}")
-    K, C = np.zeros((n + 1, n + 1)), np.zeros((n + 1, n + 1))
-    K[:n, :n], C[:n, :n] = ss.K, ss.C
-    link = np.zeros(n + 1)  # relative coordinates: the node against the level (the base is the origin)
-    link[n] = 1.0
-    if level > 0:
-        link[level - 1] = -1.0
-    K += k * np.outer(link, link)
-    C += c_link * np.outer(link, link)
-    dampers = building.dampers + ((ViscousDamper(c_ground, dof=n + 1),) if c_ground > 0 else ())
-    return dataclasses.replace(building, base_mass=base, superstructure=Superstructure(masses, K, C),
-                               dampers=dampers)
+    dampers = building.dampers + ((ViscousDamper(c_ground, dof=node.n_floors),) if c_ground > 0 else ())
+    return dataclasses.replace(building, base_mass=base, superstructure=node, dampers=dampers)
 
 
 #: Mass or stiffness ratio at and below which an added DOF or a Maxwell branch is left out: the
@@ -269,14 +253,7 @@ def _retune_modes(building: Building, v: Mapping[str, float]) -> Building:
     f = np.array([v[f"f{i + 1}_factor"] for i in range(ss.n_floors)])
     if np.all(f == 1.0):  # the null: the building itself, not its round-off through the modes
         return building
-    from scipy.linalg import eigh
-
-    w2, phi = eigh(ss.K, np.diag(ss.masses))  # mass-normalised fixed-base modes: ΦᵀMΦ = I
-    M = np.diag(ss.masses)
-    c_modal = np.diag(phi.T @ ss.C @ phi)
-    K = M @ phi @ np.diag(w2 * f**2) @ phi.T @ M
-    C = M @ phi @ np.diag(c_modal * f) @ phi.T @ M
-    return dataclasses.replace(building, superstructure=Superstructure(ss.masses, 0.5 * (K + K.T), 0.5 * (C + C.T)))
+    return dataclasses.replace(building, superstructure=ss.retuned(f))
 
 
 def _scale_superstructure(building: Building, v: Mapping[str, float]) -> Building:
