@@ -56,3 +56,20 @@ def test_batch_rejects_mixed_topologies():
     cfg = augusta_config()
     with pytest.raises(ModelError, match="topology"):
         BatchModel.from_buildings(_candidates(cfg, 1) + _candidates(cfg, 1, rigid=True))
+
+
+def test_batch_runs_in_a_forked_child_after_its_threads_started():
+    # the worker threads are made once per process; a child forked after they started has none of
+    # them, so its pool must be made anew (else the child's batch would wait forever)
+    import multiprocessing as mp
+
+    cfg = replace(augusta_config(), duration=0.5)
+    batch = BatchModel.from_buildings(_candidates(cfg, 4))
+    parent = simulate_batch(batch, cfg.load, cfg.dt, cfg.duration, threads=2)
+    queue = mp.get_context("fork").SimpleQueue()
+    child = mp.get_context("fork").Process(
+        target=lambda: queue.put(simulate_batch(batch, cfg.load, cfg.dt, cfg.duration, threads=2).u))
+    child.start()
+    child.join(timeout=60)
+    assert child.exitcode == 0
+    assert np.array_equal(queue.get(), parent.u)

@@ -22,6 +22,7 @@ sampled on the records' time axis, which starts at the slip onset
 
 from __future__ import annotations
 
+import functools
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -192,6 +193,16 @@ def _run_batch(dims, c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0
         ok[c] = True
 
 
+@functools.cache
+def _pool() -> ThreadPoolExecutor:
+    """The worker threads of :func:`simulate_batch`, one per core, made once: starting threads
+    for every call cost as much as simulating a dozen candidates (solvers_bench/loop_speed.py)."""
+    return ThreadPoolExecutor(os.cpu_count() or 1, thread_name_prefix="hbis-batch")
+
+
+os.register_at_fork(after_in_child=_pool.cache_clear)  # a forked child has none of the parent's threads
+
+
 def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads: int | None = None) -> BatchResult:
     """Simulate every candidate of ``batch`` under ``load`` (native solver).
 
@@ -235,9 +246,23 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
     if workers == 1:
         _run_batch(dims, 0, nc, *args)
     else:
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(lambda k: _run_batch(dims, edges[k], edges[k + 1], *args), range(workers)))
-    return BatchResult(t, u, v, a, a + ug[None, :, None], ok)
+        list(_pool().map(lambda k: _run_batch(dims, edges[k], edges[k + 1], *args), range(workers)))
+    # a release has no ground motion: the absolute acceleration is the relative one (no copy)
+    return BatchResult(t, u, v, a, a if isinstance(load, Release) else a + ug[None, :, None], ok)
+
+
+@nb.njit(nogil=True, cache=True)
+def _sample_from(x, i0, w, ok, rows, dest):
+    """dest[rows[r], level, s] = x[r] read at step i0[r] + w[r] + s (linear interpolation), for
+    the rows r that ran (``ok``) and the first dest.shape[1] DOFs; x (nb, nt, n), dest
+    (nc, n_levels, n_samples)."""
+    for r in range(x.shape[0]):
+        if not ok[r]:
+            continue
+        i, wk = i0[r], w[r]
+        for s in range(dest.shape[2]):
+            for level in range(dest.shape[1]):
+                dest[rows[r], level, s] = (1 - wk) * x[r, i + s, level] + wk * x[r, i + s + 1, level]
 
 
 @dataclass(frozen=True)
@@ -315,14 +340,10 @@ def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_l
         d = delay[members] = release.delay(P0.sum(axis=-1), F_s.sum(axis=-1))
         res = simulate_batch(batch, release, dt, (n_samples + 2) * dt + float(d.max()), threads)
         shift = d / dt
-        i0 = np.floor(shift).astype(int)
-        w = shift - i0
-        for row, k in enumerate(members):
-            if not res.ok[row]:
-                continue
-            i, wk = i0[row], w[row]
-            for dest, x in zip(out, (res.u, res.v, res.a_abs)):
-                y = x[row, i:i + n_samples, :n_levels]  # contiguous slices, no gather over all rows
-                dest[k] = ((1 - wk) * y + wk * x[row, i + 1:i + 1 + n_samples, :n_levels]).T
+        i0 = np.floor(shift).astype(np.int64)
+        rows = np.asarray(members, dtype=np.int64)
+        for dest, x in zip(out, (res.u, res.v, res.a_abs)):
+            _sample_from(x, i0, shift - i0, res.ok, rows, dest)
         ok[members] = res.ok
     return ReleaseResponse(*out, ok, delay, float(dt))
+
