@@ -44,6 +44,23 @@ def test_sphere_optimum_and_repeatability():
     assert d["runs"][1]["popsize"] == 2 * p0 and d["error"] == res.best_f
 
 
+def test_extra_starts_run_as_they_would_alone():
+    # the starts share the batches of the first run; each run must be the run it is alone (same
+    # population and seed), to the last bit, and the best of them is returned
+    import dataclasses
+
+    a = sphere_space()
+    b = dataclasses.replace(a, x0=(-0.5, 1.5, 0.0), sigma0=0.1)
+    c = dataclasses.replace(a, x0=(1.8, -0.8, 1.9), sigma0=0.6)
+    opts = {"maxfevals": 300}
+    together = minimize(sphere, a, runs=1, seed=4, scheduler=None, options=opts, starts=(b, c))
+    alone = [minimize(sphere, sp, runs=1, seed=4, scheduler=None, options=opts).runs[0] for sp in (a, b, c)]
+    assert together.runs == tuple(alone)
+    assert together.best_f == min(r.f for r in alone) and together.evaluations == sum(r.evaluations for r in alone)
+    with pytest.raises(ConfigError, match="starts\\[0\\]"):
+        minimize(sphere, a, runs=1, scheduler=None, starts=(dataclasses.replace(a, upper=(3, 3, 3)),))
+
+
 def test_rosenbrock_known_optimum():
     space = ParameterSpace(tuple("abcd"), (0, 0, 0, 0), (-2,) * 4, (2,) * 4, 0.3)
     res = minimize(rosenbrock, space, runs=2, seed=5, scheduler=None)

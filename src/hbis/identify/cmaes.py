@@ -63,7 +63,7 @@ import os
 import pickle
 import sys
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -96,7 +96,7 @@ _RESERVED_OPTIONS = frozenset(
 )
 #: A fitted value closer to a bound than this fraction of the range is "on the bound".
 ON_BOUND_FRACTION = 1e-3
-_CHECKPOINT_VERSION = 2
+_CHECKPOINT_VERSION = 3
 
 
 def _as_tuple(name: str, values: Any, n: int | None) -> tuple[float, ...]:
@@ -337,22 +337,25 @@ class _Run:
     popsize: int
     seed: int
     es: cma.CMAEvolutionStrategy
+    order: int  # place among the runs: the IPOP runs by population, then the extra starts
 
 
 @dataclass
 class _State:
     signature: str
     active: list[_Run]
-    finished: list[RunResult]
+    finished: list[tuple[int, RunResult]]  # (order, result)
     generation: int = 0
 
 
-def _signature(space: ParameterSpace, runs: int, seed: int, popsize: int, options: Mapping) -> str:
-    text = repr((_CHECKPOINT_VERSION, space, runs, seed, popsize, sorted(options.items(), key=str)))
+def _signature(space: ParameterSpace, runs: int, seed: int, popsize: int, options: Mapping,
+               starts: tuple[ParameterSpace, ...] = ()) -> str:
+    text = repr((_CHECKPOINT_VERSION, space, runs, seed, popsize, sorted(options.items(), key=str))
+                + ((starts,) if starts else ()))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping) -> _Run:
+def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping, order: int) -> _Run:
     import cma
 
     sig = np.broadcast_to(np.asarray(space.sigma0, dtype=float), (space.n,))
@@ -371,7 +374,7 @@ def _new_run(space: ParameterSpace, popsize: int, seed: int, options: Mapping) -
     }
     x0 = cma.BoundTransform([0.0, 1.0]).inverse(space.to_unit(space.x0))
     es = cma.CMAEvolutionStrategy(np.asarray(x0, dtype=float).tolist(), float(sig.max()), opts)
-    return _Run(popsize=popsize, seed=seed, es=es)
+    return _Run(popsize=popsize, seed=seed, es=es, order=order)
 
 
 def _finish(run: _Run, space: ParameterSpace) -> RunResult:
@@ -546,7 +549,7 @@ def _generation(state: _State, evaluator: _Evaluator, space: ParameterSpace) -> 
         run.es.tell(Zr, F[start:start + len(Zr)])
         start += len(Zr)
         if run.es.stop():
-            state.finished.append(_finish(run, space))
+            state.finished.append((run.order, _finish(run, space)))
         else:
             still.append(run)
     state.active = still
@@ -567,6 +570,7 @@ def minimize(
     progress: bool | None = None,
     tol_x: float = 0.005,
     tol_f: float = 0.01,
+    starts: Sequence[ParameterSpace] = (),
 ) -> IdentificationResult:
     """Minimise ``evaluate`` over ``space`` with IPOP-CMA-ES (Sec 3.1, 3.4.1).
 
@@ -603,6 +607,11 @@ def minimize(
         Show a tqdm progress bar; by default only when stderr is a terminal.
     tol_x, tol_f : float
         Repeatability tolerances (see :func:`hbis.identify.stats.repeatability`).
+    starts : sequence of ParameterSpace, optional
+        Further runs, one per space: the parameters and bounds of ``space`` with their own start
+        point and steps, at the first run's population and seed. Every run advances in the same
+        batches, so a few short runs cost one batch per generation instead of one each; each run
+        is the run it would be alone.
 
     Returns
     -------
@@ -635,13 +644,18 @@ def minimize(
     if unknown:
         raise ConfigError(f"unknown pycma options {unknown}")
 
-    signature = _signature(space, runs, seed, popsize, options)
+    for k, other in enumerate(starts):
+        if not isinstance(other, ParameterSpace) or (other.names, other.lower, other.upper, other.log_scale) != (
+                space.names, space.lower, space.upper, space.log_scale):
+            raise ConfigError(f"starts[{k}] must be a ParameterSpace of the parameters and bounds of space")
+    signature = _signature(space, runs, seed, popsize, options, tuple(starts))
     path = Path(checkpoint) if checkpoint is not None else None
     state = _load(path, signature) if path is not None else None
     if state is None:
         state = _State(
             signature=signature,
-            active=[_new_run(space, popsize * 2**r, s, options) for r, s in enumerate(ipop_seeds(seed, runs))],
+            active=[_new_run(space, popsize * 2**r, s, options, r) for r, s in enumerate(ipop_seeds(seed, runs))]
+            + [_new_run(other, popsize, ipop_seeds(seed, 1)[0], options, runs + k) for k, other in enumerate(starts)],
             finished=[],
         )
     else:
@@ -653,10 +667,11 @@ def minimize(
                 bar.update(_generation(state, evaluator, space))
                 if path is not None:
                     _save(path, state)
-                best = min([r.f for r in state.finished] + [r.es.result.fbest for r in state.active])
-                bar.set_postfix(best=f"{best:.4g}", runs=f"{len(state.finished)}/{runs}", refresh=False)
+                best = min([r.f for _, r in state.finished] + [r.es.result.fbest for r in state.active])
+                bar.set_postfix(best=f"{best:.4g}", runs=f"{len(state.finished)}/{runs + len(starts)}",
+                                refresh=False)
 
-    finished = sorted(state.finished, key=lambda r: r.popsize)
+    finished = [r for _, r in sorted(state.finished, key=lambda t: t[0])]
     xs = np.array([r.x for r in finished])
     fs = np.array([r.f for r in finished])
     best = int(np.argmin(fs))

@@ -320,7 +320,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
     sigma0, sigma0_effects : float
         Initial CMA-ES steps (fractions of the box) of the ratios (warm: small) and of the
         effects' parameters (new ones start from their null values: large). Several steps of the
-        ratios: one CMA-ES run each from the same scan, the fit of lowest misfit kept.
+        ratios: one CMA-ES run each from the same scan, in the same batches, the best end point kept.
     scan : int
         Sobol points of the last effect's parameters (the rest at the start) evaluated in one
         batch before the CMA-ES, which then starts from the best of them and the start.
@@ -354,14 +354,16 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
     if scan > 0 and effects and effects[-1].effect.parameters:
         space, n_scan = _scanned(space, evaluate, len(effects[-1].effect.parameters), layout, scan, seed)
 
-    def search(sp: ParameterSpace) -> tuple[np.ndarray, int]:
-        x0 = np.asarray(sp.x0)
-        if not (max_evaluations > 0 and len(sp.names)):
+    def search(spaces: Sequence[ParameterSpace]) -> tuple[np.ndarray, int]:
+        """The best end point of one CMA-ES run from each space (all in the same batches), or
+        the start if none beats it."""
+        x0 = np.asarray(spaces[0].x0)
+        if not (max_evaluations > 0 and len(x0)):
             return x0, 1
-        res = minimize(evaluate, sp, runs=1, seed=seed, options={"maxfevals": max_evaluations},
-                       scheduler=scheduler, progress=False)
+        res = minimize(evaluate, spaces[0], runs=1, seed=seed, options={"maxfevals": max_evaluations},
+                       scheduler=scheduler, progress=False, starts=spaces[1:])
         x = np.asarray(res.best_x)
-        return (x0 if evaluate(x0[None])[0] < evaluate(x[None])[0] else x), sum(r.evaluations for r in res.runs)
+        return (x0 if evaluate(x0[None])[0] < evaluate(x[None])[0] else x), res.evaluations
 
     def fitted(x: np.ndarray, n_eval: int) -> ModelFit:
         applied, rat = layout.split(x)
@@ -377,7 +379,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
 
     spaces = [space] + [dataclasses.replace(_space(layout, effects, ratios, s, sigma0_effects), x0=space.x0)
                         for s in steps[1:]]
-    return min((fitted(*search(sp)) for sp in spaces), key=lambda f: f.total_sse)
+    return fitted(*search(spaces))
 
 
 def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, seed: int
