@@ -47,8 +47,27 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
+def keep_freed_memory() -> bool:
+    """Let the C library keep freed memory for reuse instead of handing it back to the system
+    (glibc's ``mallopt``; returns False where there is none). The identification and the loop
+    allocate and free arrays of a few hundred kB for every batch of candidates; by default each
+    comes back as fresh pages, whose faults cost about a third of a batch's simulation
+    (solvers_bench/loop_speed.py). A process setting, so the command sets it, not the library."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        mallopt = ctypes.CDLL(ctypes.util.find_library("c")).mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+    # glibc's largest mmap threshold on 64-bit systems is 32 MiB; trim only above twice that
+    return bool(mallopt(M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(M_TRIM_THRESHOLD, 64 << 20))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the process exit code."""
+    keep_freed_memory()
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
