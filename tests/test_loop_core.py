@@ -15,6 +15,7 @@ from hbis.loop.core import AcceptanceRule, probe_score, run_rounds, split_tests
 class Effect:
     name: str
     family: str
+    also: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -128,3 +129,24 @@ def test_split_checks_the_ids_and_completes_one_list_with_the_rest():
         split_tests(ids, ["04"], None, first)
     with pytest.raises(ConfigError, match="both"):
         split_tests(ids, ["01"], ["01"], first)
+
+
+class OneForm(Hand):
+    """Candidate a's form is also the mechanism of another family."""
+
+    def candidates(self, current):
+        return [e for e in (Effect("a", "rubber.smooth_hysteresis", ("rubber.amplitude",)),
+                            Effect("c", "sensor.offset")) if e not in current.effects]
+
+
+def test_an_added_form_of_two_families_is_reported_as_both():
+    r = run_rounds(OneForm({"a": 0.5, "c": 0.9}, {"a": 8.0, "c": 9.9}), Fit(1.0, 10.0), max_rounds=1)
+    assert [e.name for e in r.added] == ["a"]
+    (amb,) = r.ambiguities
+    assert amb.families == ("rubber.smooth_hysteresis", "rubber.amplitude") and amb.margin_pp is None
+    d = amb.as_dict()
+    assert d["statement"].startswith("rubber.smooth_hysteresis or rubber.amplitude: the form of a is")
+    assert "constant amplitudes" in d["separating_test"]
+    # not added, no ambiguity: the form's second reading is stated only for an effect the loop adds
+    r = run_rounds(OneForm({"a": 0.5, "c": 0.9}, {"a": 9.99, "c": 9.9}), Fit(1.0, 10.0), max_rounds=1)
+    assert r.added == () and r.ambiguities == ()

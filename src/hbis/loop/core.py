@@ -15,7 +15,10 @@ Vocabulary
   held-out error falls by a clear margin and an information criterion (BIC) falls too;
 * a **candidate record** (:class:`CandidateRecord`) says what happened to a candidate in a round;
 * **ambiguity**: accepted candidates of different families whose held-out errors are within the
-  tie margin are reported together ("A or B", :class:`Ambiguity`) with what would separate them.
+  tie margin are reported together ("A or B", :class:`Ambiguity`) with what would separate them;
+  so is an added effect whose form is also the mechanism of another family (its ``also``
+  families, e.g. a second rubber group of another yield displacement is a gradual yield and an
+  amplitude-dependent stiffness at once): one form, two readings, that no fit can tell apart.
 
 Rounds (:func:`run_rounds`): probe every candidate (a probe whose effect's signature the residual
 lacks is set aside) → refit the ``top_k`` leaders → accept on the
@@ -63,7 +66,8 @@ FAMILIES: dict[str, str] = {
     "rubber.viscoelastic": "rate-dependent rubber (Maxwell branches, creep and relaxation): a force in phase with "
                            "the velocity at the isolation frequency, a slow drift after the stop",
     "rubber.amplitude": "rubber stiffness changing with the amplitude or the history: the identified stiffness "
-                        "differs between tests of different push",
+                        "differs between tests of different push, and within a test the secant stiffness "
+                        "changes as the motion decays",
     "rubber.stiffening": "stiffening of the rubber at large strain: residual at the largest displacements",
     "structure.dof": "an additional structural DOF (slab, floor, roof appendage): a narrow-band residual in the "
                      "accelerations of its level at its own frequency, ringing after the stop",
@@ -94,6 +98,10 @@ _SEPARATING: dict[tuple[str, str], str] = {
                                                   "presliding rounds it from the first millimetre",
     ("friction.presliding", "friction.velocity"): "the same stroke at two rates: presliding depends on the distance "
                                                   "since reversal, velocity friction on the speed",
+    ("rubber.amplitude", "rubber.smooth_hysteresis"): "cyclic tests at constant amplitudes: a stiffness that "
+                                                      "depends on the amplitude changes each loop's secant "
+                                                      "stiffness and keeps its shape, a gradual yield rounds the "
+                                                      "corner of every loop after each reversal",
 }
 
 
@@ -264,25 +272,29 @@ class Ambiguity:
     Attributes
     ----------
     names, families : tuple of str
-        The chosen candidate first, then the runner-up.
-    margin_pp : float
-        Their held-out errors' difference [pp].
-    tie_pp : float
-        The tie margin of the acceptance rule [pp].
+        The chosen candidate first, then the runner-up (for one form read two ways: the added
+        effect twice, its family and the other family its form is).
+    margin_pp : float or None
+        Their held-out errors' difference [pp]; None for one form.
+    tie_pp : float or None
+        The tie margin of the acceptance rule [pp]; None for one form.
     separating_test : str
     """
 
     names: tuple[str, str]
     families: tuple[str, str]
-    margin_pp: float
-    tie_pp: float
+    margin_pp: float | None
+    tie_pp: float | None
     separating_test: str
 
     def as_dict(self) -> dict[str, Any]:
+        a, b = self.families
+        if self.margin_pp is None:
+            why = f"the form of {self.names[0]} is the mechanism of both (no fit can tell them apart)"
+        else:
+            why = f"held-out errors within {self.margin_pp:.2f} pp (tie margin {self.tie_pp:.2f} pp)"
         return {"names": list(self.names), "families": list(self.families), "margin_pp": self.margin_pp,
-                "tie_pp": self.tie_pp, "separating_test": self.separating_test,
-                "statement": f"{self.families[0]} or {self.families[1]}: held-out errors within "
-                             f"{self.margin_pp:.2f} pp (tie margin {self.tie_pp:.2f} pp)"}
+                "tie_pp": self.tie_pp, "separating_test": self.separating_test, "statement": f"{a} or {b}: {why}"}
 
 
 def probe_score(sse_current: float, sse_probe: float, explainable: float | None = None,
@@ -447,6 +459,9 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
             if held is not None and other.family != effect.family and margin <= tie:
                 ambiguities.append(Ambiguity((effect.name, other.name), (effect.family, other.family), margin, tie,
                                              separating_test(effect.family, other.family)))
+        for family in getattr(effect, "also", ()):
+            ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, family), None, None,
+                                         separating_test(effect.family, family)))
         say(f"round {rnd}: polish {effect.name}")
         current = problem.polish(chosen)
         held = problem.heldout(current)

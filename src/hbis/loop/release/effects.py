@@ -109,6 +109,9 @@ class ReleaseEffect:
         What its fit frees besides the isolation: ``"superstructure"`` (the modal frequencies).
     channel : str or None
         The compared channel a sensor effect reads.
+    also : tuple of str
+        Other families whose mechanism this form is as well (one form, two readings): when the
+        effect is added, the diagnosis says "family or also" (:class:`hbis.loop.core.Ambiguity`).
     """
 
     name: str
@@ -120,12 +123,14 @@ class ReleaseEffect:
     feature: Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray] | None = None
     interacts: tuple[str, ...] = ()
     channel: str | None = None
+    also: tuple[str, ...] = ()
 
     def __post_init__(self):
         if (self.augment is None) == (self.sense is None):
             raise ConfigError(f"effect {self.name}: give exactly one of augment (model) or sense (sensor)")
-        if self.family != "base" and self.family not in FAMILIES:
-            raise ConfigError(f"effect {self.name}: unknown family {self.family!r}; known: {sorted(FAMILIES)}")
+        for family in (self.family, *self.also):
+            if family != "base" and family not in FAMILIES:
+                raise ConfigError(f"effect {self.name}: unknown family {family!r}; known: {sorted(FAMILIES)}")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -144,9 +149,10 @@ class AppliedEffect:
     values: Mapping[str, float]
 
     def as_dict(self) -> dict:
-        """``{name, family, description, signature, parameters: {p: {value, unit, meaning, bounds, null}}}``."""
+        """``{name, family, also_families, description, signature, parameters: {p: {value, unit, meaning,
+        bounds, null}}}``."""
         e = self.effect
-        return {"name": e.name, "family": e.family, "description": e.description,
+        return {"name": e.name, "family": e.family, "also_families": list(e.also), "description": e.description,
                 "signature": FAMILIES.get(e.family, ""),
                 "parameters": {p.name: p.as_dict(self.values[p.name]) for p in e.parameters}}
 
@@ -329,7 +335,10 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             (P("fraction", "-", 0.02, 0.6, None, "share of the rubber in the second group"),
              P("uy_ratio", "-", 0.1, 10.0, 1.0, "its yield displacement over the rest's (null: the same yield)",
                log=True)),
-            augment=_second_rubber),
+            augment=_second_rubber,
+            # two parallel elasto-plastic groups are an Iwan model: the secant stiffness (and the
+            # damping) of a cycle change with its amplitude, the mechanism of rubber.amplitude
+            also=("rubber.amplitude",)),
         ReleaseEffect(
             "maxwell_rubber", "rubber.viscoelastic",
             "a Maxwell branch in the rubber: spring kappa k1 (all bearings) in series with a dashpot of "
