@@ -327,7 +327,10 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             "bearing_viscosity", "structure.damping",
             "linear viscous damping in the bearings, c = 2 zeta_b sqrt(n k0 m)",
             (P("zeta_b", "-", 0.0, 0.05, 0.0, "damping ratio on the elastic stiffness"),),
-            augment=_bearing_viscosity, feature=lambda u, v, p: v),
+            augment=_bearing_viscosity, feature=lambda u, v, p: v,
+            # a dashpot beside the rubber's spring is the Kelvin-Voigt solid: viscoelastic rubber
+            # without relaxation
+            also=("rubber.viscoelastic",)),
         ReleaseEffect(
             "second_rubber", "rubber.smooth_hysteresis",
             "gradual yield: a fraction f of the rubber in a second parallel elasto-plastic group yields at r "
@@ -346,7 +349,9 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             (P("stiffness_ratio", "-", NULL_RATIO, 2.0, NULL_RATIO, "Maxwell spring over the post-yield "
                "stiffness (null: no branch)", log=True),
              P("tau_s", "s", 0.005, 5.0, None, "relaxation time c_M/k_M", log=True)),
-            augment=_maxwell_rubber),
+            augment=_maxwell_rubber,
+            # a dashpot behind a spring: damping of the isolation that the model lacks, too
+            also=("structure.damping",)),
     ) + dofs
 
 
