@@ -191,6 +191,8 @@ def test_twin_without_missing_effect_gets_nothing_through_the_cli(tmp_path, caps
     assert out["train"] == ["06"] and out["validate"] == ["05"]
     assert all(c["status"] != "optimiser failure" and (c["score"] is None or c["score"] >= 0)
                for c in out["candidates"])
+    # stage 1 ends with ζ on its zero bound on both tests, but the loop holds ζ at 0: no finding
+    assert not [f for f in out["findings"] if f["what"] == "zeta"], out["findings"]
     for t, files in out["model_files"].items():
         rerun = np.mean(list(files["final"]["errors"].values()))
         loop = np.mean(list((out["train_errors"]["after"].get(t) or out["heldout_errors"]["after"][t]).values()))

@@ -954,7 +954,8 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
 
     Returns
     -------
-    (BaseModel, {test id: IsolationParameters}, findings of the identification)
+    (BaseModel, {test id: IsolationParameters}, findings of the identification, but none on
+    stage 1's ζ, which the loop does not use)
     """
     for pr in records:
         if isolation_data(pr).push_force_kN is None:
@@ -965,7 +966,8 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
                                                   refine=False, seed=seed, scheduler=scheduler, progress=False),
                       lambda r: r.isolation.on_bound, records[0].test_id, runs, found)
     start = {first.test_id: first.isolation.parameters}
-    found += first.findings
+    # the loop holds ζ at 0 (SEARCHED): where stage 1's ζ ended says nothing about its model
+    found += [f for f in first.findings if (f.stage, f.what) != ("isolation", "zeta")]
     for pr in records[1:]:
         d = isolation_data(pr)
         r1 = _retrying(lambda n: identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=n,
@@ -973,7 +975,7 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
                        lambda r: r.on_bound, d.test_id, runs, found)
         start[d.test_id] = r1.parameters
         found += [Finding("isolation", name, f"test {d.test_id}: stage 1's {name} ended on its {side} bound")
-                  for name, side in r1.on_bound.items()]
+                  for name, side in r1.on_bound.items() if name != "zeta"]
     return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
 
 
