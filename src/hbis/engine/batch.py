@@ -195,8 +195,9 @@ def _run_batch(dims, c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0
 
 @functools.cache
 def _pool() -> ThreadPoolExecutor:
-    """The worker threads of :func:`simulate_batch`, one per core, made once: starting threads
-    for every call cost as much as simulating a dozen candidates (solvers_bench/loop_speed.py)."""
+    """The worker threads of :func:`simulate_batch`, one per core, made once: starting them for
+    every call cost 0.3 ms, a tenth of simulating a dozen release candidates
+    (solvers_bench/loop_speed.py). A call asking for more threads than cores queues its chunks."""
     return ThreadPoolExecutor(os.cpu_count() or 1, thread_name_prefix="hbis-batch")
 
 
