@@ -71,5 +71,8 @@ def test_batch_runs_in_a_forked_child_after_its_threads_started():
         target=lambda: queue.put(simulate_batch(batch, cfg.load, cfg.dt, cfg.duration, threads=2).u))
     child.start()
     child.join(timeout=60)
+    if child.exitcode is None:  # hung: do not leave it behind
+        child.kill()
+        child.join()
     assert child.exitcode == 0
     assert np.array_equal(queue.get(), parent.u)

@@ -222,7 +222,7 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
     if isinstance(load, Release):
         u0, up0, Ff_init, P0 = load.pushed_state(n, batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, batch.F_static)
         f = load.time_function(t)
-        ug = np.zeros_like(t)
+        ug = None  # no ground motion: the absolute acceleration is the relative one
     elif isinstance(load, GroundAcceleration):
         u0 = np.zeros((nc, n))
         up0 = np.zeros_like(batch.ke)
@@ -248,8 +248,7 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
         _run_batch(dims, 0, nc, *args)
     else:
         list(_pool().map(lambda k: _run_batch(dims, edges[k], edges[k + 1], *args), range(workers)))
-    # a release has no ground motion: the absolute acceleration is the relative one (no copy)
-    return BatchResult(t, u, v, a, a if isinstance(load, Release) else a + ug[None, :, None], ok)
+    return BatchResult(t, u, v, a, a if ug is None else a + ug[None, :, None], ok)
 
 
 @nb.njit(nogil=True, cache=True)

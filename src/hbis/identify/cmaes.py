@@ -349,9 +349,8 @@ class _State:
 
 
 def _signature(space: ParameterSpace, runs: int, seed: int, popsize: int, options: Mapping,
-               starts: tuple[ParameterSpace, ...] = ()) -> str:
-    text = repr((_CHECKPOINT_VERSION, space, runs, seed, popsize, sorted(options.items(), key=str))
-                + ((starts,) if starts else ()))
+               starts: tuple[ParameterSpace, ...]) -> str:
+    text = repr((_CHECKPOINT_VERSION, space, runs, seed, popsize, sorted(options.items(), key=str), starts))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -652,10 +651,11 @@ def minimize(
     path = Path(checkpoint) if checkpoint is not None else None
     state = _load(path, signature) if path is not None else None
     if state is None:
+        seeds = ipop_seeds(seed, runs)
         state = _State(
             signature=signature,
-            active=[_new_run(space, popsize * 2**r, s, options, r) for r, s in enumerate(ipop_seeds(seed, runs))]
-            + [_new_run(other, popsize, ipop_seeds(seed, 1)[0], options, runs + k) for k, other in enumerate(starts)],
+            active=[_new_run(space, popsize * 2**r, s, options, r) for r, s in enumerate(seeds)]
+            + [_new_run(other, popsize, seeds[0], options, runs + k) for k, other in enumerate(starts)],
             finished=[],
         )
     else:

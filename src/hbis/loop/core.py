@@ -316,8 +316,8 @@ def probe_score(sse_current: float, sse_probe: float, explainable: float | None 
 class Problem(Protocol):
     """The operations :func:`run_rounds` needs of a diagnosis problem (release or device tests).
 
-    ``Fit`` is the problem's own fitted-model type; ``Effect`` its candidate type, with ``name``
-    and ``family``.
+    ``Fit`` is the problem's own fitted-model type; ``Effect`` its candidate type, with ``name``,
+    ``family`` and ``also`` (the other families its form is the mechanism of, usually none).
     """
 
     def candidates(self, current: Any) -> Sequence[Any]:
@@ -459,7 +459,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
             if held is not None and other.family != effect.family and margin <= tie:
                 ambiguities.append(Ambiguity((effect.name, other.name), (effect.family, other.family), margin, tie,
                                              separating_test(effect.family, other.family)))
-        for family in getattr(effect, "also", ()):
+        for family in effect.also:
             ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, family), None, None,
                                          separating_test(effect.family, family)))
         say(f"round {rnd}: polish {effect.name}")

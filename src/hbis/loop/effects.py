@@ -179,6 +179,9 @@ class Effect:
     uses_measured_input : bool
         True if the effect reads a measured channel besides the stroke; such models are
         reported apart from the stroke-only ones.
+    also : tuple of str
+        Other families whose mechanism this form is as well (:class:`hbis.loop.core.Ambiguity`);
+        none in the device library.
     """
 
     name: str
@@ -188,10 +191,12 @@ class Effect:
     family: str = "friction.presliding"
     core: str | None = None
     uses_measured_input: bool = False
+    also: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.family not in loop_core.FAMILIES:
-            raise ConfigError(f"effect {self.name!r}: family {self.family!r} is not in hbis.loop.core.FAMILIES")
+        for family in (self.family, *self.also):
+            if family not in loop_core.FAMILIES:
+                raise ConfigError(f"effect {self.name!r}: family {family!r} is not in hbis.loop.core.FAMILIES")
 
     @property
     def parameter_names(self) -> tuple[str, ...]:

@@ -95,12 +95,9 @@ class Superstructure:
                 raise ModelError(f"{name}.damping_ratios[{i}] must be >= 0, got {z[i]!r}")
         if abs(np.linalg.det(phi)) < 1e-12 * np.abs(phi).max() ** n:
             raise ModelError(f"{name}.mode_shapes must be linearly independent")
-        Mss = np.diag(m)
         Mn = np.einsum("in,i,in->n", phi, m, phi)
         w = 2.0 * np.pi * f
-        K = Mss @ (phi * (w**2 / Mn)) @ phi.T @ Mss
-        C = Mss @ (phi * (2.0 * z * w / Mn)) @ phi.T @ Mss
-        return cls(m, 0.5 * (K + K.T), 0.5 * (C + C.T))
+        return cls(m, _superposed(m, phi, w**2 / Mn), _superposed(m, phi, 2.0 * z * w / Mn))
 
     def scaled(self, factor: float) -> "Superstructure":
         """Return the superstructure with masses, K and C scaled by ``factor``.
@@ -131,10 +128,8 @@ class Superstructure:
         w2, v = np.linalg.eigh(s[:, None] * self.K * s)  # the symmetric form of K φ = ω² M φ
         phi = s[:, None] * v
         c_modal = np.einsum("in,ij,jn->n", phi, self.C, phi)
-        Mphi = self.masses[:, None] * phi
-        K = (Mphi * (np.maximum(w2, 0.0) * f**2)) @ Mphi.T
-        C = (Mphi * (np.maximum(c_modal, 0.0) * f)) @ Mphi.T
-        return _derived(self.masses, 0.5 * (K + K.T), 0.5 * (C + C.T))
+        return _derived(self.masses, _superposed(self.masses, phi, np.maximum(w2, 0.0) * f**2),
+                        _superposed(self.masses, phi, np.maximum(c_modal, 0.0) * f))
 
     def with_node(self, level: int, mass: float, k: float, c: float) -> "Superstructure":
         """Return the superstructure with one more DOF of ``mass`` [t] linked to floor ``level``
@@ -159,6 +154,13 @@ class Superstructure:
         K, C = np.zeros((n + 1, n + 1)), np.zeros((n + 1, n + 1))
         K[:n, :n], C[:n, :n] = self.K, self.C
         return _derived(masses, K + k * np.outer(link, link), C + c * np.outer(link, link))
+
+
+def _superposed(masses: np.ndarray, phi: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """M Φ diag(coefficients) Φᵀ M, symmetrised (the modal superposition of Eqs 3.21/3.23)."""
+    Mss = np.diag(masses)
+    A = Mss @ (phi * coefficients) @ phi.T @ Mss
+    return 0.5 * (A + A.T)
 
 
 def _derived(masses: np.ndarray, K: np.ndarray, C: np.ndarray) -> Superstructure:

@@ -97,6 +97,8 @@ RATIOS = ("k0_m", "k1_m", "Q_m", "muN_m", "zeta")
 #: declared isolation without a viscous damper, and linear damping in the bearings is the candidate
 #: ``bearing_viscosity`` (one ζ_b for all tests), which a per-test ζ would absorb (docs/loop_release.md).
 SEARCHED = RATIOS[:4]
+#: Stage-1 parameters the loop does not use: where stage 1 left them is no finding of the loop.
+UNUSED = frozenset(RATIOS) - frozenset(SEARCHED)
 _WALL = 1e3
 #: Largest share of a test's mass the floors may take (:meth:`BaseModel.lam_for`).
 FLOOR_SHARE_MAX = 0.95
@@ -363,7 +365,8 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         res = minimize(evaluate, spaces[0], runs=1, seed=seed, options={"maxfevals": max_evaluations},
                        scheduler=scheduler, progress=False, starts=spaces[1:])
         x = np.asarray(res.best_x)
-        return (x0 if evaluate(x0[None])[0] < evaluate(x[None])[0] else x), res.evaluations
+        f0, f = evaluate(np.vstack([x0, x]))  # one batch
+        return (x0 if f0 < f else x), res.evaluations
 
     def fitted(x: np.ndarray, n_eval: int) -> ModelFit:
         applied, rat = layout.split(x)
@@ -954,8 +957,8 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
 
     Returns
     -------
-    (BaseModel, {test id: IsolationParameters}, findings of the identification, but none on
-    stage 1's ζ, which the loop does not use)
+    (BaseModel, {test id: IsolationParameters}, findings of the identification, but none on the
+    stage-1 parameters the loop does not use, :data:`UNUSED`)
     """
     for pr in records:
         if isolation_data(pr).push_force_kN is None:
@@ -966,8 +969,7 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
                                                   refine=False, seed=seed, scheduler=scheduler, progress=False),
                       lambda r: r.isolation.on_bound, records[0].test_id, runs, found)
     start = {first.test_id: first.isolation.parameters}
-    # the loop holds ζ at 0 (SEARCHED): where stage 1's ζ ended says nothing about its model
-    found += [f for f in first.findings if (f.stage, f.what) != ("isolation", "zeta")]
+    found += [f for f in first.findings if not (f.stage == "isolation" and f.what in UNUSED)]
     for pr in records[1:]:
         d = isolation_data(pr)
         r1 = _retrying(lambda n: identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=n,
@@ -975,7 +977,7 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
                        lambda r: r.on_bound, d.test_id, runs, found)
         start[d.test_id] = r1.parameters
         found += [Finding("isolation", name, f"test {d.test_id}: stage 1's {name} ended on its {side} bound")
-                  for name, side in r1.on_bound.items() if name != "zeta"]
+                  for name, side in r1.on_bound.items() if name not in UNUSED]
     return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
 
 
@@ -988,10 +990,10 @@ RETRY_RUNS = 4
 
 def _retrying(search, on_bound, test_id: str, runs: int, found: list):
     """``search(runs)``, repeated with :data:`RETRY_RUNS` runs (a finding appended to ``found``)
-    when ``on_bound(result)`` holds a stage-1 parameter other than ζ."""
+    when ``on_bound(result)`` holds a stage-1 parameter the loop uses (not one of :data:`UNUSED`)."""
     result = search(runs)
     bounds = on_bound(result)
-    if runs < RETRY_RUNS and set(bounds) - {"zeta"}:
+    if runs < RETRY_RUNS and set(bounds) - UNUSED:
         where = ", ".join(f"{k} ({side})" for k, side in bounds.items())
         found.append(Finding("isolation", "restart", f"test {test_id}: stage 1 with {runs} run(s) ended on "
                                                      f"the bounds of {where}; repeated with {RETRY_RUNS} runs, "
