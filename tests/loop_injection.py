@@ -183,11 +183,13 @@ FAMILIES = {
 }
 
 
-def synthetic(family: str | None, size: str = "medium", seed: int = 3, specimen: Specimen = AUGUSTA):
+def synthetic(family: str | None, size: str = "medium", seed: int = 3, specimen: Specimen = AUGUSTA,
+              inject=None):
     """(base model, [IsolationData A, B], stage-1 starts, truth) with one injected effect of
-    ``family`` (None: declared effects only) on ``specimen``'s two tests."""
+    ``family`` (None: declared effects only) on ``specimen``'s two tests; or with ``inject``, a
+    building transform given by the caller (``family`` None)."""
     rng = np.random.default_rng(seed)
-    inject, truth = (FAMILIES[family](rng, size) if family else (None, {}))
+    inject, truth = (FAMILIES[family](rng, size) if family else (inject, {}))
     base = BaseModel(specimen.superstructure, 1.0)
     M, N = specimen.mass_t, specimen.slider_load_kN
     data, start = [], {}

@@ -43,12 +43,12 @@ def _no_negative_probe(d):
 
 
 #: (family, size) of injections the loop names today on the Augusta building: every family at the
-#: medium size but two Maxwell branches, linear bearing damping (named at the large size) and a
-#: displacement offset; the whole table is measured in docs/loop_release.md by
+#: medium size but two Maxwell branches and linear bearing damping (both named at the large size)
+#: and a displacement offset; the whole table is measured in docs/loop_release.md by
 #: solvers_bench/loop_injection.py.
 NAMED_TODAY = (("friction.velocity", "medium"), ("friction.breakaway", "medium"),
                ("rubber.smooth_hysteresis", "medium"), ("sensor.gain_lag", "medium"), ("structure.dof", "medium"),
-               ("structure.damping", "large"))
+               ("structure.damping", "large"), ("rubber.viscoelastic", "large"))
 
 
 @pytest.mark.slow

@@ -306,7 +306,8 @@ def _space(layout: _Layout, start_eff: Sequence[AppliedEffect], start_iso: Mappi
 def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence[AppliedEffect],
               start: Mapping[str, IsolationParameters], *, max_evaluations: int = 1200,
               sigma0: float | Sequence[float] = 0.1,
-              sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0, scheduler: Any = None) -> ModelFit:
+              sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0, spread: int = 0,
+              spread_sigma0: float = 0.03, scheduler: Any = None) -> ModelFit:
     """Refit a model's effect parameters and every training test's ratios (warm start).
 
     Parameters
@@ -326,6 +327,12 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
     scan : int
         Sobol points of the last effect's parameters (the rest at the start) evaluated in one
         batch before the CMA-ES, which then starts from the best of them and the start.
+    spread, spread_sigma0 : int, float
+        Further CMA-ES runs (same batches), each from one of ``spread`` Sobol points of the last
+        effect's parameters at sizes that matter (:func:`_spread_points`), the effect at the small
+        step ``spread_sigma0`` and the ratios at the largest of ``sigma0``: for an effect the
+        ratios have absorbed, which they must follow far as it grows (docs/loop_release.md,
+        Probes of an absorbed effect).
     scheduler
         Dask scheduler of the CMA-ES generations (None: in this process, where the batched
         kernel runs the candidates on threads).
@@ -382,7 +389,43 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
 
     spaces = [space] + [dataclasses.replace(_space(layout, effects, ratios, s, sigma0_effects), x0=space.x0)
                         for s in steps[1:]]
+    if spread > 0 and effects and effects[-1].effect.parameters:
+        wide = _space(layout, effects, ratios, steps[-1], spread_sigma0)
+        j = sum(len(e.parameters) for e in layout.effects) - len(effects[-1].effect.parameters)
+        for p in _spread_points(effects[-1].effect, spread, seed):
+            x = np.array(space.x0)
+            x[j:j + p.size] = p
+            spaces.append(dataclasses.replace(wide, x0=tuple(x)))
     return fitted(*search(spaces))
+
+
+def _sobol(k: int, n: int, seed: int) -> np.ndarray:
+    """``n`` rounded up to a power of 2 scrambled Sobol points in [0, 1)^k."""
+    from scipy.stats import qmc
+
+    return qmc.Sobol(k, scramble=True, seed=seed).random_base2(max(0, math.ceil(math.log2(n))))
+
+
+def _in_box(u: np.ndarray, lower, upper, log_scale) -> np.ndarray:
+    """Unit-cube points ``u`` mapped into a box, log-uniformly where ``log_scale``."""
+    lo, hi, logs = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float), np.asarray(log_scale)
+    safe_lo = np.where(logs, lo, 1.0)
+    return np.where(logs, safe_lo * (np.where(logs, hi, 1.0) / safe_lo) ** u, lo + u * (hi - lo))
+
+
+#: Span below its upper bound over which an effect's strength (a log parameter whose null is its
+#: lower bound) is spread for the probe's extra starts: sizes under 1 % of the largest are the
+#: null in all but name.
+SPREAD_DECADES = 2.0
+
+
+def _spread_points(e: ReleaseEffect, n: int, seed: int) -> np.ndarray:
+    """``n`` start values of ``e``'s parameters at sizes that matter: Sobol points in the middle
+    80 % of each parameter's range, a strength (log, null at its lower bound) within
+    :data:`SPREAD_DECADES` of its upper bound."""
+    lo = [p.upper * 10**-SPREAD_DECADES if p.log and p.null == p.lower else p.lower for p in e.parameters]
+    u = 0.1 + 0.8 * _sobol(len(e.parameters), n, seed)[:n]
+    return _in_box(u, lo, [p.upper for p in e.parameters], [p.log for p in e.parameters])
 
 
 def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, seed: int
@@ -390,16 +433,11 @@ def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, s
     """``space`` started at the best of its start and ``n`` (rounded up to a power of 2) Sobol
     points of the last effect's ``k`` parameters (log-uniform where searched in logs), the rest
     held; and the evaluations."""
-    from scipy.stats import qmc
-
     j = sum(len(e.parameters) for e in layout.effects) - k
     x0 = np.asarray(space.x0, dtype=float)
-    lo, hi = np.asarray(space.lower[j:j + k]), np.asarray(space.upper[j:j + k])
-    logs = np.asarray(space.log_scale[j:j + k])
-    u = qmc.Sobol(k, scramble=True, seed=seed).random_base2(max(0, math.ceil(math.log2(n))))
+    u = _sobol(k, n, seed)
     n = u.shape[0]
-    safe_lo = np.where(logs, lo, 1.0)
-    pts = np.where(logs, safe_lo * (np.where(logs, hi, 1.0) / safe_lo) ** u, lo + u * (hi - lo))
+    pts = _in_box(u, space.lower[j:j + k], space.upper[j:j + k], space.log_scale[j:j + k])
     X = np.tile(x0, (n + 1, 1))
     X[1:, j:j + k] = pts
     f = evaluate(X)
@@ -486,6 +524,9 @@ class ReleaseSettings:
     rule : AcceptanceRule
     probe_scan : int
         Sobol points of a probe's scan of the effect's own parameters.
+    probe_spread : int
+        Extra probe starts of an effect the isolation ratios absorb (``interacts`` holds
+        ``"isolation"``), at sizes that matter, the ratios free to follow (:func:`fit_model`).
     probe_evaluations, fit_evaluations, heldout_evaluations, polish_evaluations : int
         CMA-ES budgets of a probe, a full refit, a held-out isolation refit, and the small-step
         refit of an accepted model.
@@ -502,6 +543,7 @@ class ReleaseSettings:
     max_rounds: int = 3
     rule: AcceptanceRule = AcceptanceRule()
     probe_scan: int = 64
+    probe_spread: int = 4
     probe_evaluations: int = 400
     fit_evaluations: int = 1200
     heldout_evaluations: int = 600
@@ -605,7 +647,8 @@ class ReleaseProblem:
         # breakaway twin) or stay near the start (a second rubber group); the better is kept
         fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
                         max_evaluations=st.probe_evaluations, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
-                        seed=st.seed, scan=st.probe_scan, scheduler=st.scheduler)
+                        seed=st.seed, scan=st.probe_scan, scheduler=st.scheduler,
+                        spread=st.probe_spread if "isolation" in e.interacts else 0)
         return fit.total_sse, fit, dict(fit.effects[-1].values)
 
     def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):

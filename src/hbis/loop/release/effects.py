@@ -106,7 +106,10 @@ class ReleaseEffect:
         ``feature(u, v, values) -> ndarray``: the shape of the isolation force the effect adds
         along a base motion u [m], v [m/s], up to a factor (the regressor of the force residual).
     interacts : tuple of str
-        What its fit frees besides the isolation: ``"superstructure"`` (the modal frequencies).
+        What else its fit involves: ``"superstructure"`` frees the modal frequencies too;
+        ``"isolation"`` says the isolation ratios absorb the effect, so that they must move far as
+        it grows and its probe also starts at sizes that matter (``probe_spread`` of
+        :class:`hbis.loop.release.diagnose.ReleaseSettings`).
     channel : str or None
         The compared channel a sensor effect reads.
     also : tuple of str
@@ -350,6 +353,9 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
                "stiffness (null: no branch)", log=True),
              P("tau_s", "s", 0.005, 5.0, None, "relaxation time c_M/k_M", log=True)),
             augment=_maxwell_rubber,
+            # at the isolation frequency a branch is a stiffness and a loss at once, which each
+            # test's k0, k1, Q and muN have absorbed: they must follow it far as it grows
+            interacts=("isolation",),
             # a dashpot behind a spring: damping of the isolation that the model lacks, too
             also=("structure.damping",)),
     ) + dofs

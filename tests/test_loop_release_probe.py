@@ -1,0 +1,82 @@
+"""The release loop's probe of an effect the isolation ratios absorb: a Maxwell branch of the
+candidate's own form, far from its null start, injected into synthetic tests (:mod:`loop_injection`).
+References: the injected model's own misfit and parameters."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hbis.identify.stage1 import IsolationParameters
+from hbis.loop.release.diagnose import (
+    SPREAD_DECADES,
+    ReleaseSettings,
+    _spread_points,
+    diagnose_release_data,
+    fit_model,
+)
+from hbis.loop.release.effects import AppliedEffect, model_effects, superstructure_scale, with_node
+from loop_injection import AUGUSTA, synthetic
+
+KAPPA, TAU = 1.0, 0.3
+MAXWELL = next(e for e in model_effects() if e.name == "maxwell_rubber")
+
+
+def _branch(b):
+    k_m = KAPPA * sum(g.k1 * g.count for g in b.bearings)
+    return with_node(b, 0, 1e-5 * b.total_mass, k_m, 0.0, TAU * k_m)
+
+
+def test_spread_points_lie_at_sizes_that_matter():
+    # kappa (log, null at its lower bound 1e-5, upper 2): within the middle 80 % of
+    # log10 [2e-2, 2]; tau (log, no null bound): within the middle 80 % of log10 [0.005, 5]
+    pts = _spread_points(MAXWELL, 16, seed=1)
+    assert pts.shape == (16, 2)
+    for col, (lo, hi) in enumerate([(2.0 * 10**-SPREAD_DECADES, 2.0), (0.005, 5.0)]):
+        u = (np.log10(pts[:, col]) - math.log10(lo)) / (math.log10(hi) - math.log10(lo))
+        assert np.all((u >= 0.1 - 1e-12) & (u <= 0.9 + 1e-12))
+        assert u.min() < 0.3 and u.max() > 0.7  # spread over the range, not bunched
+
+
+@pytest.fixture(scope="module")
+def case():
+    base, data, start, _ = synthetic(None, inject=_branch)
+    return base, data, {t: dataclasses.replace(p, zeta=0.0) for t, p in start.items()}
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_spread_starts_find_a_branch_the_ratios_absorbed(case, seed):
+    # the base optimum has taken the branch into k0, Q and muN (20-30 % off the truth): every
+    # branch added to it at those ratios raises the misfit, so a probe from its null ends there;
+    # the spread starts let the ratios follow. The probe is a screen: it must pass it clearly
+    # (five times the least score that is refitted) on every seed, the refit does the rest
+    # (next test). The injected model's own score is the scale of the effect
+    base, data, start = case
+    train = data[:1]
+    tid, _, k0, k1, q, mu, _ = AUGUSTA.tests[0]
+    m, n = AUGUSTA.mass_t, AUGUSTA.slider_load_kN
+    truth_iso = {tid: IsolationParameters(k0 / m, k1 / m, q / m, mu * n / m, 0.0, m=m)}
+    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
+    base_fit = fit_model(base, train, neutral, start, max_evaluations=1200)
+    truth = fit_model(base, train, neutral + (AppliedEffect(MAXWELL, {"stiffness_ratio": KAPPA, "tau_s": TAU}),),
+                      truth_iso, max_evaluations=0)
+    reference = 1 - truth.total_sse / base_fit.total_sse
+    assert reference > 0.5  # the branch is a large effect of these records
+    st = ReleaseSettings()
+    probe = fit_model(base, train, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),),
+                      base_fit.isolation, max_evaluations=st.probe_evaluations, seed=seed,
+                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), scan=st.probe_scan, spread=st.probe_spread)
+    assert 1 - probe.total_sse / base_fit.total_sse > 5 * st.min_score
+
+
+@pytest.mark.slow
+def test_the_loop_names_the_branch_with_its_parameters(case):
+    base, data, start = case
+    d = diagnose_release_data(base, data[:1], data[1:], start, settings=ReleaseSettings(max_rounds=1))
+    assert [a.effect.name for a in d.effects] == ["maxwell_rubber"], [(c.name, c.status, c.reason)
+                                                                      for c in d.candidates]
+    values = d.effects[0].values
+    assert values["stiffness_ratio"] == pytest.approx(KAPPA, rel=0.1)
+    assert values["tau_s"] == pytest.approx(TAU, rel=0.1)
+    assert d.heldout_error_after < 0.6 * d.heldout_error_before
