@@ -67,6 +67,9 @@ class Hand:
     def values(self, fit):
         return {}
 
+    def also(self, fit, e):
+        return dict.fromkeys(e.also)
+
 
 def test_a_probe_above_its_start_is_an_optimiser_failure_and_is_never_refitted():
     problem = Hand({"a": 0.5, "b": 1.2, "c": 0.9}, {"a": 8.0, "b": 5.0, "c": 9.9})
@@ -150,3 +153,20 @@ def test_an_added_form_of_two_families_is_reported_as_both():
     # not added, no ambiguity: the form's second reading is stated only for an effect the loop adds
     r = run_rounds(OneForm({"a": 0.5, "c": 0.9}, {"a": 9.99, "c": 9.9}), Fit(1.0, 10.0), max_rounds=1)
     assert r.added == () and r.ambiguities == ()
+
+
+class Reading(Hand):
+    """Candidate a reads as another family at its fitted values (the reason names the final fit)."""
+
+    def also(self, fit, e):
+        return {"structure.damping": f"at the final fit's sse {fit.sse}"} if e.name == "a" else {}
+
+
+def test_a_reading_of_the_fitted_values_is_stated_with_its_reason_on_the_final_model():
+    r = run_rounds(Reading({"a": 0.5, "b": 0.95, "c": 0.9}, {"a": 8.0, "b": 9.95, "c": 9.9}), Fit(1.0, 10.0),
+                   max_rounds=2)
+    assert [e.name for e in r.added] == ["a"]
+    (amb,) = r.ambiguities
+    assert amb.families == ("friction.velocity", "structure.damping") and amb.margin_pp is None
+    assert amb.as_dict()["statement"] == f"friction.velocity or structure.damping: at the final fit's sse {r.final.sse}"
+    assert "saturates" in amb.separating_test

@@ -18,7 +18,9 @@ Vocabulary
   tie margin are reported together ("A or B", :class:`Ambiguity`) with what would separate them;
   so is an added effect whose form is also the mechanism of another family (its ``also``
   families, e.g. a second rubber group of another yield displacement is a gradual yield and an
-  amplitude-dependent stiffness at once): one form, two readings, that no fit can tell apart.
+  amplitude-dependent stiffness at once), or becomes one at its fitted values (a velocity law whose
+  transition speed the records never reach is Coulomb friction plus a dashpot over them,
+  :meth:`Problem.also`): one form, two readings, that no fit can tell apart.
 
 Rounds (:func:`run_rounds`): probe every candidate (a probe whose effect's signature the residual
 lacks is set aside) → refit the ``top_k`` leaders → accept on the
@@ -89,8 +91,11 @@ _SEPARATING: dict[tuple[str, str], str] = {
                                                  "phase in proportion to the slip speed",
     ("rubber.smooth_hysteresis", "rubber.viscoelastic"): "tests at two push amplitudes or speeds: hysteresis "
                                                          "depends on the displacement, viscoelasticity on the rate",
-    ("structure.damping", "rubber.viscoelastic"): "a test of longer duration: Maxwell branches relax after the "
+    ("rubber.viscoelastic", "structure.damping"): "a test of longer duration: Maxwell branches relax after the "
                                                   "stop, linear damping does not",
+    ("rubber.amplitude", "rubber.viscoelastic"): "a release after a longer hold, or a record that lasts beyond the "
+                                                 "relaxation time: a Maxwell branch relaxes with time, a stiffness "
+                                                 "that remembers the rubber's history does not",
     ("friction.velocity", "structure.damping"): "a test with another peak velocity: viscous damping grows with "
                                                 "speed without bound, velocity friction saturates",
     ("friction.backlash", "friction.presliding"): "a stroke with small reversals (smaller than the transition): "
@@ -279,6 +284,9 @@ class Ambiguity:
     tie_pp : float or None
         The tie margin of the acceptance rule [pp]; None for one form.
     separating_test : str
+    reason : str or None
+        For one form: why it is the other family's mechanism too, when its fitted values make it
+        so (None: the form always is).
     """
 
     names: tuple[str, str]
@@ -286,10 +294,13 @@ class Ambiguity:
     margin_pp: float | None
     tie_pp: float | None
     separating_test: str
+    reason: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         a, b = self.families
-        if self.margin_pp is None:
+        if self.reason is not None:
+            why = self.reason
+        elif self.margin_pp is None:
             why = f"the form of {self.names[0]} is the mechanism of both (no fit can tell them apart)"
         else:
             why = f"held-out errors within {self.margin_pp:.2f} pp (tie margin {self.tie_pp:.2f} pp)"
@@ -356,6 +367,11 @@ class Problem(Protocol):
 
     def values(self, fit: Any) -> Mapping[str, float]:
         """The last added effect's parameter values of a fit."""
+
+    def also(self, fit: Any, effect: Any) -> Mapping[str, str | None]:
+        """The other families whose mechanism ``effect`` is in ``fit``: its form's ``also``
+        (reason None), and those its fitted values make it (family → why, a sentence with the
+        numbers)."""
 
 
 @dataclass(frozen=True)
@@ -459,11 +475,12 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
             if held is not None and other.family != effect.family and margin <= tie:
                 ambiguities.append(Ambiguity((effect.name, other.name), (effect.family, other.family), margin, tie,
                                              separating_test(effect.family, other.family)))
-        for family in effect.also:
-            ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, family), None, None,
-                                         separating_test(effect.family, family)))
         say(f"round {rnd}: polish {effect.name}")
         current = problem.polish(chosen)
         held = problem.heldout(current)
         added.append(effect)
+    for effect in added:  # the readings of each added effect at its values in the final model
+        for family, why in problem.also(current, effect).items():
+            ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, family), None, None,
+                                         separating_test(effect.family, family), why))
     return Rounds(current, held, tuple(added), tuple(records), tuple(ambiguities), tuple(runners))

@@ -63,6 +63,7 @@ from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_round
 from hbis.loop.diagnose import effective_samples
 from hbis.loop.release.effects import (
     AppliedEffect,
+    RecordScales,
     ReleaseEffect,
     augmented_building,
     release_library,
@@ -553,6 +554,14 @@ class ReleaseSettings:
     scheduler: Any = None
 
 
+def record_scales(tests: Sequence[IsolationData]) -> RecordScales:
+    """The fastest measured base slip speed and the longest motion (until the base velocity last
+    exceeds :data:`hbis.loop.release.residuals.V_STOP`) of ``tests``."""
+    peak = max(float(np.max(np.abs(d.vel[0]))) for d in tests)
+    motion = max(int(np.count_nonzero(~phases(d.vel[0], d.dt)["after the stop"])) * d.dt for d in tests)
+    return RecordScales(peak, motion)
+
+
 class ReleaseProblem:
     """The release-test diagnosis as a :class:`hbis.loop.core.Problem`."""
 
@@ -563,6 +572,7 @@ class ReleaseProblem:
         self.start, self.library, self.settings = dict(start), tuple(library), settings
         self.base_fit = base_fit
         self.n_floors = base.superstructure.n_floors
+        self.scales = record_scales(self.train)
         # per fit, keyed by id and holding the fit itself (so that its id cannot be reused)
         self._held: dict[int, tuple[ModelFit, tuple[dict, dict]]] = {}
         self._residuals: dict[int, tuple[ModelFit, list]] = {}
@@ -709,6 +719,12 @@ class ReleaseProblem:
     def values(self, fit: ModelFit) -> Mapping[str, float]:
         return dict(fit.effects[-1].values)
 
+    def also(self, fit: ModelFit, e: ReleaseEffect) -> dict[str, str | None]:
+        out: dict[str, str | None] = dict.fromkeys(e.also)
+        if e.also_at is not None:
+            out.update(e.also_at(next(a.values for a in fit.effects if a.effect.name == e.name), self.scales))
+        return out
+
     def polish(self, fit: ModelFit) -> ModelFit:
         st = self.settings
         small = fit_model(self.base, self.train, fit.effects, fit.isolation, max_evaluations=st.polish_evaluations,
@@ -845,6 +861,14 @@ class Diagnosis:
         """The effects the loop added (the base model's own refinements excluded)."""
         return self.final.added
 
+    def _effect_dict(self, a: AppliedEffect) -> dict:
+        """An added effect's JSON, ``also_families`` with the readings its fitted values add."""
+        d = a.as_dict()
+        for amb in self.ambiguities:
+            if amb.names == (a.effect.name, a.effect.name) and amb.families[1] not in d["also_families"]:
+                d["also_families"].append(amb.families[1])
+        return d
+
     def as_dict(self) -> dict:
         """JSON-ready summary: effects with their family, errors before/after, candidates,
         ambiguities, findings, the pointer and the details."""
@@ -853,7 +877,7 @@ class Diagnosis:
             "validate": list(self.heldout_isolation),
             "model": self.final.label(),
             "base_refinement": [a.as_dict() for a in self.final.effects if a.effect.family == "base"],
-            "effects": [a.as_dict() for a in self.effects],
+            "effects": [self._effect_dict(a) for a in self.effects],
             "families": [a.effect.family for a in self.effects],
             "ambiguous": [a.as_dict() for a in self.ambiguities],
             "runner_up": [{"name": n, "margin": m, "margin_unit": "pp" if self.heldout_error_before is not None

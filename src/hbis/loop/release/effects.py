@@ -73,6 +73,7 @@ __all__ = [
     "EffectParameter",
     "ReleaseEffect",
     "AppliedEffect",
+    "RecordScales",
     "release_library",
     "superstructure_scale",
     "superstructure_modes",
@@ -115,6 +116,9 @@ class ReleaseEffect:
     also : tuple of str
         Other families whose mechanism this form is as well (one form, two readings): when the
         effect is added, the diagnosis says "family or also" (:class:`hbis.loop.core.Ambiguity`).
+    also_at : callable or None
+        ``also_at(values, scales) -> {family: why}``: the other families whose mechanism the form
+        becomes at these parameter values over records of these :class:`RecordScales`.
     """
 
     name: str
@@ -127,6 +131,7 @@ class ReleaseEffect:
     interacts: tuple[str, ...] = ()
     channel: str | None = None
     also: tuple[str, ...] = ()
+    also_at: Callable[[Mapping[str, float], "RecordScales"], dict[str, str]] | None = None
 
     def __post_init__(self):
         if (self.augment is None) == (self.sense is None):
@@ -158,6 +163,40 @@ class AppliedEffect:
         return {"name": e.name, "family": e.family, "also_families": list(e.also), "description": e.description,
                 "signature": FAMILIES.get(e.family, ""),
                 "parameters": {p.name: p.as_dict(self.values[p.name]) for p in e.parameters}}
+
+
+@dataclass(frozen=True)
+class RecordScales:
+    """What the training records span, for the readings of a fitted effect (``also_at``).
+
+    Attributes
+    ----------
+    peak_speed_mps : float
+        The fastest base slip speed of the records [m/s].
+    motion_s : float
+        The longest motion after the release [s] (the record's length if it does not stop).
+    """
+
+    peak_speed_mps: float
+    motion_s: float
+
+
+def _velocity_law_reads(v: Mapping[str, float], s: RecordScales) -> dict[str, str]:
+    # mu(v) = mu_max - (mu_max - mu_min) exp(-v/v_ref) over 0 <= v <= v_peak <= v_ref stays within
+    # 12 % of its rise of the chord (docs/loop_release.md): Coulomb friction plus a dashpot
+    if v["mu_min_ratio"] < 1.0 and v["v_ref_mps"] >= s.peak_speed_mps:
+        return {"structure.damping": f"its transition speed v_ref {v['v_ref_mps']:.3g} m/s is above the records' "
+                                     f"fastest slip ({s.peak_speed_mps:.3g} m/s): over them the law is Coulomb "
+                                     "friction at mu_min plus a dashpot (within 12 % of its rise)"}
+    return {}
+
+
+def _branch_reads(v: Mapping[str, float], s: RecordScales) -> dict[str, str]:
+    if v["stiffness_ratio"] > NULL_RATIO and v["tau_s"] >= s.motion_s:
+        return {"rubber.amplitude": f"its relaxation time {v['tau_s']:.3g} s is not shorter than the motion "
+                                    f"({s.motion_s:.3g} s): within the records the branch is a spring about the "
+                                    "released position, a stiffness that remembers where the rubber was held"}
+    return {}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -320,7 +359,8 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             (P("mu_min_ratio", "-", 0.05, 1.0, 1.0, "mu_min/mu_max: friction at rest over friction at speed"),
              P("v_ref_mps", "m/s", 0.002, 0.3, None, "slip speed of the transition", log=True)),
             augment=_velocity_friction,
-            feature=lambda u, v, p: np.sign(v) * (1 - np.exp(-np.abs(v) / p["v_ref_mps"]))),
+            feature=lambda u, v, p: np.sign(v) * (1 - np.exp(-np.abs(v) / p["v_ref_mps"])),
+            also_at=_velocity_law_reads),
         ReleaseEffect(
             "breakaway_friction", "friction.breakaway",
             "static (breakaway) friction above the sliding one: a stuck slider holds mu_s N",
@@ -357,7 +397,7 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             # test's k0, k1, Q and muN have absorbed: they must follow it far as it grows
             interacts=("isolation",),
             # a dashpot behind a spring: damping of the isolation that the model lacks, too
-            also=("structure.damping",)),
+            also=("structure.damping",), also_at=_branch_reads),
     ) + dofs
 
 

@@ -1,0 +1,55 @@
+"""Readings of a fitted release effect: a velocity law whose transition speed the records never
+reach is Coulomb friction plus a dashpot over them (reference: the exponential law against its
+chord, computed here), a Maxwell branch that does not relax within the motion is a spring about the
+released position; the loop states them for the effects it adds, at their final values."""
+
+import numpy as np
+import pytest
+
+from hbis.loop.release.effects import RecordScales, model_effects
+from loop_injection import SPECIMENS, named, synthetic
+from hbis.loop.release.diagnose import diagnose_release_data, record_scales
+
+EFFECTS = {e.name: e for e in model_effects()}
+SCALES = RecordScales(peak_speed_mps=0.17, motion_s=2.8)
+
+
+def test_a_velocity_law_below_its_transition_speed_is_a_dashpot_within_12_percent():
+    # the largest gap between 1 - exp(-s) and its chord over [0, x], over the rise at x: the
+    # bound the reading states, at x = v_peak / v_ref = 1
+    s = np.linspace(0.0, 1.0, 100001)
+    law = 1 - np.exp(-s)
+    gap = np.max(law - s * law[-1]) / law[-1]
+    assert gap == pytest.approx(0.123, abs=0.001)
+    reads = EFFECTS["velocity_friction"].also_at
+    assert set(reads({"mu_min_ratio": 0.5, "v_ref_mps": 1.01 * SCALES.peak_speed_mps}, SCALES)) == {"structure.damping"}
+    assert reads({"mu_min_ratio": 0.5, "v_ref_mps": 0.99 * SCALES.peak_speed_mps}, SCALES) == {}
+    assert reads({"mu_min_ratio": 1.0, "v_ref_mps": 1.0}, SCALES) == {}  # at its null: no law at all
+
+
+def test_a_branch_that_does_not_relax_within_the_motion_is_a_memory_of_the_push():
+    reads = EFFECTS["maxwell_rubber"].also_at
+    assert set(reads({"stiffness_ratio": 0.05, "tau_s": 2.8}, SCALES)) == {"rubber.amplitude"}
+    assert reads({"stiffness_ratio": 0.05, "tau_s": 2.7}, SCALES) == {}
+    assert reads({"stiffness_ratio": 1e-5, "tau_s": 4.0}, SCALES) == {}  # no branch
+
+
+def test_record_scales_are_the_fastest_slip_and_the_longest_motion():
+    _, data, _, _ = synthetic(None, "medium", 3, SPECIMENS["augusta"])
+    s = record_scales(data)
+    assert s.peak_speed_mps == pytest.approx(max(np.abs(d.vel[0]).max() for d in data))
+    assert 2.0 < s.motion_s <= data[0].vel.shape[1] * data[0].dt  # the twins' motions last 2.2-3 s
+
+
+@pytest.mark.slow
+def test_large_linear_damping_on_the_light_building_is_named_as_a_reading_of_the_velocity_law():
+    # velocity friction wins the held-out comparison by 0.08 pp, with v_ref above the records'
+    # fastest slip: the diagnosis says "friction.velocity or structure.damping"
+    base, data, start, truth = synthetic("structure.damping", "large", 3, SPECIMENS["light"])
+    d = diagnose_release_data(base, data[:1], data[1:], start)
+    assert named(d, "structure.damping"), [(c.name, c.status, c.reason) for c in d.candidates]
+    out = d.as_dict()
+    first = out["effects"][0]
+    if first["family"] != "structure.damping":
+        assert "structure.damping" in first["also_families"]
+        assert any("fastest slip" in a["statement"] for a in out["ambiguous"])
