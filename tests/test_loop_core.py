@@ -67,8 +67,8 @@ class Hand:
     def values(self, fit):
         return {}
 
-    def also(self, fit, e):
-        return dict.fromkeys(e.also)
+    def readings(self, fit, e):
+        return {}
 
 
 def test_a_probe_above_its_start_is_an_optimiser_failure_and_is_never_refitted():
@@ -158,7 +158,7 @@ def test_an_added_form_of_two_families_is_reported_as_both():
 class Reading(Hand):
     """Candidate a reads as another family at its fitted values (the reason names the final fit)."""
 
-    def also(self, fit, e):
+    def readings(self, fit, e):
         return {"structure.damping": f"at the final fit's sse {fit.sse}"} if e.name == "a" else {}
 
 

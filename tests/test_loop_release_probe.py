@@ -15,12 +15,23 @@ from hbis.loop.release.diagnose import (
     _spread_points,
     diagnose_release_data,
     fit_model,
+    heldout_errors,
 )
 from hbis.loop.release.effects import AppliedEffect, model_effects, superstructure_scale, with_node
 from loop_injection import AUGUSTA, synthetic
 
 KAPPA, TAU = 1.0, 0.3
 MAXWELL = next(e for e in model_effects() if e.name == "maxwell_rubber")
+
+
+def _truth(base, train):
+    """The injected model on the training test: its declared isolation and the branch."""
+    tid, _, k0, k1, q, mu, _ = AUGUSTA.tests[0]
+    m, n = AUGUSTA.mass_t, AUGUSTA.slider_load_kN
+    effects = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),
+               AppliedEffect(MAXWELL, {"stiffness_ratio": KAPPA, "tau_s": TAU}))
+    return fit_model(base, train, effects, {tid: IsolationParameters(k0 / m, k1 / m, q / m, mu * n / m, 0.0, m=m)},
+                     max_evaluations=0)
 
 
 def _branch(b):
@@ -54,13 +65,9 @@ def test_the_spread_starts_find_a_branch_the_ratios_absorbed(case, seed):
     # (next test). The injected model's own score is the scale of the effect
     base, data, start = case
     train = data[:1]
-    tid, _, k0, k1, q, mu, _ = AUGUSTA.tests[0]
-    m, n = AUGUSTA.mass_t, AUGUSTA.slider_load_kN
-    truth_iso = {tid: IsolationParameters(k0 / m, k1 / m, q / m, mu * n / m, 0.0, m=m)}
     neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
     base_fit = fit_model(base, train, neutral, start, max_evaluations=1200)
-    truth = fit_model(base, train, neutral + (AppliedEffect(MAXWELL, {"stiffness_ratio": KAPPA, "tau_s": TAU}),),
-                      truth_iso, max_evaluations=0)
+    truth = _truth(base, train)
     reference = 1 - truth.total_sse / base_fit.total_sse
     assert reference > 0.5  # the branch is a large effect of these records
     st = ReleaseSettings()
@@ -80,3 +87,7 @@ def test_the_loop_names_the_branch_with_its_parameters(case):
     assert values["stiffness_ratio"] == pytest.approx(KAPPA, rel=0.1)
     assert values["tau_s"] == pytest.approx(TAU, rel=0.1)
     assert d.heldout_error_after < 0.6 * d.heldout_error_before
+    # reference: the injected model itself on the held-out test (its isolation refitted as the
+    # loop refits every model's): the loop's model within 0.1 pp of it or better
+    held, _ = heldout_errors(base, _truth(base, data[:1]), data[1:], {x.test_id: start[x.test_id] for x in data[1:]})
+    assert d.heldout_error_after <= np.mean([np.mean(list(e.values())) for e in held.values()]) + 0.1

@@ -3,12 +3,16 @@ reach is Coulomb friction plus a dashpot over them (reference: the exponential l
 chord, computed here), a Maxwell branch that does not relax within the motion is a spring about the
 released position; the loop states them for the effects it adds, at their final values."""
 
+import json
+
 import numpy as np
 import pytest
 
+from conftest import shared_path
+from hbis.identify.datasets import isolation_data, load_processed
+from hbis.loop.release.diagnose import diagnose_release_data, record_scales
 from hbis.loop.release.effects import RecordScales, model_effects
 from loop_injection import SPECIMENS, named, synthetic
-from hbis.loop.release.diagnose import diagnose_release_data, record_scales
 
 EFFECTS = {e.name: e for e in model_effects()}
 SCALES = RecordScales(peak_speed_mps=0.17, motion_s=2.8)
@@ -34,11 +38,17 @@ def test_a_branch_that_does_not_relax_within_the_motion_is_a_memory_of_the_push(
     assert reads({"stiffness_ratio": 1e-5, "tau_s": 4.0}, SCALES) == {}  # no branch
 
 
-def test_record_scales_are_the_fastest_slip_and_the_longest_motion():
-    _, data, _, _ = synthetic(None, "medium", 3, SPECIMENS["augusta"])
-    s = record_scales(data)
-    assert s.peak_speed_mps == pytest.approx(max(np.abs(d.vel[0]).max() for d in data))
-    assert 2.0 < s.motion_s <= data[0].vel.shape[1] * data[0].dt  # the twins' motions last 2.2-3 s
+@pytest.mark.parametrize("test_id", ["05", "09"])
+def test_record_scales_are_the_fastest_slip_and_the_motion_of_the_truth(test_id):
+    # reference: the simulator's own peak base speed and end of motion (truth.json); the motion
+    # ends where the measured speed last exceeds V_STOP, which leaves out the final creep of the
+    # base (0.15 s of test 09's 2.90 s): 7 % is the precision the reading of a branch needs
+    folder = shared_path("augusta-twin-vfriction")
+    truth = json.loads((folder / "truth.json").read_text())["tests"][test_id]["true_response"]
+    (pr,) = load_processed(folder, [test_id])
+    s = record_scales([isolation_data(pr)])
+    assert s.peak_speed_mps == pytest.approx(truth["peak_base_velocity_mps"], rel=0.005)
+    assert s.motion_s == pytest.approx(truth["motion_end_after_release_s"], rel=0.07)
 
 
 @pytest.mark.slow

@@ -20,7 +20,7 @@ Vocabulary
   families, e.g. a second rubber group of another yield displacement is a gradual yield and an
   amplitude-dependent stiffness at once), or becomes one at its fitted values (a velocity law whose
   transition speed the records never reach is Coulomb friction plus a dashpot over them,
-  :meth:`Problem.also`): one form, two readings, that no fit can tell apart.
+  :meth:`Problem.readings`): one form, two readings, that no fit can tell apart.
 
 Rounds (:func:`run_rounds`): probe every candidate (a probe whose effect's signature the residual
 lacks is set aside) → refit the ``top_k`` leaders → accept on the
@@ -368,10 +368,9 @@ class Problem(Protocol):
     def values(self, fit: Any) -> Mapping[str, float]:
         """The last added effect's parameter values of a fit."""
 
-    def also(self, fit: Any, effect: Any) -> Mapping[str, str | None]:
-        """The other families whose mechanism ``effect`` is in ``fit``: its form's ``also``
-        (reason None), and those its fitted values make it (family → why, a sentence with the
-        numbers)."""
+    def readings(self, fit: Any, effect: Any) -> Mapping[str, str]:
+        """The other families whose mechanism ``effect`` becomes at its values in ``fit``
+        (family → why, a sentence with the numbers), beyond its form's own ``also``."""
 
 
 @dataclass(frozen=True)
@@ -479,8 +478,8 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
         current = problem.polish(chosen)
         held = problem.heldout(current)
         added.append(effect)
-    for effect in added:  # the readings of each added effect at its values in the final model
-        for family, why in problem.also(current, effect).items():
+    for effect in added:  # its form's readings, and those of its values in the final model
+        for family, why in {**dict.fromkeys(effect.also), **problem.readings(current, effect)}.items():
             ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, family), None, None,
                                          separating_test(effect.family, family), why))
     return Rounds(current, held, tuple(added), tuple(records), tuple(ambiguities), tuple(runners))

@@ -552,8 +552,9 @@ class DeviceProblem:
         last = fit.model.effects[-1] if fit.model.effects else fit.model.base
         return {n: fit.params[n] for n in last.parameter_names if n in fit.params}
 
-    def also(self, fit: Fit, effect: Effect) -> dict[str, None]:
-        return dict.fromkeys(effect.also)
+    def readings(self, fit: Fit, effect: Effect) -> dict[str, str]:
+        """None in the device library: each form reads as its families whatever its values."""
+        return {}
 
 
 #: NRMSE [%] from which a scored record is outside the model: predicted no better than by zero force.

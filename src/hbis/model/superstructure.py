@@ -143,13 +143,12 @@ class Superstructure:
         mass = check.positive(name, "with_node mass", mass)
         k, c = check.non_negative(name, "with_node k", k), check.non_negative(name, "with_node c", c)
         masses = np.append(self.masses, mass)
+        link = np.zeros(n + 1)  # the node against the level
+        link[n] = 1.0
         if level > 0:
             masses[level - 1] -= mass
             if not masses[level - 1] > 0:
                 raise ModelError(f"an added DOF of {mass:.1f} t exceeds the mass of level {level}")
-        link = np.zeros(n + 1)  # the node against the level
-        link[n] = 1.0
-        if level > 0:
             link[level - 1] = -1.0
         K, C = np.zeros((n + 1, n + 1)), np.zeros((n + 1, n + 1))
         K[:n, :n], C[:n, :n] = self.K, self.C

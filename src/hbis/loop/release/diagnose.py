@@ -266,6 +266,12 @@ class _Layout:
         eff = tuple(f"{e.name}.{p.name}" for e in self.effects for p in e.parameters)
         return eff + tuple(f"{t}.{r}" for t in self.tests for r in SEARCHED)
 
+    @property
+    def last(self) -> slice:
+        """Columns of the last effect's parameters (the one a probe adds)."""
+        j = sum(len(e.parameters) for e in self.effects)
+        return slice(j - len(self.effects[-1].parameters), j)
+
     def split(self, x: np.ndarray) -> tuple[list[AppliedEffect], dict[str, np.ndarray]]:
         applied, j = [], 0
         for e in self.effects:
@@ -362,7 +368,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
     space = _space(layout, effects, ratios, steps[0], sigma0_effects)
     n_scan = 0
     if scan > 0 and effects and effects[-1].effect.parameters:
-        space, n_scan = _scanned(space, evaluate, len(effects[-1].effect.parameters), layout, scan, seed)
+        space, n_scan = _scanned(space, evaluate, layout, scan, seed)
 
     def search(spaces: Sequence[ParameterSpace]) -> tuple[np.ndarray, int]:
         """The best end point of one CMA-ES run from each space (all in the same batches), or
@@ -392,10 +398,9 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
                         for s in steps[1:]]
     if spread > 0 and effects and effects[-1].effect.parameters:
         wide = _space(layout, effects, ratios, steps[-1], spread_sigma0)
-        j = sum(len(e.parameters) for e in layout.effects) - len(effects[-1].effect.parameters)
         for p in _spread_points(effects[-1].effect, spread, seed):
             x = np.array(space.x0)
-            x[j:j + p.size] = p
+            x[layout.last] = p
             spaces.append(dataclasses.replace(wide, x0=tuple(x)))
     return fitted(*search(spaces))
 
@@ -429,18 +434,17 @@ def _spread_points(e: ReleaseEffect, n: int, seed: int) -> np.ndarray:
     return _in_box(u, lo, [p.upper for p in e.parameters], [p.log for p in e.parameters])
 
 
-def _scanned(space: ParameterSpace, evaluate, k: int, layout: _Layout, n: int, seed: int
-             ) -> tuple[ParameterSpace, int]:
+def _scanned(space: ParameterSpace, evaluate, layout: _Layout, n: int, seed: int) -> tuple[ParameterSpace, int]:
     """``space`` started at the best of its start and ``n`` (rounded up to a power of 2) Sobol
-    points of the last effect's ``k`` parameters (log-uniform where searched in logs), the rest
-    held; and the evaluations."""
-    j = sum(len(e.parameters) for e in layout.effects) - k
+    points of the last effect's parameters (log-uniform where searched in logs), the rest held;
+    and the evaluations."""
+    cols = layout.last
     x0 = np.asarray(space.x0, dtype=float)
-    u = _sobol(k, n, seed)
+    u = _sobol(cols.stop - cols.start, n, seed)
     n = u.shape[0]
-    pts = _in_box(u, space.lower[j:j + k], space.upper[j:j + k], space.log_scale[j:j + k])
+    pts = _in_box(u, space.lower[cols], space.upper[cols], space.log_scale[cols])
     X = np.tile(x0, (n + 1, 1))
-    X[1:, j:j + k] = pts
+    X[1:, cols] = pts
     f = evaluate(X)
     best = int(np.argmin(f))
     return dataclasses.replace(space, x0=tuple(X[best])), n + 1
@@ -719,11 +723,10 @@ class ReleaseProblem:
     def values(self, fit: ModelFit) -> Mapping[str, float]:
         return dict(fit.effects[-1].values)
 
-    def also(self, fit: ModelFit, e: ReleaseEffect) -> dict[str, str | None]:
-        out: dict[str, str | None] = dict.fromkeys(e.also)
-        if e.also_at is not None:
-            out.update(e.also_at(next(a.values for a in fit.effects if a.effect.name == e.name), self.scales))
-        return out
+    def readings(self, fit: ModelFit, e: ReleaseEffect) -> dict[str, str]:
+        if e.also_at is None:
+            return {}
+        return e.also_at(next(a.values for a in fit.effects if a.effect.name == e.name), self.scales)
 
     def polish(self, fit: ModelFit) -> ModelFit:
         st = self.settings
