@@ -428,8 +428,9 @@ SPREAD_DECADES = 2.0
 def _spread_points(e: ReleaseEffect, n: int, seed: int) -> np.ndarray:
     """``n`` start values of ``e``'s parameters at sizes that matter: Sobol points in the middle
     80 % of each parameter's range, a strength (log, null at its lower bound) within
-    :data:`SPREAD_DECADES` of its upper bound."""
-    lo = [p.upper * 10**-SPREAD_DECADES if p.log and p.null == p.lower else p.lower for p in e.parameters]
+    :data:`SPREAD_DECADES` of its upper bound (its whole range if that is narrower)."""
+    lo = [max(p.lower, p.upper * 10**-SPREAD_DECADES) if p.log and p.null == p.lower else p.lower
+          for p in e.parameters]
     u = 0.1 + 0.8 * _sobol(len(e.parameters), n, seed)[:n]
     return _in_box(u, lo, [p.upper for p in e.parameters], [p.log for p in e.parameters])
 
