@@ -10,6 +10,7 @@ import pytest
 from hbis.engine import Release, simulate_model
 from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 from hbis.loop.release.effects import (
+    DISTRIBUTED_GROUPS,
     AppliedEffect,
     augmented_building,
     model_effects,
@@ -64,6 +65,7 @@ def test_effects_change_the_response():
     for name, values in (("velocity_friction", {"mu_min_ratio": 0.4, "v_ref_mps": 0.03}),
                          ("breakaway_friction", {"mu_static_ratio": 2.0}),
                          ("second_rubber", {"fraction": 0.3, "uy_ratio": 0.3}),
+                         ("distributed_rubber", {"fraction": 0.3, "uy_low": 0.3, "uy_high": 3.0}),
                          ("maxwell_rubber", {"stiffness_ratio": 0.5, "tau_s": 0.2}),
                          ("bearing_viscosity", {"zeta_b": 0.01}),
                          ("dof:roof", {"mass_ratio": 0.03, "freq_hz": 2.0, "zeta_a": 0.02}),
@@ -85,6 +87,23 @@ def test_second_rubber_keeps_the_stiffnesses_and_the_strength():
     assert second.u_y == pytest.approx(2.0 * main.u_y, rel=1e-12)
     # by hand: the rest yields at u_y / (1 - f + f r) = u_y / 1.3, the second group at twice that
     assert main.u_y == pytest.approx(one.u_y / 1.3, rel=1e-12)
+
+
+def test_distributed_rubber_spreads_the_yield_and_keeps_the_strength():
+    b = _building()
+    v = {"fraction": 0.4, "uy_low": 0.25, "uy_high": 4.0}
+    aug = augmented_building(b, [AppliedEffect(EFFECTS["distributed_rubber"], v)])
+    (one,) = b.bearings
+    main, *spread = aug.bearings
+    assert len(spread) == DISTRIBUTED_GROUPS == 4
+    for attr in ("k0", "k1", "Q"):
+        assert sum(getattr(g, attr) for g in aug.bearings) == pytest.approx(getattr(one, attr), rel=1e-12)
+    # by hand: groups of 0.1 of the rubber yielding at 0.25, 0.63, 1.59 and 4 times the rest's
+    # displacement (4^(-1), 4^(-1/3), 4^(1/3), 4^1), which yields at u_y / (0.6 + 0.1 * 6.47)
+    ratios = [0.25, 4.0 ** (-1 / 3), 4.0 ** (1 / 3), 4.0]
+    assert [g.u_y / main.u_y for g in spread] == pytest.approx(ratios, rel=1e-12)
+    assert [g.k0 for g in spread] == pytest.approx([0.1 * one.k0] * 4, rel=1e-12)
+    assert main.u_y == pytest.approx(one.u_y / (0.6 + 0.1 * sum(ratios)), rel=1e-12)
 
 
 @pytest.mark.parametrize("level", [0, 2, 3])

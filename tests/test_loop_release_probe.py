@@ -50,6 +50,16 @@ def test_spread_points_lie_at_sizes_that_matter():
         assert u.min() < 0.3 and u.max() > 0.7  # spread over the range, not bunched
 
 
+def test_spread_points_of_a_narrow_strength_stay_in_its_range():
+    # the highest yield ratio of the distributed rubber (log, null at its lower bound 1, upper 10)
+    # spans one decade, less than SPREAD_DECADES: its points fill the middle 80 % of [1, 10]
+    spread = next(e for e in model_effects() if e.name == "distributed_rubber")
+    pts = _spread_points(spread, 16, seed=1)
+    for col, (lo, hi) in ((1, (0.1, 1.0)), (2, (1.0, 10.0))):
+        u = (np.log10(pts[:, col]) - math.log10(lo)) / (math.log10(hi) - math.log10(lo))
+        assert np.all((u >= 0.1 - 1e-12) & (u <= 0.9 + 1e-12)), col
+
+
 @pytest.fixture(scope="module")
 def case():
     base, data, start, _ = synthetic(None, inject=_branch)

@@ -26,6 +26,12 @@ stage 1's viscous damper (the loop holds ζ at 0: linear damping in the isolatio
     characteristic strength Q kept (so the backbone at large displacement is the base model's,
     which the isolation ratios have fitted, and only the shape of the yield changes): parameters
     f [-], r [-].
+``distributed_rubber`` (rubber.smooth_hysteresis)
+    A smooth yield: the fraction f in 4 groups whose yield displacements spread log-uniformly
+    from r_low ≤ 1 to r_high ≥ 1 times the rest's, around the identified yield (a bilinear fit to
+    a rubber of many yield displacements puts its one yield among them), Q kept: parameters f,
+    r_low, r_high [-]. A second group fitted at one amplitude is a chord of such a backbone that
+    does not hold at another (docs/loop_release.md, A spread of yield displacements).
 ``maxwell_rubber`` (rubber.viscoelastic)
     A Maxwell branch in the rubber: a spring k_M = κ·k1 (all bearings) in series with a dashpot
     c_M = τ·k_M, through an internal node of negligible mass (10⁻⁵ of the building): parameters
@@ -236,17 +242,38 @@ def _bearing_viscosity(building: Building, v: Mapping[str, float]) -> Building:
     return dataclasses.replace(building, dampers=building.dampers + (ViscousDamper(c),))
 
 
-def _second_rubber(building: Building, v: Mapping[str, float]) -> Building:
+#: Groups of the distributed yield (``distributed_rubber``): a discretisation of a continuous
+#: spread of yield displacements. The kernel's cost per step grows with the plastic groups on a
+#: DOF, slowly up to five (a rubber of 5 groups: 1.4 times one group), then steeply (7: 10 times).
+DISTRIBUTED_GROUPS = 4
+
+
+def _rubber_groups(building: Building, f: float, ratios: Sequence[float], name: str) -> Building:
+    """``building`` with a fraction ``f`` of its rubber (k0, k1) split equally into groups that
+    yield at ``ratios`` times the displacement of the rest; the groups' strengths add up to the
+    identified Q, so the backbone at large displacement is kept."""
     if not building.bearings:
-        raise ModelError("second_rubber needs a rubber group in the base model")
+        raise ModelError(f"{name} needs a rubber group in the base model")
     b = building.bearings[0]
-    f, r = v["fraction"], v["uy_ratio"]
-    if r == 1.0:  # the same yield: one bilinear group, the base model itself
-        return building
-    keep = 1.0 / (1 - f + f * r)  # the two groups' strengths add up to Q
+    r = np.asarray(ratios, dtype=float)
+    keep = 1.0 / (1 - f + f * r.mean())
+    w = f / r.size
     main = BilinearBearing(b.k0 * (1 - f), b.k1 * (1 - f), b.Q * (1 - f) * keep, b.count, b.dof)
-    second = BilinearBearing(b.k0 * f, b.k1 * f, r * b.Q * f * keep, b.count, b.dof)
-    return dataclasses.replace(building, bearings=(main, second) + building.bearings[1:])
+    groups = tuple(BilinearBearing(b.k0 * w, b.k1 * w, x * b.Q * w * keep, b.count, b.dof) for x in r)
+    return dataclasses.replace(building, bearings=(main,) + groups + building.bearings[1:])
+
+
+def _second_rubber(building: Building, v: Mapping[str, float]) -> Building:
+    if v["uy_ratio"] == 1.0:  # the same yield: one bilinear group, the base model itself
+        return building
+    return _rubber_groups(building, v["fraction"], (v["uy_ratio"],), "second_rubber")
+
+
+def _distributed_rubber(building: Building, v: Mapping[str, float]) -> Building:
+    lo, hi = v["uy_low"], v["uy_high"]
+    if lo == 1.0 and hi == 1.0:  # every group at the rest's yield: the base model itself
+        return building
+    return _rubber_groups(building, v["fraction"], np.geomspace(lo, hi, DISTRIBUTED_GROUPS), "distributed_rubber")
 
 
 def with_node(building: Building, level: int, mass: float, k: float, c_link: float, c_ground: float) -> Building:
@@ -384,6 +411,18 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             augment=_second_rubber,
             # two parallel elasto-plastic groups are an Iwan model: the secant stiffness (and the
             # damping) of a cycle change with its amplitude, the mechanism of rubber.amplitude
+            also=("rubber.amplitude",)),
+        ReleaseEffect(
+            "distributed_rubber", "rubber.smooth_hysteresis",
+            f"gradual yield over a spread of yield displacements: a fraction f of the rubber in "
+            f"{DISTRIBUTED_GROUPS} parallel elasto-plastic groups yielding at ratios from r_low to r_high "
+            "(log-uniform) of the rest's displacement, the total strength Q kept",
+            (P("fraction", "-", 0.02, 0.6, None, "share of the rubber in the spread groups"),
+             P("uy_low", "-", 0.1, 1.0, 1.0, "lowest yield displacement over the rest's (null: the same yield)",
+               log=True),
+             P("uy_high", "-", 1.0, 10.0, 1.0, "highest yield displacement over the rest's (null: the same yield)",
+               log=True)),
+            augment=_distributed_rubber,
             also=("rubber.amplitude",)),
         ReleaseEffect(
             "maxwell_rubber", "rubber.viscoelastic",
