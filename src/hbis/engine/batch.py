@@ -193,12 +193,19 @@ def _run_batch(dims, c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0
         ok[c] = True
 
 
+def available_cpus() -> list[int]:
+    """The CPUs this process may run on (its affinity: a cgroup or ``taskset`` limit counts)."""
+    if hasattr(os, "sched_getaffinity"):
+        return sorted(os.sched_getaffinity(0))
+    return list(range(os.cpu_count() or 1))
+
+
 @functools.cache
 def _pool() -> ThreadPoolExecutor:
     """The worker threads of :func:`simulate_batch`, one per core, made once: starting them for
     every call cost 0.3 ms, a tenth of simulating a dozen release candidates
     (solvers_bench/loop_speed.py). A call asking for more threads than cores queues its chunks."""
-    return ThreadPoolExecutor(os.cpu_count() or 1, thread_name_prefix="hbis-batch")
+    return ThreadPoolExecutor(len(available_cpus()), thread_name_prefix="hbis-batch")
 
 
 os.register_at_fork(after_in_child=_pool.cache_clear)  # a forked child has none of the parent's threads
@@ -215,7 +222,7 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
         Time step and simulated time, s.
     threads : int, optional
         Threads running chunks of candidates side by side (default: the number
-        of cores; the compiled loop releases the GIL).
+        of CPUs this process may run on; the compiled loop releases the GIL).
     """
     t = _time_grid(dt, duration)
     nc, n = batch.m.shape
@@ -241,7 +248,7 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
             c(batch.ke, dtype=float), c(batch.kh, dtype=float), c(batch.Fy, dtype=float), c(batch.Bf, dtype=float),
             c(batch.Ff0, dtype=float), c(batch.laws, dtype=float), fdof, float(dt), c(P0, dtype=float),
             c(f, dtype=float), c(u0, dtype=float), c(up0, dtype=float), c(Ff_init, dtype=float), u, v, a, ok)
-    workers = max(1, min(threads or os.cpu_count() or 1, nc))
+    workers = max(1, min(threads or len(available_cpus()), nc))
     edges = np.linspace(0, nc, workers + 1).astype(int)
     dims = kernel.sizes(n, batch.Br.shape[1], batch.Bf.shape[1])
     if workers == 1:

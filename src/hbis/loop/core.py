@@ -31,7 +31,7 @@ held-out error and the BIC → add the best, polish it → repeat until none is 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -401,26 +401,50 @@ class Rounds:
     runner_up: tuple
 
 
+def _in_order(fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+    return (fn(x) for x in items)
+
+
 def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = AcceptanceRule(), top_k: int = 2,
                min_score: float = 0.02, max_rounds: int = 3,
-               progress: Callable[[str], None] | None = None) -> Rounds:
-    """The rounds of the module notes on ``problem``, from the fitted base model ``base``."""
+               progress: Callable[[str], None] | None = None,
+               map_fits: Callable[[Callable[[Any], Any], Sequence[Any]], Iterator[Any]] = _in_order) -> Rounds:
+    """The rounds of the module notes on ``problem``, from the fitted base model ``base``.
+
+    ``map_fits(fn, items)`` yields ``fn(item)`` of every item in order. The probes of a round are
+    independent fits, and so are the refits of its leaders with their held-out errors: a problem
+    may run them side by side (:func:`hbis.loop.forkmap.fork_map`); the results must not depend
+    on how."""
     say = progress or (lambda text: None)
     current, held = base, problem.heldout(base)
     records: list[CandidateRecord] = []
     added, ambiguities, runners = [], [], []
+
+    def attempt(item):
+        try:
+            return problem.probe(*item)
+        except HbisError as exc:
+            return exc
+
+    def refit(item):
+        try:
+            cand = problem.refit(*item)
+        except HbisError as exc:
+            return exc
+        return cand, problem.heldout(cand)
+
     for rnd in range(1, max_rounds + 1):
         total = problem.sse(current)
         explainable = problem.explainable(current)
         probes = []
-        for e in problem.candidates(current):
+        candidates = list(problem.candidates(current))
+        for e, outcome in zip(candidates, map_fits(attempt, [(current, e) for e in candidates])):
             say(f"round {rnd}: probe {e.name}")
-            try:
-                sse, probe, values = problem.probe(current, e)
-            except HbisError as exc:
+            if isinstance(outcome, HbisError):
                 records.append(CandidateRecord(e.name, e.family, rnd, None, "optimiser failure",
-                                               f"the probe could not be evaluated: {exc}"))
+                                               f"the probe could not be evaluated: {outcome}"))
                 continue
+            sse, probe, values = outcome
             score, sound = probe_score(total, sse, explainable)
             if not sound:
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
@@ -434,27 +458,26 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 continue
             probes.append((max(score, 0.0), e, values, probe))
         probes.sort(key=lambda p: -p[0])
+        n_lead = sum(1 for rank, p in enumerate(probes) if rank < top_k and p[0] >= min_score)  # a prefix
         accepted = []
-        for rank, (score, e, values, probe) in enumerate(probes):
-            if rank >= top_k or score < min_score:
-                records.append(CandidateRecord(e.name, e.family, rnd, score, "not refitted",
-                                               f"probe score {score:.3f} (refits the {top_k} best above "
-                                               f"{min_score})", parameters=values))
-                continue
+        leaders = [(current, e, values, probe) for _, e, values, probe in probes[:n_lead]]
+        for (score, e, values, _), outcome in zip(probes, map_fits(refit, leaders)):
             say(f"round {rnd}: refit {e.name}")
-            try:
-                cand = problem.refit(current, e, values, probe)
-            except HbisError as exc:
+            if isinstance(outcome, HbisError):
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
-                                               f"the refit could not be evaluated: {exc}", parameters=values))
+                                               f"the refit could not be evaluated: {outcome}", parameters=values))
                 continue
+            cand, after = outcome
             dbic = problem.delta_bic(current, cand)
-            after = problem.heldout(cand)
             ok, why = rule.verdict(held, after, dbic)
             records.append(CandidateRecord(e.name, e.family, rnd, score, "accepted" if ok else "rejected", why,
                                            problem.train_error(cand), after, dbic, problem.values(cand)))
             if ok:
                 accepted.append((after if after is not None else dbic, cand, e, len(records) - 1))
+        for score, e, values, _ in probes[n_lead:]:
+            records.append(CandidateRecord(e.name, e.family, rnd, score, "not refitted",
+                                           f"probe score {score:.3f} (refits the {top_k} best above "
+                                           f"{min_score})", parameters=values))
         if not accepted:
             break
         accepted.sort(key=lambda a: a[0])

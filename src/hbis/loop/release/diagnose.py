@@ -61,6 +61,7 @@ from hbis.model import Building, Superstructure
 from hbis.signal.window import white_noise_sigma
 from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds, split_tests
 from hbis.loop.diagnose import effective_samples
+from hbis.loop.forkmap import fork_map
 from hbis.loop.release.effects import (
     AppliedEffect,
     RecordScales,
@@ -542,6 +543,10 @@ class ReleaseSettings:
     seed : int
     scheduler
         Dask scheduler of the loop's CMA-ES generations (None: in this process).
+    workers : int, optional
+        Processes the probes of a round, and the refits of its leaders, run in side by side
+        (:func:`hbis.loop.forkmap.fork_map`; None: one per available CPU, 1: here). Without
+        effect when ``scheduler`` is given. The diagnosis does not depend on it (tested).
     """
 
     top_k: int = 5
@@ -557,6 +562,7 @@ class ReleaseSettings:
     warm_sigma0: float = 0.05
     seed: int = 1
     scheduler: Any = None
+    workers: int | None = None
 
 
 def record_scales(tests: Sequence[IsolationData]) -> RecordScales:
@@ -978,8 +984,10 @@ def diagnose_release_data(
                          scheduler=st.scheduler)
     problem = ReleaseProblem(base, train, validate, start, library, st, base_fit)
     held_base, held_iso_base = problem.heldout_detail(base_fit) if validate else ({}, {})
+    workers = 1 if st.scheduler is not None else st.workers
     rounds = run_rounds(problem, base_fit, rule=st.rule, top_k=st.top_k, min_score=st.min_score,
-                        max_rounds=st.max_rounds, progress=say)
+                        max_rounds=st.max_rounds, progress=say,
+                        map_fits=lambda fn, items: fork_map(fn, items, workers))
     final = rounds.final
     held_final, held_iso = problem.heldout_detail(final) if validate else ({}, {})
     force_after = _force_residuals(base, final, train)
@@ -1099,10 +1107,10 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
     runs, superstructure_runs : int
         IPOP runs of the base identification (:func:`identify_base`).
     scheduler
-        Dask scheduler of the identification's searches and of the loop's refits (None: serial;
-        ``"local"``: the identification on Dask threads, the loop's refits in this process, whose
-        batched kernel runs the candidates on threads already; an address or ``"processes"``:
-        both on that cluster).
+        Dask scheduler of the identification's searches and of the loop's refits (None: serial,
+        in this process; ``"local"``: the identification on Dask threads, the loop's probes and
+        refits in forked processes, one per CPU (:attr:`ReleaseSettings.workers`); an address or
+        ``"processes"``: both on that cluster).
     progress : bool, optional
         A progress bar on stderr (None: when stderr is a terminal).
     settings : ReleaseSettings, optional
@@ -1130,7 +1138,8 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         base, start, found = identify_base([records[t] for t in (*train, *validate)], runs=runs,
                                            superstructure_runs=superstructure_runs, seed=seed, scheduler=scheduler)
         loop_scheduler = None if scheduler in (None, "local") else scheduler
-        settings = settings or ReleaseSettings(seed=seed, scheduler=loop_scheduler)
+        settings = settings or ReleaseSettings(seed=seed, scheduler=loop_scheduler,
+                                               workers=None if scheduler == "local" else 1)
         d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
                                   [isolation_data(records[t]) for t in validate], start, settings=settings,
                                   findings=found, progress=say, **options)
