@@ -219,6 +219,13 @@ def synthetic(family: str | None, size: str = "medium", seed: int = 3, specimen:
     return base, data, start, truth
 
 
+def no_negative_probe(diagnosis) -> None:
+    """No candidate of ``diagnosis`` is an optimiser failure or scored below zero."""
+    for c in diagnosis.candidates:
+        assert c.status != "optimiser failure", (c.name, c.score, c.reason)
+        assert c.score is None or c.score >= 0, (c.name, c.score)
+
+
 def named(diagnosis, family: str) -> bool:
     """The loop named ``family`` first, or said it is ambiguous with it."""
     if diagnosis.effects and diagnosis.effects[0].effect.family == family:

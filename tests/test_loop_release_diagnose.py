@@ -1,45 +1,30 @@
-"""The release-test loop: injected effects of every family are named (by family) and clean data gets
-nothing (synthetic data, :mod:`loop_injection`), no probe ever scores below zero, the public twins
-name their family with the truth's parameters, and the exported model reruns from its file."""
+"""The release-test loop on synthetic data (:mod:`loop_injection`): injected effects of every family
+are named (by family), clean data gets nothing, no probe ever scores below zero, and the loop
+goes on where a stage cannot fit (the public twins: tests/test_loop_release_twins.py)."""
 
 import dataclasses
-import gzip
-import json
 
 import numpy as np
 import pytest
 
-from conftest import shared_path
-from hbis.cli import main
-from hbis.config import load_config
-from hbis.identify.datasets import isolation_data, load_processed
 from hbis.loop.core import FAMILIES
 from hbis.loop.release.diagnose import (
     ReleaseProblem,
     ReleaseSettings,
     default_split,
-    diagnose_release,
     diagnose_release_data,
     fit_model,
-    identify_base,
 )
 from hbis.loop.release.effects import AppliedEffect, model_effects, release_library, superstructure_scale
-from hbis.loop.release.export import config_errors, model_configs
 from hbis.loop.release.pointer import phases
 from hbis.loop.release.residuals import compared_channels
-from loop_injection import AUGUSTA, SPECIMENS, named, synthetic
+from loop_injection import AUGUSTA, SPECIMENS, named, no_negative_probe, synthetic
 
 
 def _diagnose(family, size="medium", seed=3, specimen=AUGUSTA, library=None, **settings):
     base, data, start, truth = synthetic(family, size, seed, specimen)
     return diagnose_release_data(base, data[:1], data[1:], start, library=library,
                                  settings=ReleaseSettings(**settings)), truth
-
-
-def _no_negative_probe(d):
-    for c in d.candidates:
-        assert c.status != "optimiser failure", (c.name, c.score, c.reason)
-        assert c.score is None or c.score >= 0, (c.name, c.score)
 
 
 #: (family, size) of injections the loop names today on the Augusta building: every family at the
@@ -59,7 +44,7 @@ def test_injected_family_is_named_first(family, size):
     d, truth = _diagnose(family, size, max_rounds=1)
     assert named(d, family), ([(c.name, c.family, c.score, c.status, c.reason) for c in d.candidates], truth)
     assert d.heldout_error_after < d.heldout_error_before
-    _no_negative_probe(d)
+    no_negative_probe(d)
     out = d.as_dict()
     assert out["effects"][0]["family"] in FAMILIES and all(c["family"] for c in out["candidates"])
 
@@ -72,7 +57,7 @@ def test_clean_synthetic_data_gets_nothing(specimen):
     spec = SPECIMENS[specimen]
     d, _ = _diagnose(None, specimen=spec)
     assert [a.effect.name for a in d.effects] == [], [(c.name, c.status, c.reason) for c in d.candidates]
-    _no_negative_probe(d)
+    no_negative_probe(d)
     # the per-test rubber stiffness of the two tests (declared per bearing, over the building
     # mass): recovered within 1 %, and it falls with the amplitude here (A pushed further)
     k0 = {tid: k / spec.mass_t for tid, _, k, *_ in spec.tests}
@@ -121,85 +106,6 @@ def test_default_split_trains_on_the_largest_push():
     assert default_split(u0, ["09"], None) == (["09"], ["05", "06"])
 
 
-#: Public twins and the family of their undeclared effect (the appendage twin, whose stage-2 modes
-#: absorb the appendage, is not found today: docs/loop_release.md).
-TWINS = {
-    "augusta-twin-vfriction": "friction.velocity",
-    "augusta-twin-breakaway": "friction.breakaway",
-}
-
-
-@pytest.fixture(scope="module", params=sorted(TWINS))
-def twin(request):
-    folder = shared_path(request.param)
-    truth = json.loads((folder / "truth.json").read_text())
-    return request.param, diagnose_release(folder, progress=False), truth
-
-
-@pytest.mark.slow
-def test_twin_names_its_family_and_cuts_the_heldout_error(twin):
-    name, d, truth = twin
-    assert d.effects and d.effects[0].effect.family == TWINS[name], [(c.name, c.score, c.reason) for c in d.candidates]
-    before, after = d.heldout_error_before, d.heldout_error_after
-    assert after <= 0.85 * before and before - after >= 1.0, (before, after)
-    _no_negative_probe(d)
-
-
-@pytest.mark.slow
-def test_twin_parameters_against_the_truth(twin):
-    name, d, truth = twin
-    effect = d.effects[0]
-    v = effect.values
-    if name == "augusta-twin-vfriction":
-        u = truth["undeclared_effect"]
-        for iso in d.final.isolation.values():
-            mu_max = iso.muN_m * iso.m / iso.N
-            found = {"mu_max": mu_max, "mu_min": v["mu_min_ratio"] * mu_max, "v_ref": v["v_ref_mps"]}
-            for k, x in found.items():
-                assert abs(x / u[k] - 1) <= 0.25, (k, x, u[k])
-        (held,) = d.heldout_before
-        for ch in ("u_b", "v_b"):
-            assert d.heldout_after[held][ch] <= 0.5 * d.heldout_before[held][ch], ch
-    else:
-        (ratio,) = {t["effect"]["ratio_mu_s_over_mu"] for t in truth["tests"].values()}
-        assert abs(v["mu_static_ratio"] / ratio - 1) <= 0.25, v
-
-
-@pytest.mark.slow
-def test_twin_model_reruns_from_its_config_file(twin, tmp_path):
-    # the exported config, simulated by the single-run engine (not the loop's batched path) and
-    # read through its [[sensors]], gives the loop's own after-error to 0.1 pp on every test
-    name, d, _ = twin
-    tests = [*d.final.isolation, *d.heldout_isolation]
-    data = {pr.test_id: isolation_data(pr) for pr in load_processed(shared_path(name), tests)}
-    after = {**d.final.errors, **d.heldout_after}
-    for t, texts in model_configs(d, data).items():
-        path = tmp_path / f"{t}.toml"
-        path.write_text(texts["final"])
-        errors = config_errors(load_config(path), data[t])
-        assert np.mean(list(errors.values())) == pytest.approx(np.mean(list(after[t].values())), abs=0.1), t
-
-
-@pytest.mark.slow
-def test_twin_without_missing_effect_gets_nothing_through_the_cli(tmp_path, capsys):
-    # the command a user runs: strict JSON, nothing added, the split echoed, each test's model
-    # written as a config whose rerun gives the base model's own errors (0.1 pp)
-    report = tmp_path / "report"
-    assert main(["diagnose", str(shared_path("augusta-twin")), "--json", "--report", str(report)]) == 0
-    out = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
-    assert out["effects"] == [] and out["families"] == [], [(c["name"], c["decision"]) for c in out["candidates"]]
-    assert out["train"] == ["06"] and out["validate"] == ["05"]
-    assert all(c["status"] != "optimiser failure" and (c["score"] is None or c["score"] >= 0)
-               for c in out["candidates"])
-    # stage 1 ends with ζ on its zero bound on both tests, but the loop holds ζ at 0: no finding
-    assert not [f for f in out["findings"] if f["what"] == "zeta"], out["findings"]
-    for t, files in out["model_files"].items():
-        rerun = np.mean(list(files["final"]["errors"].values()))
-        loop = np.mean(list((out["train_errors"]["after"].get(t) or out["heldout_errors"]["after"][t]).values()))
-        assert rerun == pytest.approx(loop, abs=0.1), t
-    assert (report / "index.html").exists() and (report / "06_model.toml").exists()
-
-
 @pytest.mark.slow
 def test_the_loop_on_a_cluster_address_equals_the_serial_loop():
     # the loop's refits on a two-thread worker reached by its address: every candidate's fitness is
@@ -245,37 +151,3 @@ def test_a_diagnosis_without_a_heldout_test_says_that_the_bic_alone_decides():
     assert [f.what for f in alone.findings if f.stage == "split"] == ["no held-out test"]
     held = diagnose_release_data(base, data[:1], data[1:], start, settings=settings)
     assert not [f for f in held.findings if f.stage == "split"]
-
-
-def _decimated(src, folder, factor):
-    """The tests of ``src`` sampled ``factor`` times more coarsely (every ``factor``-th sample, as a
-    slower logger records them), in the same record format."""
-    folder.mkdir()
-    for sidecar in sorted(src.glob("[0-9]*.json")):
-        meta = json.loads(sidecar.read_text())
-        with gzip.open(sidecar.with_suffix(".csv.gz"), "rt") as f:
-            header = f.readline()
-            rows = np.loadtxt(f, delimiter=",")[::factor]
-        with gzip.open(folder / f"{sidecar.stem}.csv.gz", "wt") as f:
-            f.write(header)
-            np.savetxt(f, rows, delimiter=",", fmt="%.9g")
-        meta["sampling_rate_hz"] = meta["sampling_rate_hz"] / factor
-        (folder / sidecar.name).write_text(json.dumps(meta))
-    return folder
-
-
-def test_a_stage1_start_stuck_on_its_bounds_is_searched_again(tmp_path):
-    # the breakaway twin at 250 Hz: one IPOP run of stage 1 on test 10 ends at k0 = 5413 kN/m,
-    # Q = 7.7 kN, m = 1160 t (on their bounds, misfit 0.72 against 0.017); the loop repeats it and
-    # starts within 5 % of the truth on every parameter (the loosest stage-1 target of the
-    # identification, k0's; docs/identification.md)
-    src = shared_path("augusta-twin-breakaway")
-    truth = json.loads((src / "truth.json").read_text())["tests"]["10"]["params"]
-    records = {pr.test_id: pr for pr in load_processed(_decimated(src, tmp_path / "250hz", 4))}
-    _, start, found = identify_base([records["06"], records["10"]])
-    assert [f.what for f in found if f.detail.startswith("test 10: stage 1 with 1 run")] == ["restart"]
-    p = start["10"]
-    got = {"m": p.m, "k0": p.k0_m * p.m, "k1": p.k1_m * p.m, "Q": p.Q_m * p.m, "mu_pct": 100 * p.muN_m * p.m / p.N}
-    want = {k: truth["m_total" if k == "m" else k] for k in got}
-    for k in got:
-        assert got[k] == pytest.approx(want[k], rel=0.05), (k, got[k], want[k])
