@@ -28,6 +28,7 @@ def test_fork_map_keeps_the_order_and_pins_each_child_to_one_cpu():
     assert list(fork_map(_cpus_seen, range(3), workers=1)) == [(x * x, len(available_cpus())) for x in range(3)]
 
 
+@pytest.mark.skipif(not MANY, reason="one CPU: both runs would be in this process")
 def test_a_diagnosis_does_not_depend_on_the_probes_processes():
     # small budgets and four candidates: the decisions, scores and parameters to the bit
     base, data, start, _ = synthetic("friction.breakaway", "medium", 3)

@@ -405,6 +405,14 @@ def _in_order(fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
     return (fn(x) for x in items)
 
 
+def _or_error(fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)``, or the HbisError it raised: a fit that cannot be evaluated is a record."""
+    try:
+        return fn(*args)
+    except HbisError as exc:
+        return exc
+
+
 def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = AcceptanceRule(), top_k: int = 2,
                min_score: float = 0.02, max_rounds: int = 3,
                progress: Callable[[str], None] | None = None,
@@ -420,25 +428,19 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
     records: list[CandidateRecord] = []
     added, ambiguities, runners = [], [], []
 
-    def attempt(item):
-        try:
-            return problem.probe(*item)
-        except HbisError as exc:
-            return exc
+    def probe_one(item):
+        return _or_error(problem.probe, *item)
 
-    def refit(item):
-        try:
-            cand = problem.refit(*item)
-        except HbisError as exc:
-            return exc
-        return cand, problem.heldout(cand)
+    def refit_one(item):
+        cand = _or_error(problem.refit, *item)
+        return cand if isinstance(cand, HbisError) else (cand, problem.heldout(cand))
 
     for rnd in range(1, max_rounds + 1):
         total = problem.sse(current)
         explainable = problem.explainable(current)
         probes = []
         candidates = list(problem.candidates(current))
-        for e, outcome in zip(candidates, map_fits(attempt, [(current, e) for e in candidates])):
+        for e, outcome in zip(candidates, map_fits(probe_one, [(current, e) for e in candidates])):
             say(f"round {rnd}: probe {e.name}")
             if isinstance(outcome, HbisError):
                 records.append(CandidateRecord(e.name, e.family, rnd, None, "optimiser failure",
@@ -458,10 +460,10 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 continue
             probes.append((max(score, 0.0), e, values, probe))
         probes.sort(key=lambda p: -p[0])
-        n_lead = sum(1 for rank, p in enumerate(probes) if rank < top_k and p[0] >= min_score)  # a prefix
+        leaders = [p for p in probes[:top_k] if p[0] >= min_score]  # a prefix: sorted by score
+        tasks = [(current, e, values, fit) for _, e, values, fit in leaders]
         accepted = []
-        leaders = [(current, e, values, probe) for _, e, values, probe in probes[:n_lead]]
-        for (score, e, values, _), outcome in zip(probes, map_fits(refit, leaders)):
+        for (score, e, values, _), outcome in zip(leaders, map_fits(refit_one, tasks)):
             say(f"round {rnd}: refit {e.name}")
             if isinstance(outcome, HbisError):
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
@@ -474,7 +476,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                                            problem.train_error(cand), after, dbic, problem.values(cand)))
             if ok:
                 accepted.append((after if after is not None else dbic, cand, e, len(records) - 1))
-        for score, e, values, _ in probes[n_lead:]:
+        for score, e, values, _ in probes[len(leaders):]:
             records.append(CandidateRecord(e.name, e.family, rnd, score, "not refitted",
                                            f"probe score {score:.3f} (refits the {top_k} best above "
                                            f"{min_score})", parameters=values))

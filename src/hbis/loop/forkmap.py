@@ -25,27 +25,25 @@ from hbis.engine.batch import available_cpus
 
 __all__ = ["fork_map"]
 
-#: (function, items, CPUs) of the map being run, read by the forked children.
-_TASKS: tuple[Callable[[Any], Any], list, list[int]] | None = None
+#: (function, items) of the map being run, read by the forked children.
+_TASKS: tuple[Callable[[Any], Any], list] | None = None
 
 
 def _start(counter) -> None:
-    """Worker set-up: pin to the next CPU of the parent's, batches on one thread."""
-    import dask
-
+    """Worker set-up: pin to the next of the CPUs inherited from the parent, so that the batched
+    kernel, which runs on as many threads as the process has CPUs, runs on one."""
     with counter.get_lock():
         k = counter.value
         counter.value += 1
-    cpus = _TASKS[2]
     if hasattr(os, "sched_setaffinity"):
+        cpus = available_cpus()
         os.sched_setaffinity(0, {cpus[k % len(cpus)]})
-    dask.config.set(num_workers=1)
 
 
 def _run(i: int) -> bytes:
     import cloudpickle
 
-    fn, items, _ = _TASKS
+    fn, items = _TASKS
     return cloudpickle.dumps(fn(items[i]))
 
 
@@ -57,14 +55,13 @@ def fork_map(fn: Callable[[Any], Any], items: Iterable[Any], workers: int | None
     the map."""
     global _TASKS
     items = list(items)
-    cpus = available_cpus()
-    n = min(workers or len(cpus), len(items))
+    n = min(workers or len(available_cpus()), len(items))
     if n <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         yield from (fn(x) for x in items)
         return
     if _TASKS is not None:
         raise RuntimeError("fork_map is not re-entrant")
-    _TASKS = (fn, items, cpus)
+    _TASKS = (fn, items)
     try:
         ctx = multiprocessing.get_context("fork")
         with ctx.Pool(n, initializer=_start, initargs=(ctx.Value("i", 0),)) as pool:
