@@ -1,6 +1,7 @@
 """Identification benchmark: wall time and evaluations per second of stage 1 (rigid and
 flexible models), stage 2, the one-stage full identification and the batched kernel, on one
-twin test, in one run.
+twin test, in one run; the stage-2 fitness through the fused modal kernel against the same
+fitness formed from stored histories.
 
     python solvers_bench/identify_bench.py [--test 09] [--runs 10] [--flexible-runs 3] [--stage2-runs 6]
 
@@ -30,9 +31,13 @@ from hbis.cli import main as cli_main
 from hbis.engine import Release
 from hbis.engine.batch import BatchModel, simulate_batch
 from hbis.identify.datasets import isolation_data, load_processed, superstructure_data
+from hbis.identify.fitness import superstructure_fitness
 from hbis.identify.full import FullFitness, full_buildings, full_names
+from hbis.identify.pipeline import superstructure_search
+from hbis.identify.stage2 import SuperstructureFitness, _participations, _split, complete_modes
 from hbis.identify.stage1 import isolation_building, per_unit_mass
 from hbis.model import Superstructure
+from hbis.signal.sdof import sdof_histories
 
 ROOT = Path(__file__).resolve().parents[1]
 TWIN = ROOT.parent / "shared" / "data" / "augusta-twin"
@@ -55,6 +60,34 @@ def kernel_throughput(n: int = 64, flexible: bool = True) -> float:
     t0 = time.perf_counter()
     simulate_batch(batch, Release(0.1011, 0.02), 0.001, 6.0)
     return n / (time.perf_counter() - t0)
+
+
+def stage2_fitness_cost(test: str, n: int = 352, repeats: int = 5) -> tuple[float, float, float]:
+    """Evaluations per second of the stage-2 fitness on ``n`` candidates drawn in its search box
+    (2-s window of ``test``): through the fused kernel (:class:`SuperstructureFitness`) and formed
+    from the modal histories (:func:`sdof_histories`, the floors' response, then
+    :func:`superstructure_fitness`), and their largest relative difference."""
+    pr = load_processed(TWIN, [test])[0]
+    s = superstructure_data(pr)
+    space, total = superstructure_search(s.rel_vel.shape[0])
+    fit = SuperstructureFitness(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space.names, total_mass=total)
+    lo, hi = np.asarray(space.lower), np.asarray(space.upper)
+    X = lo + (hi - lo) * np.random.default_rng(0).random((n, lo.size))
+
+    def from_histories(X):
+        masses, _, periods, zetas, phi1 = _split(X, s.rel_vel.shape[0], False)
+        W, _ = _participations(masses, complete_modes(masses, phi1))
+        _, qd, qdd = sdof_histories(2 * np.pi / periods, zetas, s.base_acc, s.dt)
+        return superstructure_fitness(s.rel_vel, s.rel_acc, W @ qd, W @ qdd, masses=masses, total_mass=total)
+
+    rates = []
+    for f in (fit, from_histories):
+        f(X)
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            out = f(X)
+        rates.append(n * repeats / (time.perf_counter() - t0))
+    return rates[0], rates[1], float(np.max(np.abs(fit(X) / from_histories(X) - 1)))
 
 
 def full_fitness_cost(test: str, x: dict, n: int = 64) -> tuple[float, float, int]:
@@ -105,6 +138,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     print(f"batched kernel, 64 candidates x 6000 steps: rigid {kernel_throughput(flexible=False):.0f} runs/s, "
           f"4 DOF {kernel_throughput():.0f} runs/s")
+    fused, stored, diff = stage2_fitness_cost(args.test)
+    print(f"stage-2 fitness, 352 candidates x 2 s at 1 kHz: fused kernel {fused:.0f} eval/s, from stored "
+          f"histories {stored:.0f} eval/s (ratio {fused / stored:.2f}; largest relative difference {diff:.1e})")
     print(f"\ntest {args.test} (hbis identify, wall time including loading and processing the record):")
     print(f"{'stage':34s} {'runs':>5s} {'wall (s)':>9s} {'evaluations':>12s} {'eval/s':>9s} {'repeat':>7s}")
     declared = _declared()

@@ -1,5 +1,6 @@
 """The exact SDOF recurrence of hbis.signal.sdof: against scipy's first-order-hold lsim, batched
-against one-at-a-time, peaks against histories, one input check for spectra and stage 2."""
+against one-at-a-time, peaks against histories, modal squared errors against lsim superposed,
+one input check for spectra and stage 2."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from scipy.signal import lsim
 from hbis.earthquake.spectra import response_spectrum, sdof_response
 from hbis.errors import RecordError
 from hbis.identify.stage2 import modal_superstructure, relative_response
-from hbis.signal.sdof import check_signal, sdof_histories, sdof_peaks
+from hbis.signal.sdof import check_signal, modal_squared_errors, sdof_histories, sdof_peaks
 
 DT = 0.01
 
@@ -46,6 +47,27 @@ def test_histories_match_lsim_and_do_not_depend_on_the_batch(acc):
         np.testing.assert_array_equal(one[0][0], u[i, j])  # each series is its own loop
     # the equation of motion holds at the samples: ü = −ü_g − 2ζω u̇ − ω² u
     np.testing.assert_allclose(a, -acc - 2 * (zeta * omega)[..., None] * v - (omega**2)[..., None] * u)
+
+
+def test_modal_squared_errors_against_lsim_superposed(acc):
+    """Channels of three candidates (two channels, three oscillators each), built from lsim's
+    histories and summed here, against the fused kernel; a candidate's errors do not depend on
+    the others in its batch."""
+    rng = np.random.default_rng(3)
+    omega = 2 * np.pi / rng.uniform(0.05, 2.0, (3, 3))
+    zeta = rng.uniform(0.0, 0.2, (3, 3))
+    W = rng.normal(size=(3, 2, 3))
+    v_meas, a_meas = rng.normal(scale=0.05, size=(2, acc.size)), rng.normal(scale=0.5, size=(2, acc.size))
+    sse_v, sse_a = modal_squared_errors(omega, zeta, W, acc, DT, v_meas, a_meas)
+    for b in range(3):
+        x = [_lsim(acc, DT, omega[b, n], zeta[b, n]) for n in range(3)]
+        qd = np.array([xn[:, 1] for xn in x])
+        qdd = np.array([-acc - 2 * zeta[b, n] * omega[b, n] * xn[:, 1] - omega[b, n] ** 2 * xn[:, 0]
+                        for n, xn in enumerate(x)])
+        assert sse_v[b] == pytest.approx(np.sum((W[b] @ qd - v_meas) ** 2), rel=1e-9)
+        assert sse_a[b] == pytest.approx(np.sum((W[b] @ qdd - a_meas) ** 2), rel=1e-9)
+        one = modal_squared_errors(omega[b:b + 1], zeta[b:b + 1], W[b:b + 1], acc, DT, v_meas, a_meas)
+        assert one[0][0] == pytest.approx(sse_v[b], rel=1e-14) and one[1][0] == pytest.approx(sse_a[b], rel=1e-14)
 
 
 def test_peaks_are_the_peaks_of_the_histories(acc):

@@ -44,9 +44,9 @@ import numpy as np
 
 from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
-from hbis.identify.fitness import nrmse, superstructure_fitness
+from hbis.identify.fitness import nrmse, superstructure_fitness_of_errors
 from hbis.model.superstructure import Superstructure
-from hbis.signal.sdof import check_signal, sdof_histories
+from hbis.signal.sdof import check_signal, modal_squared_errors, sdof_histories
 
 __all__ = [
     "node_reference_shapes",
@@ -293,14 +293,13 @@ class RelativeResponse:
     dt: float
 
 
-def _batched_response(masses, omegas, zetas, modes, base_acc, dt):
-    """Modal histories of batched models (arrays (..., N), modes (..., N, N)): ``(W, gamma, q,
-    q̇, q̈)`` with the floors' relative response ``W @ q`` etc. and the participations ``gamma``
-    (each caller forms only what it uses: the fitness needs velocities and accelerations)."""
-    q, qd, qdd = sdof_histories(omegas, zetas, base_acc, dt)
+def _participations(masses, modes):
+    """``(W, gamma)`` of batched models (masses (..., N), modes (..., N, N)): the participations
+    ``gamma`` and the weights ``W = Φ diag(gamma)`` that turn modal histories into the floors'
+    relative response (``u = W q``)."""
     Mn = np.einsum("...in,...i,...in->...n", modes, masses, modes)
     gamma = np.einsum("...in,...i->...n", modes, masses) / Mn
-    return modes * gamma[..., None, :], gamma, q, qd, qdd
+    return modes * gamma[..., None, :], gamma
 
 
 def relative_response(model: ModalSuperstructure, base_acc: np.ndarray, dt: float) -> RelativeResponse:
@@ -320,7 +319,8 @@ def relative_response(model: ModalSuperstructure, base_acc: np.ndarray, dt: floa
         Exact (to round-off) for a piecewise-linear a_b, starting from rest.
     """
     a_b = _check_signal(base_acc, dt)
-    W, gamma, q, qd, qdd = _batched_response(model.masses, model.omegas, model.damping, model.modes, a_b, dt)
+    W, gamma = _participations(model.masses, model.modes)
+    q, qd, qdd = sdof_histories(model.omegas, model.damping, a_b, dt)
     return RelativeResponse(u=W @ q, v=W @ qd, a=W @ qdd, q=gamma[:, None] * q, q_dot=gamma[:, None] * qd, dt=float(dt))
 
 
@@ -502,10 +502,12 @@ class SuperstructureFitness:
         n = self.n_floors
         masses, total, periods, zetas, phi1 = _split(np.asarray(X, dtype=float), n, "m_s" in self.names)
         modes = complete_modes(masses, phi1)
-        W, _, _, qd, qdd = _batched_response(masses, 2 * np.pi / periods, zetas, modes, self.base_acc, self.dt)
-        v, a = W @ qd, W @ qdd
+        W, _ = _participations(masses, modes)
+        sse_v, sse_a = modal_squared_errors(2 * np.pi / periods, zetas, W, self.base_acc, self.dt, self.rel_vel,
+                                            self.rel_acc)
         m_s = total if total is not None else self.total_mass
-        return superstructure_fitness(self.rel_vel, self.rel_acc, v, a, masses=masses, total_mass=m_s)
+        return superstructure_fitness_of_errors(sse_v, sse_a, float(np.sum(self.rel_vel**2)),
+                                                float(np.sum(self.rel_acc**2)), masses, m_s)
 
 
 @dataclass(frozen=True)

@@ -15,9 +15,12 @@ G₁ = F⁻¹(G₀/h − b), b = (0, 1).  The oscillators are batched: one compi
 per (ω, ζ), so thousands of them (the candidates × modes of a CMA-ES generation of stage 2,
 or every period of a response spectrum) cost one call.
 
-Two uses, one recurrence:
+Three uses, one recurrence:
 
-* :func:`sdof_histories` keeps u, u̇ and ü at every sample (stage 2 fits them);
+* :func:`sdof_histories` keeps u, u̇ and ü at every sample;
+* :func:`modal_squared_errors` superposes the modes of each candidate into channel velocities
+  and accelerations and keeps only their squared errors against measured histories (the
+  stage-2 fitness of a CMA-ES generation, without a history of any candidate in memory);
 * :func:`sdof_peaks` keeps only the peaks of |u|, |u̇| and |ü + ü_g| over the samples, and
   over the free vibration after the record (the ground acceleration returns linearly to zero
   over one more step, then the oscillator rings freely; its largest excursion is found in
@@ -43,7 +46,7 @@ import numpy as np
 
 from hbis.errors import RecordError
 
-__all__ = ["check_signal", "foh_matrices", "sdof_histories", "sdof_peaks"]
+__all__ = ["check_signal", "foh_matrices", "modal_squared_errors", "sdof_histories", "sdof_peaks"]
 
 
 def check_signal(acc, dt: float, what: str = "ground acceleration") -> np.ndarray:
@@ -151,6 +154,50 @@ def _histories(A, B0, B1, c, k2, p, q, v, a):  # pragma: no cover - compiled
             vk = vn
 
 
+@numba.njit(cache=True, nogil=True)
+def _modal_sse(A, B0, B1, c, k2, W, p, vm, am, sse_v, sse_a):  # pragma: no cover - compiled
+    """Σ_t Σ_ch (Σ_n W q̇_n − vm)² and the same for the relative accelerations, per candidate.
+
+    Arrays are (…, B) with the candidates last, so that each step runs over the candidates in
+    one vectorised loop."""
+    n_ch, n_m, n_b = W.shape
+    n_t = p.size
+    q = np.zeros((n_m, n_b))
+    v = np.zeros((n_m, n_b))
+    wc = W * c.reshape(1, n_m, n_b)  # q̈_n = p − c_n v_n − k2_n q_n: a_ch = p Σ_n W − Σ_n W (c v + k2 q)
+    wk = W * k2.reshape(1, n_m, n_b)
+    ws = W.sum(axis=1)
+    ev = np.zeros(n_b)
+    ea = np.zeros(n_b)
+    vc = np.empty(n_b)
+    ac = np.empty(n_b)
+    for ch in range(n_ch):  # from rest: v = 0 and q̈_n = p[0] at t = 0
+        for b in range(n_b):
+            ev[b] += vm[ch, 0] ** 2
+            ea[b] += (ws[ch, b] * p[0] - am[ch, 0]) ** 2
+    for k in range(n_t - 1):
+        pk = p[k]
+        pn = p[k + 1]
+        for n in range(n_m):
+            for b in range(n_b):
+                qn = A[0, 0, n, b] * q[n, b] + A[0, 1, n, b] * v[n, b] + B0[0, n, b] * pk + B1[0, n, b] * pn
+                v[n, b] = A[1, 0, n, b] * q[n, b] + A[1, 1, n, b] * v[n, b] + B0[1, n, b] * pk + B1[1, n, b] * pn
+                q[n, b] = qn
+        for ch in range(n_ch):
+            for b in range(n_b):
+                vc[b] = -vm[ch, k + 1]
+                ac[b] = ws[ch, b] * pn - am[ch, k + 1]
+            for n in range(n_m):
+                for b in range(n_b):
+                    vc[b] += W[ch, n, b] * v[n, b]
+                    ac[b] -= wc[ch, n, b] * v[n, b] + wk[ch, n, b] * q[n, b]
+            for b in range(n_b):
+                ev[b] += vc[b] ** 2
+                ea[b] += ac[b] ** 2
+    sse_v[:] = ev
+    sse_a[:] = ea
+
+
 @numba.njit(cache=True)
 def _peaks(A, B0, B1, cu, cv, p, peaks, final):  # pragma: no cover - compiled
     n_series = A.shape[0]
@@ -209,6 +256,46 @@ def sdof_histories(omega, zeta, acc: np.ndarray, dt: float):
     c, k2 = (2 * (zeta * omega)).reshape(S), (omega**2).reshape(S)
     _histories(A.reshape(S, 2, 2), B0.reshape(S, 2), B1.reshape(S, 2), c, k2, p, q, v, a)
     return q.reshape(shape + (n_t,)), v.reshape(shape + (n_t,)), a.reshape(shape + (n_t,))
+
+
+def modal_squared_errors(omega, zeta, W, acc: np.ndarray, dt: float, v_measured: np.ndarray,
+                         a_measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Squared errors of modal superpositions against measured channels, per candidate.
+
+    Channel ``c`` of candidate ``b`` is ``v_c = Σ_n W[b, c, n] u̇_n`` (velocity) and
+    ``a_c = Σ_n W[b, c, n] ü_n`` (relative acceleration), ``u_n`` the response from rest of the
+    oscillator (``omega[b, n]``, ``zeta[b, n]``) to ``acc``, as :func:`sdof_histories` gives it.
+    No history is kept, so the cost of a batch is its oscillators' steps alone.
+
+    Parameters
+    ----------
+    omega, zeta : ndarray, shape (B, N)
+        Circular frequencies (rad/s) and damping ratios of each candidate's N oscillators.
+    W : ndarray, shape (B, C, N)
+        Weights of the oscillators in the C channels (for stage 2: modes times participations).
+    acc : ndarray, shape (n,)
+        Support acceleration (m/s²), checked by the caller (:func:`check_signal`).
+    dt : float
+        Time step (s).
+    v_measured, a_measured : ndarray, shape (C, n)
+        Measured channel velocities (m/s) and accelerations (m/s²).
+
+    Returns
+    -------
+    sse_v, sse_a : ndarray, shape (B,)
+        ``Σ_c Σ_k (v_c − v_measured)²`` [m²/s²] and the same for the accelerations [m²/s⁴].
+    """
+    omega = np.asarray(omega, dtype=float)
+    zeta = np.asarray(zeta, dtype=float)
+    A, B0, B1 = foh_matrices(omega, zeta, dt)
+    n_b = omega.shape[0]
+    sse_v, sse_a = np.empty(n_b), np.empty(n_b)
+    t = lambda x, axes: np.ascontiguousarray(np.transpose(x, axes))  # noqa: E731 - candidates last
+    _modal_sse(t(A, (2, 3, 1, 0)), t(B0, (2, 1, 0)), t(B1, (2, 1, 0)), t(2 * zeta * omega, (1, 0)),
+               t(omega**2, (1, 0)), t(np.asarray(W, dtype=float), (1, 2, 0)), -np.ascontiguousarray(acc, dtype=float),
+               np.ascontiguousarray(v_measured, dtype=float), np.ascontiguousarray(a_measured, dtype=float), sse_v,
+               sse_a)
+    return sse_v, sse_a
 
 
 def sdof_peaks(omega, zeta, acc: np.ndarray, dt: float, free_vibration: bool = True):

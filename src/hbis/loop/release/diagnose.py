@@ -1108,8 +1108,9 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         IPOP runs of the base identification (:func:`identify_base`).
     scheduler
         Dask scheduler of the identification's searches and of the loop's refits (None: serial,
-        in this process; ``"local"``: the identification on Dask threads, the loop's probes and
-        refits in forked processes, one per CPU (:attr:`ReleaseSettings.workers`); an address or
+        in this process; ``"local"``: the identification in this process too, whose one-run
+        searches are too small for Dask's threads to pay, and the loop's probes and refits in
+        forked processes, one per CPU (:attr:`ReleaseSettings.workers`); an address or
         ``"processes"``: both on that cluster).
     progress : bool, optional
         A progress bar on stderr (None: when stderr is a terminal).
@@ -1135,9 +1136,10 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
 
     try:
         say("identification")
-        base, start, found = identify_base([records[t] for t in (*train, *validate)], runs=runs,
-                                           superstructure_runs=superstructure_runs, seed=seed, scheduler=scheduler)
         loop_scheduler = None if scheduler in (None, "local") else scheduler
+        base, start, found = identify_base([records[t] for t in (*train, *validate)], runs=runs,
+                                           superstructure_runs=superstructure_runs, seed=seed,
+                                           scheduler=loop_scheduler)
         settings = settings or ReleaseSettings(seed=seed, scheduler=loop_scheduler,
                                                workers=None if scheduler == "local" else 1)
         d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
