@@ -227,7 +227,10 @@ def no_negative_probe(diagnosis) -> None:
 
 
 def named(diagnosis, family: str) -> bool:
-    """The loop named ``family`` first, or said it is ambiguous with it."""
-    if diagnosis.effects and diagnosis.effects[0].effect.family == family:
-        return True
-    return any(family in a.families for a in diagnosis.ambiguities)
+    """The loop named ``family`` first, or said that its first effect is ambiguous with it (an
+    ambiguity of a later effect does not count: the first is the effect the loop found)."""
+    if not diagnosis.effects:
+        return False
+    first = diagnosis.effects[0].effect
+    return first.family == family or any(a.names[0] == first.name and family in a.families
+                                         for a in diagnosis.ambiguities)

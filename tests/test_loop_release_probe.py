@@ -12,7 +12,9 @@ from hbis.identify.stage1 import IsolationParameters
 from hbis.loop.release.diagnose import (
     SPREAD_DECADES,
     ReleaseSettings,
+    _followed_ratios,
     _spread_points,
+    _with,
     diagnose_release_data,
     fit_model,
     heldout_errors,
@@ -64,6 +66,25 @@ def test_spread_points_of_a_narrow_strength_stay_in_its_range():
 def case():
     base, data, start, _ = synthetic(None, inject=_branch)
     return base, data, {t: dataclasses.replace(p, zeta=0.0) for t, p in start.items()}
+
+
+def test_the_ratios_follow_a_branch_put_in_at_its_size(case):
+    # the base optimum's ratios (20-30 % off the truth: they absorbed the branch) with the
+    # injected branch put back: the followed ratios are the declared ones to 2 % (the record's
+    # noise moves the optimum) and fit at least as well as the injected model itself
+    base, data, start = case
+    train = data[:1]
+    tid = train[0].test_id
+    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
+    absorbed = fit_model(base, train, neutral, start, max_evaluations=1200).isolation[tid]
+    truth = _truth(base, train)
+    declared = np.array(truth.isolation[tid].ratios[:4])
+    assert np.max(np.abs(np.array(absorbed.ratios[:4]) / declared - 1)) > 0.2
+    ratios, n = _followed_ratios(base, train[0], truth.effects, absorbed, seed=1)
+    np.testing.assert_allclose(ratios, declared, rtol=0.02)
+    followed = fit_model(base, train, truth.effects, {tid: _with(absorbed, ratios)}, max_evaluations=0)
+    assert followed.total_sse <= truth.total_sse
+    assert n > 0
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

@@ -336,11 +336,12 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         Sobol points of the last effect's parameters (the rest at the start) evaluated in one
         batch before the CMA-ES, which then starts from the best of them and the start.
     spread, spread_sigma0 : int, float
-        Further CMA-ES runs (same batches), each from one of ``spread`` Sobol points of the last
+        Further CMA-ES runs (same batches), two from each of ``spread`` Sobol points of the last
         effect's parameters at sizes that matter (:func:`_spread_points`), the effect at the small
-        step ``spread_sigma0`` and the ratios at the largest of ``sigma0``: for an effect the
-        ratios have absorbed, which they must follow far as it grows (docs/loop_release.md,
-        Probes of an absorbed effect).
+        step ``spread_sigma0`` and the ratios at the largest of ``sigma0``: one from the start's
+        ratios, one from the ratios that best fit each test with the effect at that point
+        (:func:`_followed_ratios`). For an effect the ratios have absorbed, which they must follow
+        far as it grows (docs/loop_release.md, Probes of an absorbed effect).
     scheduler
         Dask scheduler of the CMA-ES generations (None: in this process, where the batched
         kernel runs the candidates on threads).
@@ -402,6 +403,13 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         for p in _spread_points(effects[-1].effect, spread, seed):
             x = np.array(space.x0)
             x[layout.last] = p
+            spaces.append(dataclasses.replace(wide, x0=tuple(x)))
+            applied, rat = layout.split(x)
+            for k, t in enumerate(layout.tests):  # and from there with the ratios followed
+                cols = slice(layout.last.stop + k * len(SEARCHED), layout.last.stop + (k + 1) * len(SEARCHED))
+                x[cols], n = _followed_ratios(base, next(d for d in train if d.test_id == t), applied,
+                                              _with(start[t], rat[t]), seed, scheduler)
+                n_scan += n
             spaces.append(dataclasses.replace(wide, x0=tuple(x)))
     return fitted(*search(spaces))
 
@@ -800,6 +808,26 @@ def _least_squares_polish(base: BaseModel, train: Sequence[IsolationData], fit: 
     except (ValueError, HbisError):
         return fit
     return fit_model(base, train, effects_at(res.x), fit.isolation, max_evaluations=0)
+
+
+def _followed_ratios(base: BaseModel, d: IsolationData, effects: Sequence[AppliedEffect],
+                     iso: IsolationParameters, seed: int, scheduler: Any = None) -> tuple[np.ndarray, int]:
+    """(The searched ratios of test ``d`` that best fit it with ``effects`` held, the simulations
+    run): :func:`fit_model` of the ratios alone (the effects frozen), one CMA-ES run of
+    :data:`FOLLOW_EVALUATIONS` from ``iso``'s at a step of :data:`FOLLOW_SIGMA0` of their box.
+    Where the ratios go when an effect they had absorbed is put in at a size that matters; a
+    local least-squares descent from the absorbed ratios ends in another minimum of the
+    oscillation's phase (docs/loop_release.md)."""
+    fit = fit_model(base, [d], [AppliedEffect(_frozen(a), {}) for a in effects], {d.test_id: iso},
+                    max_evaluations=FOLLOW_EVALUATIONS, sigma0=FOLLOW_SIGMA0, seed=seed, scheduler=scheduler)
+    return np.asarray(fit.isolation[d.test_id].ratios[:len(SEARCHED)]), fit.evaluations
+
+
+#: Budget and step (fraction of the ratios' box) of :func:`_followed_ratios`: on a Maxwell branch
+#: of k1 put into a fit that had absorbed it (misfit 0.66 at the absorbed ratios), 400 evaluations
+#: end at the misfit of the best ratios (0.042) at any step of 0.1–0.3, 200 do not (0.048–0.086).
+FOLLOW_EVALUATIONS = 400
+FOLLOW_SIGMA0 = 0.2
 
 
 @dataclass(frozen=True)
