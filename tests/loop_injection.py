@@ -21,8 +21,8 @@ from hbis.engine import Release
 from hbis.identify.datasets import IsolationData
 from hbis.identify.stage1 import IsolationParameters
 from hbis.identify.stage2 import ModalSuperstructure
-from hbis.loop.release.diagnose import BaseModel
-from hbis.loop.release.effects import simulate_channels, with_node
+from hbis.loop.release.diagnose import BaseModel, fit_model, heldout_errors
+from hbis.loop.release.effects import AppliedEffect, ReleaseEffect, simulate_channels, superstructure_scale, with_node
 from hbis.model import BilinearBearing, VelocityDependentSliders, ViscousDamper
 from hbis.model.sensors import SensorEffect
 
@@ -217,6 +217,27 @@ def synthetic(family: str | None, size: str = "medium", seed: int = 3, specimen:
         r = np.array([k0 / M, k1 / M, Q / M, mu * N / M, 0.01]) * wrong
         start[tid] = IsolationParameters(*r, m=0.97 * M)
     return base, data, start, truth
+
+
+def injected_heldout(family: str, size: str, seed: int, specimen: Specimen, base: BaseModel, data, start) -> float:
+    """Held-out error [%] of the injected model itself on :func:`synthetic`'s tests: the training
+    test at its declared isolation with the injected effect, the held-out test's isolation
+    refitted from the loop's start as the loop refits every model's. What a loop that found the
+    effect exactly would reach: the reference a diagnosis's after-error is measured against."""
+    inject, _ = FAMILIES[family](np.random.default_rng(seed), size)  # synthetic's first draws
+    if isinstance(inject, SensorEffect):
+        def sense(ch, _values, dt, s=inject):
+            return {**ch, s.channel: np.array([s.apply(row, dt) for row in ch[s.channel]])}
+        truth = ReleaseEffect("injected", family, "the injected effect", (), sense=sense, channel=inject.channel)
+    else:
+        truth = ReleaseEffect("injected", family, "the injected effect", (), augment=lambda b, _v: inject(b))
+    tid, _, k0, k1, q, mu, zeta = specimen.tests[0]
+    m, n = specimen.mass_t, specimen.slider_load_kN
+    fit = fit_model(base, data[:1], (AppliedEffect(superstructure_scale(), {"scale": 1.0}), AppliedEffect(truth, {})),
+                    {tid: IsolationParameters(k0 / m, k1 / m, q / m, mu * n / m, zeta, m=m)}, max_evaluations=0)
+    held, _ = heldout_errors(base, fit, data[1:], {d.test_id: dataclasses.replace(start[d.test_id], zeta=0.0)
+                                                   for d in data[1:]})  # ζ held at 0, as the loop holds it
+    return float(np.mean([np.mean(list(e.values())) for e in held.values()]))
 
 
 def no_negative_probe(diagnosis) -> None:

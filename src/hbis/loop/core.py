@@ -261,9 +261,13 @@ class AcceptanceRule:
         """(accepted, reason) of a candidate."""
         if before is None or after is None:
             return delta_bic < 0, f"ΔBIC {delta_bic:.1f} (no held-out data)"
-        need = max(self.min_drop_pp, self.min_drop_rel * before)
+        need = self.required_drop(before)
         ok = before - after >= need and delta_bic < 0
         return ok, f"held-out {before:.2f} → {after:.2f} % (needs a drop of {need:.2f}), ΔBIC {delta_bic:.1f}"
+
+    def required_drop(self, before: float) -> float:
+        """The held-out drop [pp] a candidate needs from an error of ``before`` [%]."""
+        return max(self.min_drop_pp, self.min_drop_rel * before)
 
     def tie(self, before: float | None) -> float:
         """Held-out margin [pp] within which two accepted candidates cannot be told apart."""
