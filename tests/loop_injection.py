@@ -227,7 +227,7 @@ def injected_heldout(family: str, size: str, seed: int, specimen: Specimen, base
     inject, _ = FAMILIES[family](np.random.default_rng(seed), size)  # synthetic's first draws
     if isinstance(inject, SensorEffect):
         def sense(ch, _values, dt, s=inject):
-            return {**ch, s.channel: np.array([s.apply(row, dt) for row in ch[s.channel]])}
+            return {**ch, s.channel: s.apply(ch[s.channel], dt)}
         truth = ReleaseEffect("injected", family, "the injected effect", (), sense=sense, channel=inject.channel)
     else:
         truth = ReleaseEffect("injected", family, "the injected effect", (), augment=lambda b, _v: inject(b))

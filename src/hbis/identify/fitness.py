@@ -22,6 +22,7 @@ __all__ = [
     "isolation_fitness",
     "mass_penalty",
     "superstructure_fitness",
+    "superstructure_fitness_of_pooled",
     "nrmse",
 ]
 
@@ -176,33 +177,27 @@ def superstructure_fitness(
     -------
     ndarray, shape (...)
     """
-    v_measured, v_model, _ = _pair(v_measured, v_model, "superstructure_fitness")
-    a_measured, a_model, _ = _pair(a_measured, a_model, "superstructure_fitness")
-    return superstructure_fitness_of_errors(
-        np.sum((v_model - v_measured) ** 2, axis=(-2, -1)), np.sum((a_model - a_measured) ** 2, axis=(-2, -1)),
-        float(np.sum(v_measured**2)), float(np.sum(a_measured**2)), masses, total_mass)
+    return superstructure_fitness_of_pooled(pooled_normalised_sse(v_measured, v_model),
+                                            pooled_normalised_sse(a_measured, a_model), masses, total_mass)
 
 
-def superstructure_fitness_of_errors(
-    sse_v: np.ndarray,
-    sse_a: np.ndarray,
-    energy_v: float,
-    energy_a: float,
+def superstructure_fitness_of_pooled(
+    pooled_v: np.ndarray,
+    pooled_a: np.ndarray,
     masses: np.ndarray | None = None,
     total_mass: np.ndarray | float | None = None,
 ) -> np.ndarray:
-    """:func:`superstructure_fitness` from the squared errors already summed over floors and samples.
+    """:func:`superstructure_fitness` from its two pooled terms (:func:`pooled_normalised_sse` of
+    the velocities and of the accelerations), however they were computed.
 
     Parameters
     ----------
-    sse_v, sse_a : ndarray, shape (...)
-        Σ (v_model − v_measured)² [m²/s²] and Σ (a_model − a_measured)² [m²/s⁴].
-    energy_v, energy_a : float
-        Σ v_measured² and Σ a_measured², the pooled energies that normalise them.
+    pooled_v, pooled_a : ndarray, shape (...)
+        Pooled normalised squared errors of the velocities and of the accelerations [-].
     masses, total_mass
         As in :func:`superstructure_fitness`.
     """
-    f = np.asarray(sse_v, dtype=float) / energy_v + np.asarray(sse_a, dtype=float) / energy_a
+    f = np.asarray(pooled_v, dtype=float) + np.asarray(pooled_a, dtype=float)
     if (masses is None) != (total_mass is None):
         raise ConfigError("superstructure_fitness: give both masses and total_mass, or neither")
     if masses is not None:

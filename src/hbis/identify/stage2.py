@@ -37,14 +37,14 @@ of :mod:`hbis.signal.sdof`, shared with the response spectra.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from hbis.errors import ConfigError, ModelError
 from hbis.identify.cmaes import IdentificationResult, ParameterSpace, minimize
-from hbis.identify.fitness import nrmse, superstructure_fitness_of_errors
+from hbis.identify.fitness import nrmse, superstructure_fitness_of_pooled
 from hbis.model.superstructure import Superstructure
 from hbis.signal.sdof import check_signal, modal_squared_errors, sdof_histories
 
@@ -473,6 +473,7 @@ class SuperstructureFitness:
     dt: float
     names: tuple[str, ...]
     total_mass: float | None = None
+    _energies: tuple[float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         a_b = _check_signal(self.base_acc, self.dt)
@@ -493,6 +494,8 @@ class SuperstructureFitness:
         object.__setattr__(self, "base_acc", a_b)
         object.__setattr__(self, "rel_vel", v)
         object.__setattr__(self, "rel_acc", a)
+        # the pooled energies that normalise the errors (Eq 3.18), once for every generation
+        object.__setattr__(self, "_energies", (float(np.sum(v**2)), float(np.sum(a**2))))
 
     @property
     def n_floors(self) -> int:
@@ -506,8 +509,7 @@ class SuperstructureFitness:
         sse_v, sse_a = modal_squared_errors(2 * np.pi / periods, zetas, W, self.base_acc, self.dt, self.rel_vel,
                                             self.rel_acc)
         m_s = total if total is not None else self.total_mass
-        return superstructure_fitness_of_errors(sse_v, sse_a, float(np.sum(self.rel_vel**2)),
-                                                float(np.sum(self.rel_acc**2)), masses, m_s)
+        return superstructure_fitness_of_pooled(sse_v / self._energies[0], sse_a / self._energies[1], masses, m_s)
 
 
 @dataclass(frozen=True)

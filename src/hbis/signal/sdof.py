@@ -180,9 +180,8 @@ def _modal_sse(A, B0, B1, c, k2, W, p, vm, am, sse_v, sse_a):  # pragma: no cove
         pn = p[k + 1]
         for n in range(n_m):
             for b in range(n_b):
-                qn = A[0, 0, n, b] * q[n, b] + A[0, 1, n, b] * v[n, b] + B0[0, n, b] * pk + B1[0, n, b] * pn
-                v[n, b] = A[1, 0, n, b] * q[n, b] + A[1, 1, n, b] * v[n, b] + B0[1, n, b] * pk + B1[1, n, b] * pn
-                q[n, b] = qn
+                q[n, b], v[n, b] = _step(A[0, 0, n, b], A[0, 1, n, b], A[1, 0, n, b], A[1, 1, n, b], B0[0, n, b],
+                                         B0[1, n, b], B1[0, n, b], B1[1, n, b], q[n, b], v[n, b], pk, pn)
         for ch in range(n_ch):
             for b in range(n_b):
                 vc[b] = -vm[ch, k + 1]

@@ -273,13 +273,17 @@ class _Layout:
         j = sum(len(e.parameters) for e in self.effects)
         return slice(j - len(self.effects[-1].parameters), j)
 
+    def ratio_columns(self, test: str) -> slice:
+        """Columns of one test's ratios."""
+        j = sum(len(e.parameters) for e in self.effects) + len(SEARCHED) * self.tests.index(test)
+        return slice(j, j + len(SEARCHED))
+
     def split(self, x: np.ndarray) -> tuple[list[AppliedEffect], dict[str, np.ndarray]]:
         applied, j = [], 0
         for e in self.effects:
             applied.append(AppliedEffect(e, {p.name: float(x[j + i]) for i, p in enumerate(e.parameters)}))
             j += len(e.parameters)
-        n = len(SEARCHED)
-        return applied, {t: x[j + n * i:j + n * i + n] for i, t in enumerate(self.tests)}
+        return applied, {t: x[self.ratio_columns(t)] for t in self.tests}
 
 
 def _ratio_bounds(r: Sequence[float]) -> tuple[list[float], list[float], list[float]]:
@@ -349,6 +353,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
     The result is never worse than the start point on the training misfit.
     """
     layout = _Layout(tuple(a.effect for a in effects), tuple(d.test_id for d in train))
+    by_id = {d.test_id: d for d in train}
     meas = {d.test_id: measured_channels(d) for d in train}
 
     def evaluate(X: np.ndarray) -> np.ndarray:
@@ -386,7 +391,6 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
 
     def fitted(x: np.ndarray, n_eval: int) -> ModelFit:
         applied, rat = layout.split(x)
-        by_id = {d.test_id: d for d in train}
         isolation = {t: base.scaled(_with(start[t], rat[t]), applied, by_id[t]) for t in layout.tests}
         errors, sse = {}, {}
         for d in train:
@@ -404,11 +408,9 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
             x = np.array(space.x0)
             x[layout.last] = p
             spaces.append(dataclasses.replace(wide, x0=tuple(x)))
-            applied, rat = layout.split(x)
-            for k, t in enumerate(layout.tests):  # and from there with the ratios followed
-                cols = slice(layout.last.stop + k * len(SEARCHED), layout.last.stop + (k + 1) * len(SEARCHED))
-                x[cols], n = _followed_ratios(base, next(d for d in train if d.test_id == t), applied,
-                                              _with(start[t], rat[t]), seed, scheduler)
+            applied = layout.split(x)[0]
+            for t in layout.tests:  # and from there with the ratios followed
+                x[layout.ratio_columns(t)], n = _followed_ratios(base, by_id[t], applied, start[t], seed, scheduler)
                 n_scan += n
             spaces.append(dataclasses.replace(wide, x0=tuple(x)))
     return fitted(*search(spaces))
@@ -823,9 +825,9 @@ def _followed_ratios(base: BaseModel, d: IsolationData, effects: Sequence[Applie
     return np.asarray(fit.isolation[d.test_id].ratios[:len(SEARCHED)]), fit.evaluations
 
 
-#: Budget and step (fraction of the ratios' box) of :func:`_followed_ratios`: on a Maxwell branch
-#: of k1 put into a fit that had absorbed it (misfit 0.66 at the absorbed ratios), 400 evaluations
-#: end at the misfit of the best ratios (0.042) at any step of 0.1–0.3, 200 do not (0.048–0.086).
+#: Budget and step (fraction of the ratios' box) of :func:`_followed_ratios`: the budget at which
+#: the ratios reach the best fit from absorbed ones, whatever the step (docs/loop_release.md,
+#: Probes of an absorbed effect).
 FOLLOW_EVALUATIONS = 400
 FOLLOW_SIGMA0 = 0.2
 
