@@ -1,6 +1,6 @@
 """The release loop's probe of an effect the isolation ratios absorb: a Maxwell branch of the
-candidate's own form, far from its null start, injected into synthetic tests (:mod:`loop_injection`).
-References: the injected model's own misfit and parameters."""
+candidate's own form, far from its null start, and a breakaway friction, injected into synthetic
+tests (:mod:`loop_injection`). References: the injected model's own misfit and parameters."""
 
 import dataclasses
 import math
@@ -104,7 +104,8 @@ def test_the_spread_starts_find_a_branch_the_ratios_absorbed(case, seed):
     st = ReleaseSettings()
     probe = fit_model(base, train, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),),
                       base_fit.isolation, max_evaluations=st.probe_evaluations, seed=seed,
-                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), scan=st.probe_scan, spread=st.probe_spread)
+                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), scan=st.probe_scan,
+                      spread=st.spread_of(MAXWELL))
     assert 1 - probe.total_sse / base_fit.total_sse > 5 * st.min_score
 
 
@@ -122,3 +123,28 @@ def test_the_loop_names_the_branch_with_its_parameters(case):
     # loop refits every model's): the loop's model within 0.1 pp of it or better
     held, _ = heldout_errors(base, _truth(base, data[:1]), data[1:], {x.test_id: start[x.test_id] for x in data[1:]})
     assert d.heldout_error_after <= np.mean([np.mean(list(e.values())) for e in held.values()]) + 0.1
+
+
+def test_the_breakaway_probe_lets_the_ratios_follow():
+    # the draw of the injection bench where the breakaway's plain probe scored 0.0009 (Augusta,
+    # small, seed 7: mu_s/mu 1.42): at the base optimum's ratios a slider that sticks harder
+    # raises the misfit whatever its size (checked here: the absorption is what is tested), while
+    # the injected law with its ratios refitted removes 13 % of it. The probe must reach a tenth of
+    # the misfit (five times the least refitted score) near the injected ratio
+    base, data, start, truth = synthetic("friction.breakaway", "small", 7, AUGUSTA)
+    train = data[:1]
+    start = {t: dataclasses.replace(p, zeta=0.0) for t, p in start.items()}
+    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
+    base_fit = fit_model(base, train, neutral, start, max_evaluations=1200)
+    e = next(x for x in model_effects() if x.name == "breakaway_friction")
+    assert "isolation" in e.interacts
+    for r in (1.2, truth["mu_static_ratio"], 1.8):
+        held = fit_model(base, train, base_fit.effects + (AppliedEffect(e, {"mu_static_ratio": r}),),
+                         base_fit.isolation, max_evaluations=0)
+        assert held.total_sse > base_fit.total_sse, r
+    st = ReleaseSettings()
+    probe = fit_model(base, train, base_fit.effects + (AppliedEffect(e, e.start()),), base_fit.isolation,
+                      max_evaluations=st.probe_evaluations, seed=st.seed, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
+                      scan=st.probe_scan, spread=st.spread_of(e))
+    assert 1 - probe.total_sse / base_fit.total_sse > 5 * st.min_score
+    assert probe.effects[-1].values["mu_static_ratio"] == pytest.approx(truth["mu_static_ratio"], rel=0.1)

@@ -542,8 +542,9 @@ class ReleaseSettings:
     probe_scan : int
         Sobol points of a probe's scan of the effect's own parameters.
     probe_spread : int
-        Extra probe starts of an effect the isolation ratios absorb (``interacts`` holds
-        ``"isolation"``), at sizes that matter, the ratios free to follow (:func:`fit_model`).
+        Extra probe starts, per parameter, of an effect the isolation ratios absorb
+        (``interacts`` holds ``"isolation"``), at sizes that matter, the ratios free to follow
+        (:func:`fit_model`, :meth:`spread_of`); in the first round, from the base optimum.
     probe_evaluations, fit_evaluations, heldout_evaluations, polish_evaluations : int
         CMA-ES budgets of a probe, a full refit, a held-out isolation refit, and the small-step
         refit of an accepted model.
@@ -564,7 +565,7 @@ class ReleaseSettings:
     max_rounds: int = 3
     rule: AcceptanceRule = AcceptanceRule()
     probe_scan: int = 64
-    probe_spread: int = 4
+    probe_spread: int = 2
     probe_evaluations: int = 400
     fit_evaluations: int = 1200
     heldout_evaluations: int = 600
@@ -573,6 +574,12 @@ class ReleaseSettings:
     seed: int = 1
     scheduler: Any = None
     workers: int | None = None
+
+    def spread_of(self, e: ReleaseEffect) -> int:
+        """Spread starts of ``e``'s probe: :attr:`probe_spread` per parameter of an effect the
+        isolation ratios absorb (Sobol points cover its parameters as densely whatever their
+        number), none for the others."""
+        return self.probe_spread * len(e.parameters) if "isolation" in e.interacts else 0
 
 
 def record_scales(tests: Sequence[IsolationData]) -> RecordScales:
@@ -675,11 +682,13 @@ class ReleaseProblem:
         if e.sense is not None:
             return self._probe_sensor(current, e)
         # two steps of the ratios: a probe stopped by its budget may need to move them further (the
-        # breakaway twin) or stay near the start (a second rubber group); the better is kept
+        # breakaway twin) or stay near the start (a second rubber group); the better is kept. The
+        # spread starts in the first round only: the base optimum's ratios absorbed what the model
+        # lacks, a later round's were refitted with the effect it added (docs/loop_release.md)
         fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
                         max_evaluations=st.probe_evaluations, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
                         seed=st.seed, scan=st.probe_scan, scheduler=st.scheduler,
-                        spread=st.probe_spread if "isolation" in e.interacts else 0)
+                        spread=0 if current.added else st.spread_of(e))
         return fit.total_sse, fit, dict(fit.effects[-1].values)
 
     def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):

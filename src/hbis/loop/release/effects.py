@@ -392,7 +392,10 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
             "breakaway_friction", "friction.breakaway",
             "static (breakaway) friction above the sliding one: a stuck slider holds mu_s N",
             (P("mu_static_ratio", "-", 1.0, 3.0, 1.0, "mu_s/mu: breakaway over sliding coefficient"),),
-            augment=_breakaway_friction),
+            augment=_breakaway_friction,
+            # at ratios fitted without it, a slider that sticks harder can hold the building at a
+            # stop it then never leaves: the ratios (muN, Q) must follow it
+            interacts=("isolation",)),
         ReleaseEffect(
             "bearing_viscosity", "structure.damping",
             "linear viscous damping in the bearings, c = 2 zeta_b sqrt(n k0 m)",
