@@ -63,3 +63,26 @@ def test_large_linear_damping_on_the_light_building_is_named_as_a_reading_of_the
     if first["family"] != "structure.damping":
         assert "structure.damping" in first["also_families"]
         assert any("fastest slip" in a["statement"] for a in out["ambiguous"])
+
+
+def _lags(*lags_ms):
+    from hbis.loop.release.effects import AppliedEffect, sensor_effects
+
+    effects = sensor_effects(["GFL-25X", "1FL-25X", "2FL-25X", "3FL-X"])
+    gl = [e for e in effects if e.family == "sensor.gain_lag"]
+    return [AppliedEffect(e, {"gain": 1.0, "lag_s": 1e-3 * t}) for e, t in zip(gl, lags_ms)]
+
+
+def test_the_same_lag_on_several_channels_reads_as_one_time_shift_of_the_record():
+    from hbis.loop.release.diagnose import common_lag
+
+    # the lags the loop fitted on the breakaway twin sampled at 200 Hz (docs/loop_release.md):
+    # 6.67, 5.98 and 6.50 ms, within half a 5-ms interval of each other
+    assert set(common_lag(_lags(6.67, 5.98, 6.50), 0.005)) == {"record.timing"}
+    assert "1.20 to 1.33 sampling intervals" in common_lag(_lags(6.67, 5.98, 6.50), 0.005)["record.timing"]
+    # at 1 kHz the same lags differ by more than half an interval: sensors of their own
+    assert common_lag(_lags(6.67, 5.98, 6.50), 0.001) == {}
+    assert common_lag(_lags(2.0, 6.0), 0.005) == {}  # spread larger than half the smallest lag
+    assert common_lag(_lags(2.4, -2.4), 0.005) == {}  # opposite signs
+    assert common_lag(_lags(6.5), 0.005) == {}  # one channel: a sensor
+    assert common_lag(_lags(0.0, 0.0), 0.005) == {}  # gains only

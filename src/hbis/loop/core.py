@@ -78,6 +78,8 @@ FAMILIES: dict[str, str] = {
     "sensor.gain_lag": "a channel's gain and time lag: that channel alone, proportional to the response (gain) "
                        "or to its derivative (lag)",
     "sensor.offset": "a channel's offset: that channel alone, a constant over the whole record",
+    "record.timing": "one time shift of every channel: the release onset placed off by a sample or more, or the "
+                     "simulation's step at a low sampling rate; the same lag on several channels",
     "input.measured": "a model that reads a measured input channel (reported apart: it reads the force it should "
                       "predict)",
     "device.stiffness": "a spring in parallel with a device (centring or self-energising term): the force residual "
@@ -96,6 +98,9 @@ _SEPARATING: dict[tuple[str, str], str] = {
     ("rubber.amplitude", "rubber.viscoelastic"): "a release after a longer hold, or a record that lasts beyond the "
                                                  "relaxation time: a Maxwell branch relaxes with time, a stiffness "
                                                  "that remembers the rubber's history does not",
+    ("record.timing", "sensor.gain_lag"): "the same test sampled at 1 kHz or more: a shift of the record's onset, "
+                                          "and the error of a simulation step as long as the sampling interval, "
+                                          "shrink with the interval; a sensor's own lag does not",
     ("friction.velocity", "structure.damping"): "a test with another peak velocity: viscous damping grows with "
                                                 "speed without bound, velocity friction saturates",
     ("friction.backlash", "friction.presliding"): "a stroke with small reversals (smaller than the transition): "

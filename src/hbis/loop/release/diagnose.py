@@ -86,6 +86,7 @@ __all__ = [
     "ModelFit",
     "Diagnosis",
     "ReleaseProblem",
+    "common_lag",
     "fit_model",
     "heldout_errors",
     "diagnose_release_data",
@@ -109,6 +110,11 @@ MASS_SCALE_RTOL = 1e-9
 #: Share of a probed channel offset that the current residual's mean must reach, with its sign,
 #: in every phase of every training record (:meth:`ReleaseProblem.signature`).
 OFFSET_PHASE_SHARE = 0.5
+#: Spread of the lags of several added gain/lag effects, as a share of the sampling interval and of
+#: the smallest lag, within which they read as one time shift of the record (record.timing): the
+#: onset detector places the release to about a sample (docs/loop_release.md, Records sampled below
+#: 1 kHz), and the shift must be larger than the lags' differences.
+COMMON_LAG_SPREAD = 0.5
 #: Smallest share of the misfit a probe score is measured against (a model at the noise floor
 #: would otherwise make any change look large).
 EXPLAINABLE_MIN = 0.1
@@ -517,6 +523,23 @@ def _delta_bic(old: ModelFit, new: ModelFit, n_eff: Mapping[str, float]) -> floa
     return float(ll + (new.n_parameters - old.n_parameters) * math.log(sum(n_eff.values())))
 
 
+def common_lag(effects: Sequence[AppliedEffect], dt: float) -> dict[str, str]:
+    """``{"record.timing": why}`` when the lags of two or more gain/lag effects among ``effects``
+    agree (same sign, spread within :data:`COMMON_LAG_SPREAD` of the sampling interval ``dt`` [s]
+    and of the smallest lag): one time shift of several channels, which is the record's onset or
+    the simulation's step rather than an error of each sensor; else ``{}``."""
+    lags = [(a.effect.channel, a.values["lag_s"]) for a in effects if a.effect.family == "sensor.gain_lag"]
+    if len(lags) < 2:
+        return {}
+    tau = np.array([lag for _, lag in lags])
+    if not (np.all(tau * tau[0] > 0) and np.ptp(tau) <= COMMON_LAG_SPREAD * min(dt, float(np.min(np.abs(tau))))):
+        return {}
+    return {"record.timing": f"the lags of {', '.join(c for c, _ in lags)} agree ({1e3 * tau.min():.2f} to "
+                             f"{1e3 * tau.max():.2f} ms, {tau.min() / dt:.2f} to {tau.max() / dt:.2f} sampling "
+                             f"intervals of {1e3 * dt:.3g} ms): one time shift of several channels is the record's "
+                             "onset or the simulation's step, not an error of each sensor"}
+
+
 def _force_residuals(base: BaseModel, fit: ModelFit, data: Sequence[IsolationData]) -> dict[str, IsolationForceResidual]:
     out = {}
     for d in data:
@@ -750,9 +773,12 @@ class ReleaseProblem:
         return dict(fit.effects[-1].values)
 
     def readings(self, fit: ModelFit, e: ReleaseEffect) -> dict[str, str]:
-        if e.also_at is None:
-            return {}
-        return e.also_at(next(a.values for a in fit.effects if a.effect.name == e.name), self.scales)
+        out = {} if e.also_at is None else e.also_at(next(a.values for a in fit.effects if a.effect.name == e.name),
+                                                     self.scales)
+        first_lag = next((a.effect.name for a in fit.added if a.effect.family == "sensor.gain_lag"), None)
+        if e.name == first_lag:  # a common lag is stated once, at the first gain/lag effect
+            out = {**out, **common_lag(fit.added, min(d.dt for d in self.train))}
+        return out
 
     def polish(self, fit: ModelFit) -> ModelFit:
         st = self.settings
