@@ -105,7 +105,7 @@ def test_the_spread_starts_find_a_branch_the_ratios_absorbed(case, seed):
     probe = fit_model(base, train, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),),
                       base_fit.isolation, max_evaluations=st.probe_evaluations, seed=seed,
                       sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), scan=st.probe_scan,
-                      spread=st.spread_of(MAXWELL))
+                      spread=st.spread_of(MAXWELL), spread_starts=st.probe_spread_starts)
     assert 1 - probe.total_sse / base_fit.total_sse > 5 * st.min_score
 
 
@@ -145,6 +145,29 @@ def test_the_breakaway_probe_lets_the_ratios_follow():
     st = ReleaseSettings()
     probe = fit_model(base, train, base_fit.effects + (AppliedEffect(e, e.start()),), base_fit.isolation,
                       max_evaluations=st.probe_evaluations, seed=st.seed, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
-                      scan=st.probe_scan, spread=st.spread_of(e))
+                      scan=st.probe_scan, spread=st.spread_of(e), spread_starts=st.probe_spread_starts)
     assert 1 - probe.total_sse / base_fit.total_sse > 5 * st.min_score
     assert probe.effects[-1].values["mu_static_ratio"] == pytest.approx(truth["mu_static_ratio"], rel=0.1)
+
+
+def test_the_followed_scan_finds_one_branch_in_two_injected_ones():
+    # the injection bench's Augusta medium draw of seed 3 (two Maxwell branches, kappa 0.12 in all,
+    # tau 0.086 and 1.70 s: another law than the one-branch candidate), where the probe from four
+    # spread starts, each run before its ratios had followed, ended at the null. Reference: the
+    # one-branch candidate fitted from the injected long branch (kappa 0.12, tau 1.7 s) with a
+    # refit's budget; the probe, which does not know it, must reach half of its gain
+    base, data, start, truth = synthetic("rubber.viscoelastic", "medium", 3, AUGUSTA)
+    train = data[:1]
+    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
+    base_fit = fit_model(base, train, neutral, start, max_evaluations=1500, sigma0=0.05)
+    informed = fit_model(base, train, base_fit.effects + (AppliedEffect(MAXWELL, {"stiffness_ratio": 0.12,
+                                                                                   "tau_s": 1.7}),),
+                         base_fit.isolation, max_evaluations=1500, sigma0=(0.05, 0.1), sigma0_effects=0.05)
+    reference = 1 - informed.total_sse / base_fit.total_sse
+    assert reference > 0.05
+    st = ReleaseSettings()
+    probe = fit_model(base, train, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),),
+                      base_fit.isolation, max_evaluations=st.probe_evaluations, seed=st.seed,
+                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), scan=st.probe_scan,
+                      spread=st.spread_of(MAXWELL), spread_starts=st.probe_spread_starts)
+    assert 1 - probe.total_sse / base_fit.total_sse > 0.5 * reference

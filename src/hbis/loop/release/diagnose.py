@@ -325,7 +325,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
               start: Mapping[str, IsolationParameters], *, max_evaluations: int = 1200,
               sigma0: float | Sequence[float] = 0.1,
               sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0, spread: int = 0,
-              spread_sigma0: float = 0.03, scheduler: Any = None) -> ModelFit:
+              spread_starts: int = 2, spread_sigma0: float = 0.03, scheduler: Any = None) -> ModelFit:
     """Refit a model's effect parameters and every training test's ratios (warm start).
 
     Parameters
@@ -345,12 +345,12 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
     scan : int
         Sobol points of the last effect's parameters (the rest at the start) evaluated in one
         batch before the CMA-ES, which then starts from the best of them and the start.
-    spread, spread_sigma0 : int, float
-        Further CMA-ES runs (same batches), two from each of ``spread`` Sobol points of the last
-        effect's parameters at sizes that matter (:func:`_spread_points`), the effect at the small
-        step ``spread_sigma0`` and the ratios at the largest of ``sigma0``: one from the start's
-        ratios, one from the ratios that best fit each test with the effect at that point
-        (:func:`_followed_ratios`). For an effect the ratios have absorbed, which they must follow
+    spread, spread_starts, spread_sigma0 : int, int, float
+        A followed scan: ``spread`` Sobol points of the last effect's parameters at sizes that
+        matter (:func:`_spread_points`), each with the ratios that best fit each test with the
+        effect there (:func:`_followed_ratios`); the ``spread_starts`` best of them start further
+        CMA-ES runs (same batches), the effect at the small step ``spread_sigma0`` and the ratios at
+        the largest of ``sigma0``. For an effect the ratios have absorbed, which they must follow
         far as it grows (docs/loop_release.md, Probes of an absorbed effect).
     scheduler
         Dask scheduler of the CMA-ES generations (None: in this process, where the batched
@@ -410,15 +410,18 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
                         for s in steps[1:]]
     if spread > 0 and effects and effects[-1].effect.parameters:
         wide = _space(layout, effects, ratios, steps[-1], spread_sigma0)
+        followed = []
         for p in _spread_points(effects[-1].effect, spread, seed):
             x = np.array(space.x0)
             x[layout.last] = p
-            spaces.append(dataclasses.replace(wide, x0=tuple(x)))
             applied = layout.split(x)[0]
-            for t in layout.tests:  # and from there with the ratios followed
+            for t in layout.tests:
                 x[layout.ratio_columns(t)], n = _followed_ratios(base, by_id[t], applied, start[t], seed, scheduler)
                 n_scan += n
-            spaces.append(dataclasses.replace(wide, x0=tuple(x)))
+            followed.append(x)
+        f = evaluate(np.vstack(followed))  # one batch
+        n_scan += len(followed)
+        spaces += [dataclasses.replace(wide, x0=tuple(followed[k])) for k in np.argsort(f)[:spread_starts]]
     return fitted(*search(spaces))
 
 
@@ -564,10 +567,11 @@ class ReleaseSettings:
     rule : AcceptanceRule
     probe_scan : int
         Sobol points of a probe's scan of the effect's own parameters.
-    probe_spread : int
-        Extra probe starts, per parameter, of an effect the isolation ratios absorb
-        (``interacts`` holds ``"isolation"``), at sizes that matter, the ratios free to follow
-        (:func:`fit_model`, :meth:`spread_of`); in the first round, from the base optimum.
+    probe_spread, probe_spread_starts : int
+        Points per parameter of the followed scan of an effect the isolation ratios absorb
+        (``interacts`` holds ``"isolation"``): at sizes that matter, each with the ratios followed,
+        the best ``probe_spread_starts`` of them starting further CMA-ES runs (:func:`fit_model`,
+        :meth:`spread_of`); in the first round, from the base optimum.
     probe_evaluations, fit_evaluations, heldout_evaluations, polish_evaluations : int
         CMA-ES budgets of a probe, a full refit, a held-out isolation refit, and the small-step
         refit of an accepted model.
@@ -588,7 +592,8 @@ class ReleaseSettings:
     max_rounds: int = 3
     rule: AcceptanceRule = AcceptanceRule()
     probe_scan: int = 64
-    probe_spread: int = 2
+    probe_spread: int = 4
+    probe_spread_starts: int = 2
     probe_evaluations: int = 400
     fit_evaluations: int = 1200
     heldout_evaluations: int = 600
@@ -599,7 +604,7 @@ class ReleaseSettings:
     workers: int | None = None
 
     def spread_of(self, e: ReleaseEffect) -> int:
-        """Spread starts of ``e``'s probe: :attr:`probe_spread` per parameter of an effect the
+        """Points of ``e``'s followed scan: :attr:`probe_spread` per parameter of an effect the
         isolation ratios absorb (Sobol points cover its parameters as densely whatever their
         number), none for the others."""
         return self.probe_spread * len(e.parameters) if "isolation" in e.interacts else 0
@@ -711,7 +716,7 @@ class ReleaseProblem:
         fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
                         max_evaluations=st.probe_evaluations, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
                         seed=st.seed, scan=st.probe_scan, scheduler=st.scheduler,
-                        spread=0 if current.added else st.spread_of(e))
+                        spread=0 if current.added else st.spread_of(e), spread_starts=st.probe_spread_starts)
         return fit.total_sse, fit, dict(fit.effects[-1].values)
 
     def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):
