@@ -151,3 +151,27 @@ def test_a_diagnosis_without_a_heldout_test_says_that_the_bic_alone_decides():
     assert [f.what for f in alone.findings if f.stage == "split"] == ["no held-out test"]
     held = diagnose_release_data(base, data[:1], data[1:], start, settings=settings)
     assert not [f for f in held.findings if f.stage == "split"]
+
+
+def test_an_effect_parameter_pinned_to_a_bound_of_its_range_is_a_finding():
+    from hbis.loop.release.diagnose import ModelFit, bound_findings
+    from hbis.loop.release.effects import sensor_effects
+
+    lib = {e.name: e for e in (*model_effects(), *sensor_effects(["3FL-X"]))}
+    second, spread, branch, gain = (lib[n] for n in ("second_rubber", "distributed_rubber", "maxwell_rubber",
+                                                     "gain_lag:3FL-X"))
+    top = second.parameters[0].upper  # the fraction's upper bound
+    fit = ModelFit((AppliedEffect(superstructure_scale(), {"scale": 0.67}),  # a base refinement: not a finding
+                    AppliedEffect(second, {"fraction": top * (1 - 1e-6), "uy_ratio": 0.27}),
+                    AppliedEffect(spread, {"fraction": 0.3, "uy_low": 1.0, "uy_high": 10.0}),  # low end at its null
+                    AppliedEffect(branch, {"stiffness_ratio": 0.05, "tau_s": 5.0}),
+                    AppliedEffect(gain, {"gain": 1.2, "lag_s": 0.0})), {}, {}, {}, 0)
+    found = {f.what: f for f in bound_findings(fit)}
+    assert set(found) == {"second_rubber.fraction", "distributed_rubber.uy_high", "maxwell_rubber.tau_s"}
+    assert all(f.stage == "loop" for f in found.values())
+    assert "upper bound of its range [0.02, 0.6]" in found["second_rubber.fraction"].detail
+    # 0.1 % of the range (in logs for tau) from the bound is on it, 1 % is not
+    tau = branch.parameters[1]
+    inside = tau.upper * (tau.lower / tau.upper) ** 0.01
+    fit = dataclasses.replace(fit, effects=(AppliedEffect(branch, {"stiffness_ratio": 0.05, "tau_s": inside}),))
+    assert bound_findings(fit) == []

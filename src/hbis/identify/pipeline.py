@@ -48,7 +48,9 @@ class Finding:
     stage : str
         ``"isolation"``, ``"superstructure"``, ``"synthesis"`` or ``"refinement"``; ``"records"``
         for a device-test record outside the model (:func:`hbis.loop.diagnose.record_findings`);
-        ``"split"`` for a release-test diagnosis without a held-out test.
+        ``"split"`` for a release-test diagnosis without a held-out test; ``"loop"`` for an added
+        effect's parameter a release-test diagnosis pinned to a bound of the library's range
+        (:func:`hbis.loop.release.diagnose.bound_findings`).
     what : str
         The parameter or check concerned (e.g. ``"zeta"``, ``"lambda"``, ``"T3"``).
     detail : str

@@ -86,6 +86,7 @@ __all__ = [
     "ModelFit",
     "Diagnosis",
     "ReleaseProblem",
+    "bound_findings",
     "common_lag",
     "fit_model",
     "heldout_errors",
@@ -996,6 +997,40 @@ def _base_findings(base: BaseModel, start: Mapping[str, IsolationParameters]) ->
     return out
 
 
+#: Share of a parameter's search range (in log coordinates where it is searched in logs) within
+#: which a fitted value counts as on its bound (:func:`bound_findings`).
+ON_BOUND_SHARE = 1e-3
+
+
+def _on_bound(v: float, lower: float, upper: float, log: bool) -> str | None:
+    """``"lower"``/``"upper"`` when ``v`` lies within :data:`ON_BOUND_SHARE` of that end of the range."""
+    f = (lambda x: math.log(x)) if log else (lambda x: x)
+    width = f(upper) - f(lower)
+    if f(v) - f(lower) <= ON_BOUND_SHARE * width:
+        return "lower"
+    if f(upper) - f(v) <= ON_BOUND_SHARE * width:
+        return "upper"
+    return None
+
+
+def bound_findings(fit: ModelFit) -> list[Finding]:
+    """Findings of the added effects' parameters that ``fit`` pins to a bound of the library's
+    range other than their null value: the records ask for more of the form than the library
+    holds (another law of the family, or a second effect of it)."""
+    out = []
+    for a in fit.added:
+        for p in a.effect.parameters:
+            v = a.values[p.name]
+            side = _on_bound(v, p.lower, p.upper, p.log)
+            if side is None or (p.null is not None and (p.lower, p.upper)[side == "upper"] == p.null):
+                continue
+            out.append(Finding("loop", f"{a.effect.name}.{p.name}",
+                               f"{a.effect.name} ended with {p.name} = {v:.4g} {p.unit} on the {side} bound of "
+                               f"its range [{p.lower:g}, {p.upper:g}]: the records ask for more of this form than "
+                               "the library holds (another law of its family, or a second effect)"))
+    return out
+
+
 def diagnose_release_data(
     base: BaseModel,
     train: Sequence[IsolationData],
@@ -1078,7 +1113,8 @@ def diagnose_release_data(
         heldout_before=held_base, heldout_after=held_final, heldout_isolation=held_iso,
         heldout_isolation_before=held_iso_base, base_model=base, identified=identified,
         force_residual_before=_force_residuals(base, base_fit, train), force_residual_after=force_after,
-        ambiguities=rounds.ambiguities, runner_up=rounds.runner_up, findings=tuple(found), pointer=pointer,
+        ambiguities=rounds.ambiguities, runner_up=rounds.runner_up,
+        findings=tuple(found + bound_findings(final)), pointer=pointer,
         amplitude=amplitude, wall_time_s=_time.perf_counter() - t0,
     )
 
