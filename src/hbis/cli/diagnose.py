@@ -14,9 +14,11 @@ nearly the friction force itself) is fitted too and reported apart.
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
+from hbis.errors import ConfigError
 from hbis.io import strict_json
 
 
@@ -38,6 +40,9 @@ def register(subparsers) -> None:
     p.add_argument("--report", metavar="DIR", help="write figures and report.md into DIR")
     p.add_argument("--measured-inputs", action="store_true",
                    help="also fit a model that uses the measured auxiliary channels (reported apart)")
+    p.add_argument("--mass", type=float, metavar="T",
+                   help="release tests: building mass [t] of the tests without a push force (default: the mass "
+                        "of a test that has one)")
     p.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
     p.add_argument("--max-evaluations", type=int, default=1500, metavar="N",
                    help="CMA-ES evaluations per fit of a device model (default 1500)")
@@ -87,7 +92,10 @@ def _run_release(args, folder: Path, t0: float) -> int:
     from hbis.loop.release import diagnose_release
 
     scheduler = None if args.scheduler == "sync" else args.scheduler
-    d = diagnose_release(folder, train=args.train, validate=args.validate, seed=args.seed, scheduler=scheduler)
+    if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
+        raise ConfigError(f"--mass must be a positive number of tonnes, got {args.mass}")
+    d = diagnose_release(folder, train=args.train, validate=args.validate, seed=args.seed, scheduler=scheduler,
+                         mass_t=args.mass)
     out = d.as_dict()
     out["wall_time_s"] = time.perf_counter() - t0
     if args.report:

@@ -54,7 +54,7 @@ from hbis.errors import ConfigError, HbisError, ModelError
 from hbis.identify.cmaes import ParameterSpace, minimize
 from hbis.identify.datasets import IsolationData, isolation_data, load_processed
 from hbis.identify.pipeline import Finding, identify_building
-from hbis.identify.stage1 import IsolationParameters, identify_isolation
+from hbis.identify.stage1 import DEFAULT_SEARCH, IsolationParameters, identify_isolation
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.identify.synthesis import full_building
 from hbis.model import Building, Superstructure
@@ -171,6 +171,8 @@ class BaseModel:
         """(:meth:`scaled` ``iso``, its augmented building): the building the push force was
         computed on when the mass is kept, so that a candidate is built once."""
         building = self.building(iso, effects)
+        if data.push_force_kN is None:  # no load cell: the mass identify_base gave the test is kept
+            return iso, building
         scale = Release(data.u0, self.ramp_s).mass_scale(building, data.push_force_kN)
         if abs(scale - 1.0) <= MASS_SCALE_RTOL:
             return iso, building
@@ -478,12 +480,18 @@ def heldout_errors(base: BaseModel, fit: ModelFit, validate: Sequence[IsolationD
                    ) -> tuple[dict[str, dict[str, float]], dict[str, IsolationParameters]]:
     """Channel NRMSE [%] of each validation test with its own isolation refitted and the
     effects' parameters of ``fit`` kept; also the refitted isolation of each test. A test may
-    be given several starts: the refit starts from the one with the lowest misfit."""
+    be given several starts: the refit starts from the one with the lowest misfit. A test without
+    a push force takes the mean mass of ``fit``'s training tests: the building's mass under that
+    model (the mass a push force gives follows the model: a friction law changes the force the push
+    holds)."""
     frozen = tuple(AppliedEffect(_frozen(a), {}) for a in fit.effects)
+    mass = float(np.mean([iso.m for iso in fit.isolation.values()]))
     errors, isos = {}, {}
     for d in validate:
         starts = start[d.test_id]
         starts = [starts] if isinstance(starts, IsolationParameters) else list(starts)
+        if d.push_force_kN is None:
+            starts = [dataclasses.replace(s0, m=mass) for s0 in starts]
         if len(starts) > 1:
             trial = [fit_model(base, [d], frozen, {d.test_id: s0}, max_evaluations=0).total_sse for s0 in starts]
             starts = [starts[int(np.argmin(trial))]]
@@ -1120,7 +1128,8 @@ def diagnose_release_data(
 
 
 
-def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed: int = 1, scheduler=None
+def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed: int = 1, scheduler=None,
+                  mass_t: float | None = None
                   ) -> tuple[BaseModel, dict[str, IsolationParameters], tuple[Finding, ...]]:
     """The identified model the loop starts from: the identification pipeline
     (:func:`hbis.identify.pipeline.identify_building`, without refinement) on the first record,
@@ -1139,31 +1148,65 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
         on its bound).
     scheduler
         Dask scheduler of the searches (None: serial).
+    mass_t : float, optional
+        Building mass [t] of the tests without a push force (load cell); without it they take
+        the mass of the first test that has one, and if none has, :data:`NOMINAL_MASS_T`. Each
+        case is a finding; a test with a push force takes its mass from it.
 
     Returns
     -------
     (BaseModel, {test id: IsolationParameters}, findings of the identification, but none on the
     stage-1 parameters the loop does not use, :data:`UNUSED`)
     """
-    for pr in records:
-        if isolation_data(pr).push_force_kN is None:
-            raise ConfigError(f"{pr.record.path}: the diagnosis needs the push force (mass scale) of every test")
-
     found: list[Finding] = []
-    first = _retrying(lambda n: identify_building(records[0], isolation_runs=n, superstructure_runs=superstructure_runs,
-                                                  refine=False, seed=seed, scheduler=scheduler, progress=False),
-                      lambda r: r.isolation.on_bound, records[0].test_id, runs, found)
-    start = {first.test_id: first.isolation.parameters}
-    found += [f for f in first.findings if not (f.stage == "isolation" and f.what in UNUSED)]
-    for pr in records[1:]:
+    start: dict[str, IsolationParameters] = {}
+
+    def stage1(pr, m: float | None) -> IsolationParameters:
         d = isolation_data(pr)
-        r1 = _retrying(lambda n: identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, runs=n,
-                                                    seed=seed, scheduler=scheduler, progress=False),
+        r1 = _retrying(lambda n: identify_isolation(d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN,
+                                                    mass_t=m, runs=n, seed=seed, scheduler=scheduler,
+                                                    progress=False),
                        lambda r: r.on_bound, d.test_id, runs, found)
-        start[d.test_id] = r1.parameters
-        found += [Finding("isolation", name, f"test {d.test_id}: stage 1's {name} ended on its {side} bound")
-                  for name, side in r1.on_bound.items() if name not in UNUSED]
-    return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
+        found.extend(Finding("isolation", name, f"test {d.test_id}: stage 1's {name} ended on its {side} bound")
+                     for name, side in r1.on_bound.items() if name not in UNUSED)
+        return r1.parameters
+
+    pushed = [pr for pr in records if isolation_data(pr).push_force_kN is not None]
+    has_push = {pr.test_id for pr in pushed}
+    unpushed = [pr.test_id for pr in records if pr.test_id not in has_push]
+    mass = mass_t
+    if unpushed and mass is None:
+        if pushed and pushed[0].test_id != records[0].test_id:  # another test's mass, identified first
+            start[pushed[0].test_id] = stage1(pushed[0], None)
+        source = pushed[0].test_id if pushed else None
+        mass = start[source].m if source in start else None
+    if unpushed:
+        how = (f"the given {mass_t:.1f} t" if mass_t is not None else
+               f"the mass of test {pushed[0].test_id}'s push force" if pushed else
+               f"an assumed {NOMINAL_MASS_T:.0f} t (stage 1's default start mass): no test has one, and every mass "
+               "and force of the diagnosis scales with it; give the mass with --mass")
+        found.append(Finding("isolation", "push_force", f"test(s) {', '.join(unpushed)} without a push force "
+                             f"(load cell): the mass is {how}"))
+    first_mass = None if records[0].test_id in has_push else (mass if mass is not None else NOMINAL_MASS_T)
+    first = _retrying(lambda n: identify_building(records[0], isolation_runs=n, superstructure_runs=superstructure_runs,
+                                                  refine=False, seed=seed, scheduler=scheduler, progress=False,
+                                                  mass_t=first_mass),
+                      lambda r: r.isolation.on_bound, records[0].test_id, runs, found)
+    start[first.test_id] = first.isolation.parameters
+    found += [f for f in first.findings if not (f.stage == "isolation" and f.what in UNUSED)]
+    if mass is None:
+        mass = first.isolation.parameters.m
+    for pr in records[1:]:
+        if pr.test_id not in start:
+            start[pr.test_id] = stage1(pr, None if pr.test_id in has_push else mass)
+    return BaseModel(first.superstructure.model, first.synthesis.lam), {pr.test_id: start[pr.test_id] for pr in records}, \
+        tuple(found)
+
+
+#: Building mass [t] a diagnosis assumes when no test has a push force and none is given
+#: (:func:`identify_base`): the start mass of stage 1's default search, whose stiffness and
+#: strength bounds it then divides into ratio bounds. A release test fixes force-to-mass ratios only.
+NOMINAL_MASS_T = float(DEFAULT_SEARCH["x0"]["m"])
 
 
 #: IPOP-CMA-ES runs of stage 1 when the loop's first runs end with a parameter other than ζ on a
@@ -1200,7 +1243,8 @@ def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
 
 def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, validate: Sequence[str] | None = None,
                      *, seed: int = 1, runs: int = 1, superstructure_runs: int = 6, scheduler=None,
-                     progress: bool | None = None, settings: ReleaseSettings | None = None, **options) -> Diagnosis:
+                     progress: bool | None = None, settings: ReleaseSettings | None = None,
+                     mass_t: float | None = None, **options) -> Diagnosis:
     """The loop on a release-test dataset folder (``hbis diagnose`` for release tests).
 
     Parameters
@@ -1222,6 +1266,8 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         A progress bar on stderr (None: when stderr is a terminal).
     settings : ReleaseSettings, optional
         Budgets and decisions (default :class:`ReleaseSettings` with ``seed``).
+    mass_t : float, optional
+        Building mass [t] of the tests without a push force (:func:`identify_base`).
     **options
         Passed to :func:`diagnose_release_data`.
 
@@ -1245,7 +1291,7 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         loop_scheduler = None if scheduler in (None, "local") else scheduler
         base, start, found = identify_base([records[t] for t in (*train, *validate)], runs=runs,
                                            superstructure_runs=superstructure_runs, seed=seed,
-                                           scheduler=loop_scheduler)
+                                           scheduler=loop_scheduler, mass_t=mass_t)
         settings = settings or ReleaseSettings(seed=seed, scheduler=loop_scheduler,
                                                workers=None if scheduler == "local" else 1)
         d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
