@@ -9,13 +9,16 @@ import pytest
 
 from hbis.loop.core import FAMILIES
 from hbis.loop.release.diagnose import (
+    ModelFit,
     ReleaseProblem,
     ReleaseSettings,
+    bound_findings,
     default_split,
     diagnose_release_data,
     fit_model,
 )
-from hbis.loop.release.effects import AppliedEffect, model_effects, release_library, superstructure_scale
+from hbis.loop.release.effects import (AppliedEffect, model_effects, release_library, sensor_effects,
+                                      superstructure_scale)
 from hbis.loop.release.pointer import phases
 from hbis.loop.release.residuals import compared_channels
 from loop_injection import AUGUSTA, SPECIMENS, named, no_negative_probe, synthetic
@@ -154,9 +157,6 @@ def test_a_diagnosis_without_a_heldout_test_says_that_the_bic_alone_decides():
 
 
 def test_an_effect_parameter_pinned_to_a_bound_of_its_range_is_a_finding():
-    from hbis.loop.release.diagnose import ModelFit, bound_findings
-    from hbis.loop.release.effects import sensor_effects
-
     lib = {e.name: e for e in (*model_effects(), *sensor_effects(["3FL-X"]))}
     second, spread, branch, gain = (lib[n] for n in ("second_rubber", "distributed_rubber", "maxwell_rubber",
                                                      "gain_lag:3FL-X"))

@@ -18,6 +18,7 @@ from hbis.loop.release.diagnose import (
     diagnose_release_data,
     fit_model,
     heldout_errors,
+    probe_fit,
 )
 from hbis.loop.release.effects import AppliedEffect, model_effects, superstructure_scale, with_node
 from loop_injection import AUGUSTA, synthetic
@@ -101,11 +102,8 @@ def test_the_spread_starts_find_a_branch_the_ratios_absorbed(case, seed):
     truth = _truth(base, train)
     reference = 1 - truth.total_sse / base_fit.total_sse
     assert reference > 0.5  # the branch is a large effect of these records
-    st = ReleaseSettings()
-    probe = fit_model(base, train, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),),
-                      base_fit.isolation, max_evaluations=st.probe_evaluations, seed=seed,
-                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), scan=st.probe_scan,
-                      spread=st.spread_of(MAXWELL), spread_starts=st.probe_spread_starts)
+    st = ReleaseSettings(seed=seed)
+    probe = probe_fit(base, train, base_fit, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),), st)
     assert 1 - probe.total_sse / base_fit.total_sse > 5 * st.min_score
 
 
@@ -143,9 +141,7 @@ def test_the_breakaway_probe_lets_the_ratios_follow():
                          base_fit.isolation, max_evaluations=0)
         assert held.total_sse > base_fit.total_sse, r
     st = ReleaseSettings()
-    probe = fit_model(base, train, base_fit.effects + (AppliedEffect(e, e.start()),), base_fit.isolation,
-                      max_evaluations=st.probe_evaluations, seed=st.seed, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
-                      scan=st.probe_scan, spread=st.spread_of(e), spread_starts=st.probe_spread_starts)
+    probe = probe_fit(base, train, base_fit, base_fit.effects + (AppliedEffect(e, e.start()),), st)
     assert 1 - probe.total_sse / base_fit.total_sse > 5 * st.min_score
     assert probe.effects[-1].values["mu_static_ratio"] == pytest.approx(truth["mu_static_ratio"], rel=0.1)
 
@@ -165,9 +161,6 @@ def test_the_followed_scan_finds_one_branch_in_two_injected_ones():
                          base_fit.isolation, max_evaluations=1500, sigma0=(0.05, 0.1), sigma0_effects=0.05)
     reference = 1 - informed.total_sse / base_fit.total_sse
     assert reference > 0.05
-    st = ReleaseSettings()
-    probe = fit_model(base, train, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),),
-                      base_fit.isolation, max_evaluations=st.probe_evaluations, seed=st.seed,
-                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), scan=st.probe_scan,
-                      spread=st.spread_of(MAXWELL), spread_starts=st.probe_spread_starts)
+    probe = probe_fit(base, train, base_fit, base_fit.effects + (AppliedEffect(MAXWELL, MAXWELL.start()),),
+                      ReleaseSettings())
     assert 1 - probe.total_sse / base_fit.total_sse > 0.5 * reference

@@ -10,8 +10,8 @@ import pytest
 
 from conftest import shared_path
 from hbis.identify.datasets import isolation_data, load_processed
-from hbis.loop.release.diagnose import diagnose_release_data, record_scales
-from hbis.loop.release.effects import RecordScales, model_effects
+from hbis.loop.release.diagnose import common_lag, diagnose_release_data, record_scales
+from hbis.loop.release.effects import AppliedEffect, RecordScales, model_effects, sensor_effects
 from loop_injection import SPECIMENS, named, synthetic
 
 EFFECTS = {e.name: e for e in model_effects()}
@@ -66,16 +66,12 @@ def test_large_linear_damping_on_the_light_building_is_named_as_a_reading_of_the
 
 
 def _lags(*lags_ms):
-    from hbis.loop.release.effects import AppliedEffect, sensor_effects
-
     effects = sensor_effects(["GFL-25X", "1FL-25X", "2FL-25X", "3FL-X"])
     gl = [e for e in effects if e.family == "sensor.gain_lag"]
     return [AppliedEffect(e, {"gain": 1.0, "lag_s": 1e-3 * t}) for e, t in zip(gl, lags_ms)]
 
 
 def test_the_same_lag_on_several_channels_reads_as_one_time_shift_of_the_record():
-    from hbis.loop.release.diagnose import common_lag
-
     # the lags the loop fitted on the breakaway twin sampled at 200 Hz (docs/loop_release.md):
     # 6.67, 5.98 and 6.50 ms, within half a 5-ms interval of each other
     assert set(common_lag(_lags(6.67, 5.98, 6.50), 0.005)) == {"record.timing"}

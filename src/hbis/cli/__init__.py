@@ -17,9 +17,10 @@ from __future__ import annotations
 import argparse
 import shlex
 import importlib
+import math
 import sys
 
-from hbis.errors import HbisError
+from hbis.errors import ConfigError, HbisError
 
 #: Sub-command modules, in the order ``hbis --help`` lists them.
 COMMANDS = ("simulate", "solvers", "process", "earthquake", "identify", "diagnose")
@@ -40,6 +41,14 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         importlib.import_module(f"hbis.cli.{name}").register(sub)
     return parser
+
+
+def checked_mass(mass_t: float | None) -> float | None:
+    """The ``--mass`` option [t] of ``hbis identify`` and ``hbis diagnose``: None or a finite
+    positive mass, checked before any work (ConfigError otherwise)."""
+    if mass_t is not None and not (math.isfinite(mass_t) and mass_t > 0):
+        raise ConfigError(f"--mass must be a positive number of tonnes, got {mass_t}")
+    return mass_t
 
 
 def _one_line(exc: BaseException) -> str:

@@ -14,11 +14,10 @@ nearly the friction force itself) is fitted too and reported apart.
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
-from hbis.errors import ConfigError
+from hbis.cli import checked_mass
 from hbis.io import strict_json
 
 
@@ -92,10 +91,8 @@ def _run_release(args, folder: Path, t0: float) -> int:
     from hbis.loop.release import diagnose_release
 
     scheduler = None if args.scheduler == "sync" else args.scheduler
-    if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
-        raise ConfigError(f"--mass must be a positive number of tonnes, got {args.mass}")
     d = diagnose_release(folder, train=args.train, validate=args.validate, seed=args.seed, scheduler=scheduler,
-                         mass_t=args.mass)
+                         mass_t=checked_mass(args.mass))
     out = d.as_dict()
     out["wall_time_s"] = time.perf_counter() - t0
     if args.report:

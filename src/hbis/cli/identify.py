@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hbis.cli import checked_mass
 from hbis.io import strict_json
 from hbis.errors import ConfigError
 from hbis.model import Superstructure
@@ -328,8 +329,7 @@ def run(args) -> int:
         args.runs = 1 if args.stage == "full" else 10
     if args.runs < 1:
         raise ConfigError(f"--runs must be >= 1, got {args.runs}")
-    if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
-        raise ConfigError(f"--mass must be a positive number of tonnes, got {args.mass}")
+    checked_mass(args.mass)
     if not (math.isfinite(args.ramp) and args.ramp >= 0):
         raise ConfigError(f"--ramp must be >= 0 s, got {args.ramp}")
     known = _known_names(args)

@@ -90,6 +90,7 @@ __all__ = [
     "common_lag",
     "fit_model",
     "heldout_errors",
+    "probe_fit",
     "diagnose_release_data",
     "identify_base",
     "default_split",
@@ -619,6 +620,20 @@ class ReleaseSettings:
         return self.probe_spread * len(e.parameters) if "isolation" in e.interacts else 0
 
 
+def probe_fit(base: BaseModel, train: Sequence[IsolationData], current: ModelFit, effects: Sequence[AppliedEffect],
+              st: ReleaseSettings) -> ModelFit:
+    """The probe's fit of the last of ``effects`` (at its null values) added to ``current``: a
+    scan of its parameters, then CMA-ES at two steps of the ratios — a probe stopped by its budget
+    may need to move them further (the breakaway twin) or stay near the start (a second rubber
+    group); the better is kept — and, in the first round only, the followed scan of an effect the
+    ratios absorb (:meth:`ReleaseSettings.spread_of`): the base optimum's ratios absorbed what the
+    model lacks, a later round's were refitted with the effect it added (docs/loop_release.md)."""
+    return fit_model(base, train, effects, current.isolation, max_evaluations=st.probe_evaluations,
+                     sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), seed=st.seed, scan=st.probe_scan,
+                     scheduler=st.scheduler, spread=0 if current.added else st.spread_of(effects[-1].effect),
+                     spread_starts=st.probe_spread_starts)
+
+
 def record_scales(tests: Sequence[IsolationData]) -> RecordScales:
     """The fastest measured base slip speed and the longest motion (until the base velocity last
     exceeds :data:`hbis.loop.release.residuals.V_STOP`) of ``tests``."""
@@ -715,17 +730,9 @@ class ReleaseProblem:
         return None
 
     def probe(self, current: ModelFit, e: ReleaseEffect):
-        st = self.settings
         if e.sense is not None:
             return self._probe_sensor(current, e)
-        # two steps of the ratios: a probe stopped by its budget may need to move them further (the
-        # breakaway twin) or stay near the start (a second rubber group); the better is kept. The
-        # spread starts in the first round only: the base optimum's ratios absorbed what the model
-        # lacks, a later round's were refitted with the effect it added (docs/loop_release.md)
-        fit = fit_model(self.base, self.train, self._with_effect(current, e, e.start()), current.isolation,
-                        max_evaluations=st.probe_evaluations, sigma0=(st.warm_sigma0, 2 * st.warm_sigma0),
-                        seed=st.seed, scan=st.probe_scan, scheduler=st.scheduler,
-                        spread=0 if current.added else st.spread_of(e), spread_starts=st.probe_spread_starts)
+        fit = probe_fit(self.base, self.train, current, self._with_effect(current, e, e.start()), self.settings)
         return fit.total_sse, fit, dict(fit.effects[-1].values)
 
     def _probe_sensor(self, current: ModelFit, e: ReleaseEffect):
@@ -1005,35 +1012,23 @@ def _base_findings(base: BaseModel, start: Mapping[str, IsolationParameters]) ->
     return out
 
 
-#: Share of a parameter's search range (in log coordinates where it is searched in logs) within
-#: which a fitted value counts as on its bound (:func:`bound_findings`).
-ON_BOUND_SHARE = 1e-3
-
-
-def _on_bound(v: float, lower: float, upper: float, log: bool) -> str | None:
-    """``"lower"``/``"upper"`` when ``v`` lies within :data:`ON_BOUND_SHARE` of that end of the range."""
-    f = (lambda x: math.log(x)) if log else (lambda x: x)
-    width = f(upper) - f(lower)
-    if f(v) - f(lower) <= ON_BOUND_SHARE * width:
-        return "lower"
-    if f(upper) - f(v) <= ON_BOUND_SHARE * width:
-        return "upper"
-    return None
-
-
 def bound_findings(fit: ModelFit) -> list[Finding]:
     """Findings of the added effects' parameters that ``fit`` pins to a bound of the library's
     range other than their null value: the records ask for more of the form than the library
     holds (another law of the family, or a second effect of it)."""
     out = []
     for a in fit.added:
-        for p in a.effect.parameters:
+        e = a.effect
+        if not e.parameters:
+            continue
+        space = ParameterSpace(e.names, tuple(a.values[n] for n in e.names), tuple(p.lower for p in e.parameters),
+                               tuple(p.upper for p in e.parameters), log_scale=tuple(p.log for p in e.parameters))
+        for p, side in zip(e.parameters, space.on_bound(np.asarray(space.x0))):
             v = a.values[p.name]
-            side = _on_bound(v, p.lower, p.upper, p.log)
-            if side is None or (p.null is not None and (p.lower, p.upper)[side == "upper"] == p.null):
+            if side is None or (p.upper if side == "upper" else p.lower) == p.null:
                 continue
-            out.append(Finding("loop", f"{a.effect.name}.{p.name}",
-                               f"{a.effect.name} ended with {p.name} = {v:.4g} {p.unit} on the {side} bound of "
+            out.append(Finding("loop", f"{e.name}.{p.name}",
+                               f"{e.name} ended with {p.name} = {v:.4g} {p.unit} on the {side} bound of "
                                f"its range [{p.lower:g}, {p.upper:g}]: the records ask for more of this form than "
                                "the library holds (another law of its family, or a second effect)"))
     return out
@@ -1128,6 +1123,12 @@ def diagnose_release_data(
 
 
 
+#: Building mass [t] a diagnosis assumes when no test has a push force and none is given
+#: (:func:`identify_base`): the start mass of stage 1's default search, whose stiffness and
+#: strength bounds it then divides into ratio bounds. A release test fixes force-to-mass ratios only.
+NOMINAL_MASS_T = float(DEFAULT_SEARCH["x0"]["m"])
+
+
 def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed: int = 1, scheduler=None,
                   mass_t: float | None = None
                   ) -> tuple[BaseModel, dict[str, IsolationParameters], tuple[Finding, ...]]:
@@ -1175,11 +1176,9 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
     has_push = {pr.test_id for pr in pushed}
     unpushed = [pr.test_id for pr in records if pr.test_id not in has_push]
     mass = mass_t
-    if unpushed and mass is None:
-        if pushed and pushed[0].test_id != records[0].test_id:  # another test's mass, identified first
-            start[pushed[0].test_id] = stage1(pushed[0], None)
-        source = pushed[0].test_id if pushed else None
-        mass = start[source].m if source in start else None
+    if mass is None and pushed and records[0].test_id not in has_push:  # another test's mass, identified first
+        start[pushed[0].test_id] = stage1(pushed[0], None)
+        mass = start[pushed[0].test_id].m
     if unpushed:
         how = (f"the given {mass_t:.1f} t" if mass_t is not None else
                f"the mass of test {pushed[0].test_id}'s push force" if pushed else
@@ -1199,14 +1198,8 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
     for pr in records[1:]:
         if pr.test_id not in start:
             start[pr.test_id] = stage1(pr, None if pr.test_id in has_push else mass)
-    return BaseModel(first.superstructure.model, first.synthesis.lam), {pr.test_id: start[pr.test_id] for pr in records}, \
-        tuple(found)
-
-
-#: Building mass [t] a diagnosis assumes when no test has a push force and none is given
-#: (:func:`identify_base`): the start mass of stage 1's default search, whose stiffness and
-#: strength bounds it then divides into ratio bounds. A release test fixes force-to-mass ratios only.
-NOMINAL_MASS_T = float(DEFAULT_SEARCH["x0"]["m"])
+    start = {pr.test_id: start[pr.test_id] for pr in records}  # in the records' order
+    return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
 
 
 #: IPOP-CMA-ES runs of stage 1 when the loop's first runs end with a parameter other than ζ on a
