@@ -49,8 +49,9 @@ class Specimen:
     tests: tuple
 
 
-def _shear_frame(masses_t, storey_kN_per_m, damping) -> ModalSuperstructure:
-    """Modal superstructure of a shear frame (fixed-base modes, roof-normalised)."""
+def shear_frame(masses_t, storey_kN_per_m, damping) -> ModalSuperstructure:
+    """Modal superstructure of a shear frame (fixed-base modes from its eigenproblem, roof-normalised):
+    higher modes that are not stage 2's node-pattern completion."""
     k = np.asarray(storey_kN_per_m, dtype=float)
     n = k.size
     K = np.diag(k + np.append(k[1:], 0.0)) - np.diag(k[1:], 1) - np.diag(k[1:], -1)
@@ -69,7 +70,7 @@ AUGUSTA = Specimen(
 #: Another building, for the generalisation runs: half the mass, a softer frame (3.0, 6.8, 9.5 Hz),
 #: a larger floor share (74 %), other rubber, friction and pushes.
 LIGHT = Specimen(
-    _shear_frame([380.0, 300.0, 170.0], [5.0e5, 3.9e5, 2.3e5], [0.03, 0.05, 0.04]),
+    shear_frame([380.0, 300.0, 170.0], [5.0e5, 3.9e5, 2.3e5], [0.03, 0.05, 0.04]),
     1150.0, 6_000.0,
     (("A", 0.13, 1100.0, 260.0, 17.0, 0.0085, 0.0), ("B", 0.075, 1250.0, 300.0, 15.5, 0.0095, 0.0)))
 SPECIMENS = {"augusta": AUGUSTA, "light": LIGHT}

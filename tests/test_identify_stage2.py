@@ -13,6 +13,7 @@ from scipy.optimize import minimize as scipy_minimize
 from hbis.errors import ConfigError, ModelError, RecordError
 from hbis.identify.fitness import nrmse
 from hbis.identify.stage2 import (
+    SPECTRAL_SEGMENT_S,
     THESIS_TABLE_3_5,
     ModalSuperstructure,
     SuperstructureFitness,
@@ -25,9 +26,13 @@ from hbis.identify.stage2 import (
     relative_response,
     roof_normalised,
     sign_changes,
+    spectral_periods,
     superstructure_space,
+    superstructure_table,
 )
+from hbis.identify.pipeline import superstructure_search
 from conftest import shared_path, twin09_path
+from loop_injection import LIGHT as LIGHT_SPECIMEN, shear_frame
 
 # Table 3.6, test 9
 M9 = np.array([667.0, 536.0, 254.0])  # t
@@ -345,3 +350,83 @@ def test_fitness_and_validation():
     fit_free = SuperstructureFitness(ab[:2001], v[:, :2001], a[:, :2001], dt, free.names)
     x_free = np.insert(x_true, 3, 2 * true.masses.sum())  # penalty (2S - S)^2/(2S)^2 = 1/4
     assert fit_free(x_free[None])[0] == pytest.approx(0.25, abs=1e-12)
+
+
+#: The injection bench's light building (a three-storey shear frame of 3.0/6.8/9.5 Hz) and a four-storey frame
+LIGHT = LIGHT_SPECIMEN.superstructure
+FOUR = shear_frame([420.0, 400.0, 380.0, 250.0], [9.0e5, 8.0e5, 6.5e5, 4.0e5], [0.03, 0.04, 0.04, 0.03])
+
+
+@pytest.mark.parametrize("frame", [LIGHT, FOUR], ids=["3 floors", "4 floors"])
+def test_turned_completion_holds_a_shear_frames_modes(frame):
+    # reference: the frame's eigenvectors (scipy); the rule alone is far from them, the angles
+    # reach them to round-off, and zero angles are the rule to the bit
+    m, true = frame.masses, frame.modes
+    rule = roof_normalised(complete_modes(m, true[:, 0]))
+    assert np.abs(rule - true).max() > 0.1
+    n_rot = (len(m) - 1) * (len(m) - 2) // 2
+    assert np.array_equal(roof_normalised(complete_modes(m, true[:, 0], np.zeros(n_rot))), rule)
+
+    def distance(angles):
+        return float(np.sum((roof_normalised(complete_modes(m, true[:, 0], angles)) - true) ** 2))
+    best = min((scipy_minimize(distance, x0, method="Nelder-Mead", options={"xatol": 1e-12, "fatol": 1e-20,
+                                                                          "maxiter": 20000})
+                for x0 in np.random.default_rng(0).uniform(-0.6, 0.6, (6, n_rot))), key=lambda r: r.fun)
+    assert np.all(np.abs(best.x) < np.pi / 4)  # within the search's bound
+    np.testing.assert_allclose(roof_normalised(complete_modes(m, true[:, 0], best.x)), true, atol=1e-6)
+    M = np.diag(m)
+    turned = complete_modes(m, true[:, 0], best.x)
+    np.testing.assert_allclose(turned.T @ M @ turned, np.eye(len(m)), atol=1e-10)
+
+
+def test_stage2_identifies_a_shear_frame():
+    # the light frame driven by the twin's test-9 base acceleration, 2 % noise, the default search
+    # (Table 3.5), the targets of the synthetic test-9 case: with the angles freed the mass shares
+    # come out within 1 % (measured 0.03 %), fitness 0.0003; the rule alone puts two floors 17 and
+    # 20 % off, fitness 0.022
+    ref = np.load(shared_path("reference", "test09_free.npz"))
+    ab = ref["a_abs"][:, 0]
+    dt = float(ref["time"][1] - ref["time"][0])
+    resp = relative_response(LIGHT, ab, dt)
+    rng = np.random.default_rng(1)
+    v, a = (x + 0.02 * np.sqrt(np.mean(x**2, axis=1, keepdims=True)) * rng.standard_normal(x.shape)
+            for x in (resp.v, resp.a))
+    space, total = superstructure_search(3)
+    share = LIGHT.masses / LIGHT.masses.sum()
+    res = identify_superstructure(ab, v, a, dt, space, total_mass=total, runs=6, seed=1, scheduler=None)
+    rule = identify_superstructure(ab, v, a, dt, space, total_mass=total, runs=6, seed=1, scheduler=None, turn_runs=0)
+    got = res.model
+    np.testing.assert_allclose(got.masses / got.masses.sum(), share, rtol=0.01)
+    np.testing.assert_allclose(got.frequencies_hz, LIGHT.frequencies_hz, rtol=0.01)
+    np.testing.assert_allclose(got.damping, LIGHT.damping, atol=0.005)
+    np.testing.assert_allclose(got.modes, LIGHT.modes, atol=0.02)
+    assert "rot1" in res.identification.space.names
+    assert np.abs(rule.model.masses / rule.model.masses.sum() / share - 1).max() > 0.05
+    assert res.identification.best_f < 0.5 * rule.identification.best_f
+
+
+def test_default_search_for_other_numbers_of_floors():
+    # Table 3.5 is for three floors; two and four get the same construction, and the periods start
+    # from the record's fixed-base response spectrum (6 s of test 9's base acceleration): within
+    # one frequency bin (1/SPECTRAL_SEGMENT_S = 0.5 Hz) of the frames' eigenfrequencies (scipy)
+    ref = np.load(shared_path("reference", "test09_free.npz"))
+    ab = ref["a_abs"][:, 0]
+    dt = float(ref["time"][1] - ref["time"][0])
+    two = shear_frame([600.0, 420.0], [6.0e5, 4.0e5], [0.03, 0.04])
+    for frame in (two, FOUR):
+        n = len(frame.masses)
+        table = superstructure_table(n)
+        assert set(table["x0"]) == set(parameter_names(n, free_total_mass=True))
+        assert all(table["lower"][k] <= table["x0"][k] <= table["upper"][k] for k in table["x0"])
+        resp = relative_response(frame, ab, dt)
+        periods = spectral_periods(ab, resp.a, dt, n)
+        np.testing.assert_allclose(1 / np.array(periods), frame.frequencies_hz, atol=1 / SPECTRAL_SEGMENT_S)
+
+        class Data:
+            base_acc, rel_acc = ab, resp.a
+        Data.dt = dt
+        space, total = superstructure_search(n, data=Data)
+        assert space.names == parameter_names(n)
+        assert [space.x0[space.index(f"T{i + 1}")] for i in range(n)] == list(periods)
+        assert total == pytest.approx(table["x0"]["m_s"])
+    assert superstructure_table(3) == {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}

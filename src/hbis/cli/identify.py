@@ -190,7 +190,8 @@ def _stage2(args, pr: ProcessedRecord) -> SuperstructureIdentification:
     from hbis.identify.stage2 import identify_superstructure
 
     d = superstructure_data(pr)
-    space, total = superstructure_search(d.rel_vel.shape[0], **_superstructure_settings(args, d.rel_vel.shape[0]))
+    space, total = superstructure_search(d.rel_vel.shape[0], **_superstructure_settings(args, d.rel_vel.shape[0]),
+                                         data=d)
     return identify_superstructure(
         d.base_acc, d.rel_vel, d.rel_acc, d.dt, space, rel_disp=d.rel_disp, total_mass=total, runs=args.runs,
         seed=args.seed, scheduler=_scheduler(args), checkpoint=_checkpoint(args, pr.test_id, "superstructure"),

@@ -28,12 +28,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from hbis.errors import ConfigError, HbisError
-from hbis.identify.datasets import ProcessedRecord, isolation_data, superstructure_data
+from hbis.identify.datasets import ProcessedRecord, SuperstructureData, isolation_data, superstructure_data
 from hbis.identify.full import (FullIdentification, WARM_STEP, full_space, identify_full,
                                 start_from_stages)
 from hbis.identify.stage1 import IsolationIdentification, identify_isolation
-from hbis.identify.stage2 import (THESIS_TABLE_3_5, SuperstructureIdentification, identify_superstructure,
-                                  parameter_names, superstructure_space)
+from hbis.identify.stage2 import (SuperstructureIdentification, identify_superstructure, parameter_names,
+                                  spectral_periods, superstructure_space, superstructure_table)
 from hbis.identify.synthesis import Synthesis, refine_isolation, synthesize
 
 __all__ = ["Finding", "BuildingIdentification", "superstructure_search", "identify_building"]
@@ -109,22 +109,22 @@ class BuildingIdentification:
 
 def superstructure_search(n_floors: int, x0: Mapping[str, float] | None = None,
                           lower: Mapping[str, float] | None = None,
-                          upper: Mapping[str, float] | None = None) -> tuple[Any, float]:
-    """Stage 2's default search: Table 3.5 with the total superstructure mass held (no ``m_s``),
-    updated by ``x0``/``lower``/``upper`` (names of :func:`~hbis.identify.stage2.parameter_names`).
+                          upper: Mapping[str, float] | None = None, *,
+                          data: SuperstructureData | None = None) -> tuple[Any, float]:
+    """Stage 2's default search: :func:`~hbis.identify.stage2.superstructure_table` (Table 3.5
+    for 3 floors) with the total superstructure mass held (no ``m_s``), updated by
+    ``x0``/``lower``/``upper`` (names of :func:`~hbis.identify.stage2.parameter_names`). On a
+    building without the table (not 3 floors) the periods start from ``data``'s spectrum
+    (:func:`~hbis.identify.stage2.spectral_periods`), as the table's were read off Augusta's.
 
     Returns the :class:`~hbis.identify.cmaes.ParameterSpace` and the total mass [t] of the
     start, which the mass penalty of Eq 3.18 holds.
-
-    Raises
-    ------
-    ConfigError
-        The table is for 3 floors; other buildings need their own search.
     """
     names = parameter_names(n_floors)
-    table = {k: {n: v for n, v in THESIS_TABLE_3_5[k].items() if n != "m_s"} for k in ("x0", "lower", "upper")}
-    if set(names) != set(table["x0"]):
-        raise ConfigError(f"the default superstructure search (Table 3.5) is for 3 floors; the record has {n_floors}")
+    table = {k: {n: v for n, v in d.items() if n != "m_s"} for k, d in superstructure_table(n_floors).items()}
+    if data is not None and n_floors != 3:
+        periods = spectral_periods(data.base_acc, data.rel_acc, data.dt, n_floors)
+        table["x0"].update({f"T{i}": t for i, t in enumerate(periods, start=1)})
     given = {"x0": dict(x0 or {}), "lower": dict(lower or {}), "upper": dict(upper or {})}
     for label, mapping in given.items():
         unknown = sorted(set(mapping) - set(names))
@@ -212,11 +212,11 @@ def identify_building(
     findings += [Finding("isolation", name, f"{name} ended on its {side} bound of the stage-1 search")
                  for name, side in r1.on_bound.items()]
 
-    space, total = superstructure_search(s.rel_vel.shape[0], **over)
+    space, total = superstructure_search(s.rel_vel.shape[0], **over, data=s)
     r2 = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, rel_disp=s.rel_disp,
                                  total_mass=total, runs=superstructure_runs, seed=seed, scheduler=scheduler,
                                  checkpoint=ckpt("superstructure"), progress=progress)
-    findings += _bound_findings("superstructure", r2.identification.bound_hits, space)
+    findings += _bound_findings("superstructure", r2.identification.bound_hits, r2.identification.space)
     if not r2.periods_decreasing:
         findings.append(Finding("superstructure", "periods", "the identified periods do not decrease"))
     if not r2.node_pattern_ok:

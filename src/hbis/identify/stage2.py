@@ -26,7 +26,11 @@ What the data can and cannot fix
   signed sum that is not minimised by orthogonal modes, and the M-orthonormality it intends is
   satisfied by the whole continuum, with K_ss and the response changing along it. This module
   fixes the choice by a stated rule (:func:`complete_modes`): the M-orthonormal completion closest,
-  in the mass norm, to simple node-pattern shapes (mode n with n−1 sign changes, Eq 3.17b).
+  in the mass norm, to simple node-pattern shapes (mode n with n−1 sign changes, Eq 3.17b),
+  turned by optional angles ``rot1..rot{(N−1)(N−2)/2}`` [rad] within the continuum. The rule alone
+  is close to the Augusta building's modes and 9–25° away from a shear frame's
+  (docs/identification.md, Other buildings); the default search (:func:`superstructure_table`)
+  fits the angles.
 
 Response. Exact for a base acceleration linear between samples (first-order hold): per mode the
 state is advanced by the closed-form transition matrix and the exact load terms of a linearly
@@ -36,6 +40,8 @@ of :mod:`hbis.signal.sdof`, shared with the response spectra.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,6 +68,10 @@ __all__ = [
     "parameter_names",
     "superstructure_space",
     "THESIS_TABLE_3_5",
+    "superstructure_table",
+    "spectral_periods",
+    "rotation_count",
+    "with_angles",
     "SuperstructureFitness",
     "SuperstructureIdentification",
     "identify_superstructure",
@@ -91,7 +101,7 @@ def node_reference_shapes(n_floors: int) -> np.ndarray:
     return np.where(np.abs(r) < 1e-12, 0.0, r)
 
 
-def complete_modes(masses: np.ndarray, phi1: np.ndarray) -> np.ndarray:
+def complete_modes(masses: np.ndarray, phi1: np.ndarray, rotation: np.ndarray | None = None) -> np.ndarray:
     r"""Complete the first mode to an M-orthonormal modal matrix (Eq 3.17, generalised to N).
 
     Solves, for every candidate,
@@ -109,6 +119,10 @@ def complete_modes(masses: np.ndarray, phi1: np.ndarray) -> np.ndarray:
         Floor masses [t], > 0.
     phi1 : ndarray, shape (..., N)
         First mode (any scale; the roof component must be > 0 after the sign choice).
+    rotation : ndarray, shape (..., (N−1)(N−2)/2), optional
+        Angles [rad] that turn the completion within the M-orthonormal complement of φ_1: plane
+        rotations of the pairs (φ_i, φ_j), 2 ≤ i < j ≤ N, in that order (:func:`rotation_count`);
+        zero (or None) is the completion itself.
 
     Returns
     -------
@@ -144,7 +158,32 @@ def complete_modes(masses: np.ndarray, phi1: np.ndarray) -> np.ndarray:
     P = Yr - y1[..., :, None] * np.einsum("...i,...ik->...k", y1, Yr)[..., None, :]
     U, _, Vt = np.linalg.svd(P, full_matrices=False)
     Y = np.concatenate([y1[..., :, None], U @ Vt], axis=-1)
+    if rotation is not None:
+        Y = _turned(Y, np.asarray(rotation, dtype=float))
     return Y / s[..., :, None]
+
+
+def rotation_count(n_floors: int) -> int:
+    """Number of angles that turn the completed modes 2..N: (N−1)(N−2)/2."""
+    return (n_floors - 1) * (n_floors - 2) // 2
+
+
+def _turned(Y: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Columns 2..N of ``Y`` (..., N, N) turned by one plane rotation per pair (i, j), i < j, in
+    order; a zero angle leaves the pair exactly as it is."""
+    n = Y.shape[-1]
+    if angles.shape[-1] != rotation_count(n):
+        raise ModelError(f"complete_modes: {n} floors take {rotation_count(n)} angles, got {angles.shape[-1]}")
+    Y = Y.copy()
+    k = 0
+    for i in range(1, n):
+        for j in range(i + 1, n):
+            c, sn = np.cos(angles[..., k])[..., None], np.sin(angles[..., k])[..., None]
+            yi, yj = Y[..., :, i].copy(), Y[..., :, j].copy()
+            Y[..., :, i] = c * yi + sn * yj
+            Y[..., :, j] = c * yj - sn * yi
+            k += 1
+    return Y
 
 
 def roof_normalised(modes: np.ndarray) -> np.ndarray:
@@ -238,7 +277,8 @@ class ModalSuperstructure:
 
 
 def modal_superstructure(
-    masses: Sequence[float], periods: Sequence[float], damping: Sequence[float], phi1: Sequence[float]
+    masses: Sequence[float], periods: Sequence[float], damping: Sequence[float], phi1: Sequence[float],
+    rotation: Sequence[float] | None = None,
 ) -> ModalSuperstructure:
     """The stage-2 model of a parameter vector: modes completed by :func:`complete_modes`.
 
@@ -252,13 +292,16 @@ def modal_superstructure(
         Modal damping ratios.
     phi1 : sequence of float, length N
         First mode shape (any scale, positive roof).
+    rotation : sequence of float, optional
+        Angles [rad] of the higher modes (:func:`complete_modes`).
     """
     m = np.asarray(masses, dtype=float)
     return ModalSuperstructure(
         masses=m,
         frequencies_hz=1 / np.asarray(periods, dtype=float),
         damping=np.asarray(damping, dtype=float),
-        modes=roof_normalised(complete_modes(m, np.asarray(phi1, dtype=float))),
+        modes=roof_normalised(complete_modes(m, np.asarray(phi1, dtype=float),
+                                             None if rotation is None else np.asarray(rotation, dtype=float))),
     )
 
 
@@ -373,8 +416,9 @@ def energies(model: ModalSuperstructure, response: RelativeResponse, base_acc: n
 # identification
 
 
-def parameter_names(n_floors: int, *, free_total_mass: bool = False) -> tuple[str, ...]:
-    """Canonical stage-2 parameter names: m1..mN, [m_s], T1..TN, zeta1..zetaN, phi1..phi{N−1}."""
+def parameter_names(n_floors: int, *, free_total_mass: bool = False, rotations: bool = False) -> tuple[str, ...]:
+    """Canonical stage-2 parameter names: m1..mN, [m_s], T1..TN, zeta1..zetaN, phi1..phi{N−1},
+    [rot1..rot{(N−1)(N−2)/2}] (the angles of the higher modes, :func:`complete_modes`)."""
     n = int(n_floors)
     if n < 1:
         raise ConfigError(f"n_floors must be >= 1, got {n_floors}")
@@ -384,10 +428,12 @@ def parameter_names(n_floors: int, *, free_total_mass: bool = False) -> tuple[st
     names += [f"T{i}" for i in range(1, n + 1)]
     names += [f"zeta{i}" for i in range(1, n + 1)]
     names += [f"phi{i}" for i in range(1, n)]
+    if rotations:
+        names += [f"rot{k}" for k in range(1, rotation_count(n) + 1)]
     return tuple(names)
 
 
-_UNITS = {"m": "t", "T": "s", "z": "", "p": ""}
+_UNITS = {"m": "t", "T": "s", "z": "", "p": "", "r": "rad"}
 
 
 def superstructure_space(
@@ -399,14 +445,15 @@ def superstructure_space(
 ) -> ParameterSpace:
     """Stage-2 search space from name → value mappings (names of :func:`parameter_names`).
 
-    The number of floors and whether ``m_s`` is a parameter are read from the keys; every
+    The number of floors, whether ``m_s`` is a parameter and whether the higher modes' angles are
+    (``rot…``) are read from the keys; every
     mapping must hold exactly the same keys. With ``log_periods`` (default) the periods are
     searched in log coordinates: Table 3.5's period ranges span up to 50× (0.02–1 s), and in
     linear coordinates the basin of a 20 Hz mode is a fraction of a percent of its range.
     """
     keys = set(x0)
     n = sum(1 for k in keys if k.startswith("T"))
-    names = parameter_names(n, free_total_mass="m_s" in keys)
+    names = parameter_names(n, free_total_mass="m_s" in keys, rotations=any(k.startswith("rot") for k in keys))
     for label, mapping in (("x0", x0), ("lower", lower), ("upper", upper)):
         if set(mapping) != set(names):
             missing = sorted(set(names) - set(mapping))
@@ -435,15 +482,109 @@ THESIS_TABLE_3_5: dict[str, dict[str, float]] = {
 }
 
 
-def _split(X: np.ndarray, n: int, free_total_mass: bool):
+#: Bound [rad] of the angles that turn the completed higher modes (:func:`complete_modes`): a
+#: quarter turn exchanges two modes (and their periods), so half of one holds every shape once.
+ROTATION_BOUND = math.pi / 4
+#: Initial step (fraction of each range) of the warm search that turns the higher modes from the
+#: completion's optimum (:func:`identify_superstructure`): searched cold with the rest, the angles
+#: mix the modes and most runs end with one switched off (docs/identification.md, Other buildings).
+TURN_STEP = 0.05
+#: Lower bound of a floor's mass over its equal-share start when no table gives the floors: a
+#: roof of a third of the other floors' mass lies within it.
+FLOOR_SHARE_LOWER = 0.3
+
+
+#: Band [Hz] in which :func:`spectral_periods` looks for the modes, and its segment length [s]
+#: (the fitted window of Sec 3.5.2: the records hold the floors' vibration for a few seconds).
+SPECTRAL_BAND_HZ = (1.0, 50.0)
+SPECTRAL_SEGMENT_S = 2.0
+
+
+def spectral_periods(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float, n_floors: int) -> tuple[float, ...]:
+    """Start periods [s] of stage 2 read off the record, as the thesis read Table 3.5's off the
+    Fourier amplitude spectra of the recorded accelerations (Sec 3.5.3): the ``n_floors`` highest
+    peaks of the fixed-base superstructure's frequency response Σ_floors |S_ba/S_bb|² (Welch
+    estimates over :data:`SPECTRAL_SEGMENT_S` segments of the base acceleration ``base_acc``
+    and the relative floor accelerations ``rel_acc`` (N, n_samples), both m/s²) in
+    :data:`SPECTRAL_BAND_HZ`, each at least 20 % in frequency from a higher one. The spectrum of
+    the floors alone peaks at the isolated building's modes, not the fixed-base ones stage 2
+    fits. Missing peaks (a short or quiet record) continue the last period as T/k. Decreasing."""
+    from scipy import signal
+
+    x = np.asarray(base_acc, dtype=float)
+    fs = 1.0 / dt
+    nper = max(8, min(x.size, int(round(SPECTRAL_SEGMENT_S * fs))))
+    f, sbb = signal.welch(x, fs, nperseg=nper)
+    sbb = np.where(sbb > 0, sbb, np.inf)
+    frf = sum(np.abs(signal.csd(x, y, fs, nperseg=nper)[1]) ** 2 for y in np.atleast_2d(rel_acc)) / sbb**2
+    inside = (f >= SPECTRAL_BAND_HZ[0]) & (f <= SPECTRAL_BAND_HZ[1])
+    peak = np.flatnonzero(inside[1:-1] & (frf[1:-1] > frf[:-2]) & (frf[1:-1] >= frf[2:])) + 1
+    chosen: list[float] = []
+    for i in peak[np.argsort(frf[peak])[::-1]]:
+        if len(chosen) == n_floors:
+            break
+        if all(abs(f[i] - c) > 0.2 * min(f[i], c) for c in chosen):
+            chosen.append(float(f[i]))
+    periods = sorted((1.0 / c for c in chosen), reverse=True) or [THESIS_TABLE_3_5["x0"]["T1"]]
+    while len(periods) < n_floors:
+        periods.append(periods[-1] * len(periods) / (len(periods) + 1))
+    return tuple(periods)
+
+
+def superstructure_table(n_floors: int) -> dict[str, dict[str, float]]:
+    """Start point and bounds of stage 2's search for ``n_floors`` floors (names of
+    :func:`parameter_names` with ``m_s``): :data:`THESIS_TABLE_3_5` for 3 floors;
+    for another number the table's construction (docs/identification.md, Other buildings): its
+    superstructure mass m_s (and ±15 %) in equal floors — the table's masses came from the floor
+    areas, which a record does not hold —, each searched from :data:`FLOOR_SHARE_LOWER` of its
+    start up to m_s; periods from T1 = 0.15 s as T1/n, in [0.02, 1] s; 1 % damping in [0, 10 %]; a
+    first mode linear in height, in [0, 1]. Stage 2 identifies mass ratios only (the synthesis' λ sets the scale), so m_s fixes the units, not
+    the building."""
+    n = int(n_floors)
+    if n == 3:
+        return {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}
+    names = parameter_names(n, free_total_mass=True)  # raises for n < 1
+    t = THESIS_TABLE_3_5
+    m_s = t["x0"]["m_s"]
+    x0 = {"m_s": m_s, **{f"m{i}": m_s / n for i in range(1, n + 1)},
+          **{f"T{i}": t["x0"]["T1"] / i for i in range(1, n + 1)},
+          **{f"zeta{i}": t["x0"]["zeta1"] for i in range(1, n + 1)}, **{f"phi{i}": i / n for i in range(1, n)}}
+    lower = {"m_s": t["lower"]["m_s"], **{f"m{i}": FLOOR_SHARE_LOWER * m_s / n for i in range(1, n + 1)},
+             **{f"T{i}": t["lower"]["T3"] for i in range(1, n + 1)},
+             **{f"zeta{i}": 0.0 for i in range(1, n + 1)}, **{f"phi{i}": 0.0 for i in range(1, n)}}
+    upper = {"m_s": t["upper"]["m_s"], **{f"m{i}": m_s for i in range(1, n + 1)},
+             **{f"T{i}": t["upper"]["T1"] for i in range(1, n + 1)},
+             **{f"zeta{i}": t["upper"]["zeta1"] for i in range(1, n + 1)}, **{f"phi{i}": 1.0 for i in range(1, n)}}
+    return {k: {name: d[name] for name in names} for k, d in (("x0", x0), ("lower", lower), ("upper", upper))}
+
+
+def with_angles(space: ParameterSpace, x: Sequence[float]) -> ParameterSpace:
+    """``space`` (without angles) with the higher modes' angles added (:func:`parameter_names`
+    order), started at ``x`` and zero angles (the completion), every step :data:`TURN_STEP` of
+    its range: a warm search around ``x``."""
+    n = sum(1 for k in space.names if k.startswith("T"))
+    k = rotation_count(n)
+    return dataclasses.replace(
+        space, names=tuple(space.names) + tuple(f"rot{i}" for i in range(1, k + 1)),
+        x0=tuple(map(float, x)) + (0.0,) * k, lower=tuple(space.lower) + (-ROTATION_BOUND,) * k,
+        upper=tuple(space.upper) + (ROTATION_BOUND,) * k, sigma0=TURN_STEP,
+        units=tuple(space.units) + ("rad",) * k, log_scale=tuple(space.log_scale) + (False,) * k)
+
+
+def _split(X: np.ndarray, names: Sequence[str]):
+    """(masses, total or None, periods, damping, φ1 with roof 1, angles or None) of the rows of
+    ``X`` in the order of ``names`` (:func:`parameter_names`)."""
     X = np.atleast_2d(X)
+    n = sum(1 for k in names if k.startswith("T"))
+    free_total_mass = "m_s" in names
     j = n + int(free_total_mass)
     masses = X[:, :n]
     total = X[:, n] if free_total_mass else None
     periods = X[:, j:j + n]
     zetas = X[:, j + n:j + 2 * n]
-    phi1 = np.concatenate([X[:, j + 2 * n:], np.ones((X.shape[0], 1))], axis=1)
-    return masses, total, periods, zetas, phi1
+    phi1 = np.concatenate([X[:, j + 2 * n:j + 3 * n - 1], np.ones((X.shape[0], 1))], axis=1)
+    rot = X[:, j + 3 * n - 1:] if any(k.startswith("rot") for k in names) else None
+    return masses, total, periods, zetas, phi1, rot
 
 
 @dataclass(frozen=True)
@@ -486,7 +627,7 @@ class SuperstructureFitness:
             )
         n = v.shape[0]
         free = "m_s" in self.names
-        expected = parameter_names(n, free_total_mass=free)
+        expected = parameter_names(n, free_total_mass=free, rotations=any(k.startswith("rot") for k in self.names))
         if tuple(self.names) != expected:
             raise ConfigError(f"stage 2: parameters {tuple(self.names)} do not match the {n} floors; expected {expected}")
         if not free and not (self.total_mass is not None and self.total_mass > 0):
@@ -503,8 +644,8 @@ class SuperstructureFitness:
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         n = self.n_floors
-        masses, total, periods, zetas, phi1 = _split(np.asarray(X, dtype=float), n, "m_s" in self.names)
-        modes = complete_modes(masses, phi1)
+        masses, total, periods, zetas, phi1, rot = _split(np.asarray(X, dtype=float), self.names)
+        modes = complete_modes(masses, phi1, rot)
         W, _ = _participations(masses, modes)
         sse_v, sse_a = modal_squared_errors(2 * np.pi / periods, zetas, W, self.base_acc, self.dt, self.rel_vel,
                                             self.rel_acc)
@@ -584,8 +725,16 @@ def identify_superstructure(
     progress: bool | None = None,
     tol_x: float = 0.005,
     tol_f: float = 0.01,
+    turn_runs: int = 2,
 ) -> SuperstructureIdentification:
     """Identify the fixed-base superstructure from the relative floor response (Sec 3.5).
+
+    The search of ``space`` completes the higher modes by :func:`complete_modes`' rule; with
+    three floors or more, a warm search (``turn_runs`` runs at :data:`TURN_STEP`) then frees the
+    angles that turn them (:func:`with_angles`), every other parameter from that optimum, and
+    replaces it if its fitness is lower by more than ``tol_f`` (relative: what the repeatability
+    counts as the same optimum): the rule fits the Augusta building's modes, not a shear frame's
+    (docs/identification.md, Other buildings).
 
     Parameters
     ----------
@@ -604,7 +753,11 @@ def identify_superstructure(
     window_s : float
         Length of the fitted window from the first sample (2 s in Sec 3.5.2).
     runs, seed, popsize, options, scheduler, checkpoint, progress, tol_x, tol_f
-        Passed to :func:`hbis.identify.cmaes.minimize`.
+        Passed to :func:`hbis.identify.cmaes.minimize` (of the first search; the warm one has no
+        checkpoint).
+    turn_runs : int
+        Runs of the warm search of the angles; 0 keeps the rule's modes (as does a ``space`` that
+        holds the angles already, or fewer than three floors).
 
     Returns
     -------
@@ -625,8 +778,16 @@ def identify_superstructure(
         checkpoint=checkpoint, progress=progress, tol_x=tol_x, tol_f=tol_f,
     )
     n = fitness.n_floors
-    masses, _, periods, zetas, phi1 = _split(np.asarray(result.best_x), n, "m_s" in space.names)
-    model = modal_superstructure(masses[0], periods[0], zetas[0], phi1[0])
+    if turn_runs > 0 and rotation_count(n) and not any(k.startswith("rot") for k in space.names):
+        turned = with_angles(result.space, result.best_x)
+        again = minimize(
+            dataclasses.replace(fitness, names=turned.names), turned, runs=turn_runs, seed=seed, popsize=popsize,
+            options=options, scheduler=scheduler, progress=progress, tol_x=tol_x, tol_f=tol_f,
+        )
+        if again.best_f < (1 - tol_f) * result.best_f:  # a better optimum, not the same one again
+            result = again
+    masses, _, periods, zetas, phi1, rot = _split(np.asarray(result.best_x), result.space.names)
+    model = modal_superstructure(masses[0], periods[0], zetas[0], phi1[0], None if rot is None else rot[0])
     resp = relative_response(model, a_b[:n_w], dt)
     disp = None
     if rel_disp is not None:
