@@ -11,6 +11,7 @@ from scipy import signal
 from scipy.optimize import minimize as scipy_minimize
 
 from hbis.errors import ConfigError, ModelError, RecordError
+from hbis.identify.datasets import load_processed, superstructure_data
 from hbis.identify.fitness import nrmse
 from hbis.identify.stage2 import (
     SPECTRAL_SEGMENT_S,
@@ -32,6 +33,7 @@ from hbis.identify.stage2 import (
 )
 from hbis.identify.pipeline import superstructure_search
 from conftest import shared_path, twin09_path
+from buildings import BUILDINGS, write_dataset
 from loop_injection import LIGHT as LIGHT_SPECIMEN, shear_frame
 
 # Table 3.6, test 9
@@ -430,3 +432,25 @@ def test_default_search_for_other_numbers_of_floors():
         assert [space.x0[space.index(f"T{i + 1}")] for i in range(n)] == list(periods)
         assert total == pytest.approx(table["x0"]["m_s"])
     assert superstructure_table(3) == {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}
+
+
+def test_stage2_on_a_two_storey_frames_raw_record(tmp_path):
+    # the whole chain (raw record → processing → the default search started from the record's
+    # spectrum) on a two-storey shear frame, against its eigenproblem, to the twin-record targets
+    # (3 %, 1.5 points, 0.05; measured 0.5 %, 0.3 points, 0.03, mass shares 1.3 %); the cold runs
+    # stop short (fitness 0.042, shares 10-14 % off) of the optimum the warm restart reaches (0.0050)
+    write_dataset(tmp_path, "two", None, "medium", 3)
+    masses, storeys, damping = BUILDINGS["two"][:3]
+    true = shear_frame(masses, storeys, damping)
+    s = superstructure_data(load_processed(tmp_path, ["A"])[0])
+    space, total = superstructure_search(2, data=s)
+    res = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
+                                  scheduler=None)
+    cold = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
+                                   scheduler=None, turn_runs=0)
+    got = res.model
+    np.testing.assert_allclose(got.frequencies_hz, true.frequencies_hz, rtol=0.03)
+    np.testing.assert_allclose(got.damping, true.damping, atol=0.015)
+    np.testing.assert_allclose(got.modes, true.modes, atol=0.05)
+    np.testing.assert_allclose(got.masses / got.masses.sum(), true.masses / true.masses.sum(), rtol=0.03)
+    assert res.identification.best_f < 0.5 * cold.identification.best_f

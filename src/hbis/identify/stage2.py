@@ -485,9 +485,10 @@ THESIS_TABLE_3_5: dict[str, dict[str, float]] = {
 #: Bound [rad] of the angles that turn the completed higher modes (:func:`complete_modes`): a
 #: quarter turn exchanges two modes (and their periods), so half of one holds every shape once.
 ROTATION_BOUND = math.pi / 4
-#: Initial step (fraction of each range) of the warm search that turns the higher modes from the
-#: completion's optimum (:func:`identify_superstructure`): searched cold with the rest, the angles
-#: mix the modes and most runs end with one switched off (docs/identification.md, Other buildings).
+#: Initial step (fraction of each range) of the warm search from the first search's optimum that
+#: also turns the higher modes (:func:`identify_superstructure`): searched cold with the rest, the
+#: angles mix the modes and most runs end with one switched off (docs/identification.md, Other
+#: buildings).
 TURN_STEP = 0.05
 #: Lower bound of a floor's mass over its equal-share start when no table gives the floors: a
 #: roof of a third of the other floors' mass lies within it.
@@ -729,12 +730,13 @@ def identify_superstructure(
 ) -> SuperstructureIdentification:
     """Identify the fixed-base superstructure from the relative floor response (Sec 3.5).
 
-    The search of ``space`` completes the higher modes by :func:`complete_modes`' rule; with
-    three floors or more, a warm search (``turn_runs`` runs at :data:`TURN_STEP`) then frees the
-    angles that turn them (:func:`with_angles`), every other parameter from that optimum, and
-    replaces it if its fitness is lower by more than ``tol_f`` (relative: what the repeatability
-    counts as the same optimum): the rule fits the Augusta building's modes, not a shear frame's
-    (docs/identification.md, Other buildings).
+    The search of ``space`` completes the higher modes by :func:`complete_modes`' rule; a warm
+    search (``turn_runs`` runs at :data:`TURN_STEP`) then starts from its optimum with the angles
+    that turn them freed (:func:`with_angles`; none below three floors), and replaces it if its
+    fitness is lower by more than ``tol_f`` (relative: what the repeatability counts as the same
+    optimum). The rule fits the Augusta building's modes, not a shear frame's, and cold runs on
+    a two-storey frame stop short of an optimum the warm restart reaches (docs/identification.md,
+    Other buildings).
 
     Parameters
     ----------
@@ -756,8 +758,8 @@ def identify_superstructure(
         Passed to :func:`hbis.identify.cmaes.minimize` (of the first search; the warm one has no
         checkpoint).
     turn_runs : int
-        Runs of the warm search of the angles; 0 keeps the rule's modes (as does a ``space`` that
-        holds the angles already, or fewer than three floors).
+        Runs of the warm search; 0 keeps the first search's result and the rule's modes (as does a
+        ``space`` that holds the angles already).
 
     Returns
     -------
@@ -778,7 +780,7 @@ def identify_superstructure(
         checkpoint=checkpoint, progress=progress, tol_x=tol_x, tol_f=tol_f,
     )
     n = fitness.n_floors
-    if turn_runs > 0 and rotation_count(n) and not any(k.startswith("rot") for k in space.names):
+    if turn_runs > 0 and not any(k.startswith("rot") for k in space.names):
         turned = with_angles(result.space, result.best_x)
         again = minimize(
             dataclasses.replace(fitness, names=turned.names), turned, runs=turn_runs, seed=seed, popsize=popsize,

@@ -1,0 +1,77 @@
+"""Raw release records of shear-frame buildings other than Augusta, in the record format.
+
+Two tests per building (shared/DATA_FORMAT.md: a 5-s hold at the push, the release, accelerations in
+g with 2 mg noise and offsets, the base displacement with 0.05 mm noise, the push force), made by the
+engine from shear frames of 2, 3 and 4 storeys, whose fixed-base higher modes are not stage 2's
+node-pattern completion; declared effects only, or one effect of :data:`loop_injection.FAMILIES`.
+For the chain's tests on other buildings and ``solvers_bench/other_buildings.py``.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+from pathlib import Path
+
+import numpy as np
+
+from loop_injection import FAMILIES, shear_frame
+
+from hbis.engine import Release
+from hbis.identify.stage1 import IsolationParameters
+from hbis.io.units import G
+from hbis.loop.release.diagnose import BaseModel
+from hbis.loop.release.effects import simulate_channels
+from hbis.model.sensors import SensorEffect
+
+
+#: name → (floor masses t, storey stiffnesses kN/m, damping ratios, building mass t, slider load kN)
+BUILDINGS = {
+    "two": ([600.0, 420.0], [6.0e5, 4.0e5], [0.03, 0.04], 1600.0, 9000.0),
+    "three": ([600.0, 450.0, 300.0], [8.0e5, 6.0e5, 4.0e5], [0.03, 0.04, 0.04], 2000.0, 12000.0),
+    "four": ([420.0, 400.0, 380.0, 250.0], [9.0e5, 8.0e5, 6.5e5, 4.0e5], [0.03, 0.04, 0.04, 0.03], 2100.0, 12000.0),
+}
+#: two tests: (id, u0 m, k0, k1 kN/m per bearing, Q kN, μ)
+TESTS = (("A", 0.11, 1500.0, 420.0, 28.0, 0.010), ("B", 0.08, 1650.0, 450.0, 26.0, 0.0095))
+FS_HZ, HOLD_S, RECORD_S = 1000.0, 5.0, 40.0
+
+
+def write_dataset(folder: Path, building: str, family: str | None, size: str, seed: int) -> dict:
+    """Two raw release tests of ``building`` with one injected effect of ``family`` (None: declared
+    effects only) in ``folder``; returns what was injected."""
+    masses, storeys, damping, m_total, n_kn = BUILDINGS[building]
+    base = BaseModel(shear_frame(masses, storeys, damping), 1.0)
+    n = len(masses)
+    rng = np.random.default_rng(seed)
+    inject, truth = FAMILIES[family](rng, size) if family else (None, {})
+    names = ["GFL-X"] + [f"{i}FL-X" for i in range(1, n + 1)]
+    dt = 1.0 / FS_HZ
+    for tid, u0, k0, k1, q, mu in TESTS:
+        b = base.building(IsolationParameters(k0 / m_total, k1 / m_total, q / m_total, mu * n_kn / m_total, 0.0,
+                                              m=m_total))
+        if inject is not None and not isinstance(inject, SensorEffect):
+            b = inject(b)
+        levels = {f"{q_}{i}": (q_, i) for q_ in ("disp", "acc") for i in range(n + 1)}
+        ch = simulate_channels([b], u0, dt, int(RECORD_S * FS_HZ), levels)
+        hold = int(HOLD_S * FS_HZ)
+        clean = {names[i]: np.concatenate([np.zeros(hold), ch[f"acc{i}"][0]]) for i in range(n + 1)}  # m/s²
+        clean["X-base"] = np.concatenate([np.full(hold, u0), ch["disp0"][0]])  # m
+        if isinstance(inject, SensorEffect):  # the bench's channels: u_b is the base displacement
+            key = "X-base" if inject.channel == "u_b" else inject.channel
+            clean[key] = inject.apply(clean[key], dt)
+        cols = {c: x / G + 2e-3 * rng.standard_normal(x.size) + rng.uniform(-1e-3, 1e-3)
+                for c, x in clean.items() if c != "X-base"}
+        disp = clean["X-base"]
+        cols["X-base"] = disp + 5e-5 * rng.standard_normal(disp.size)
+        meta = {"test_id": tid, "kind": "release", "sampling_rate_hz": FS_HZ, "u0_m": u0,
+                "u_res_m": float(disp[-1]), "push_force_kN": float(Release(u0).push_force(b)),
+                "channels": {**{c: {"quantity": "acceleration", "unit": "g", "level": i} for i, c in enumerate(names)},
+                             "X-base": {"quantity": "displacement", "unit": "m", "level": 0}},
+                "notes": f"synthetic {n}-storey shear frame ({family or 'declared effects only'}), hbis engine"}
+        (folder / f"{tid}.json").write_text(json.dumps(meta, indent=1))
+        t = np.arange(disp.size) * dt
+        with gzip.open(folder / f"{tid}.csv.gz", "wt") as fh:
+            fh.write(",".join(["time", *cols]) + "\n")
+            rows = np.column_stack([t, *cols.values()])
+            np.savetxt(fh, rows, fmt=["%.3f"] + ["%.6g"] * len(cols), delimiter=",")
+    return truth
