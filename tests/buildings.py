@@ -3,7 +3,7 @@
 Two tests per building (shared/DATA_FORMAT.md: a 5-s hold at the push, the release, accelerations in
 g with 2 mg noise and offsets, the base displacement with 0.05 mm noise, the push force), made by the
 engine from shear frames of 2, 3 and 4 storeys, whose fixed-base higher modes are not stage 2's
-node-pattern completion; declared effects only, or one effect of :data:`loop_injection.FAMILIES`.
+node-pattern completion, or from the Augusta twins' declared building; declared effects only, or one effect of :data:`loop_injection.FAMILIES`.
 For the chain's tests on other buildings and ``solvers_bench/other_buildings.py``.
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from loop_injection import FAMILIES, shear_frame
+from loop_injection import AUGUSTA, FAMILIES, shear_frame
 
 from hbis.engine import Release
 from hbis.identify.stage1 import IsolationParameters
@@ -25,13 +25,18 @@ from hbis.loop.release.effects import simulate_channels
 from hbis.model.sensors import SensorEffect
 
 
-#: name → (floor masses t, storey stiffnesses kN/m, damping ratios, building mass t, slider load kN)
+#: name → (fixed-base superstructure at λ = 1, building mass t, slider load kN, two tests: (id, u0 m,
+#: k0, k1 kN/m per bearing, Q kN, μ)); the Augusta twins' declared building with its own tests for
+#: the chain on the building the method was written for
 BUILDINGS = {
-    "two": ([600.0, 420.0], [6.0e5, 4.0e5], [0.03, 0.04], 1600.0, 9000.0),
-    "three": ([600.0, 450.0, 300.0], [8.0e5, 6.0e5, 4.0e5], [0.03, 0.04, 0.04], 2000.0, 12000.0),
-    "four": ([420.0, 400.0, 380.0, 250.0], [9.0e5, 8.0e5, 6.5e5, 4.0e5], [0.03, 0.04, 0.04, 0.03], 2100.0, 12000.0),
+    "two": (shear_frame([600.0, 420.0], [6.0e5, 4.0e5], [0.03, 0.04]), 1600.0, 9000.0, None),
+    "three": (shear_frame([600.0, 450.0, 300.0], [8.0e5, 6.0e5, 4.0e5], [0.03, 0.04, 0.04]), 2000.0, 12000.0, None),
+    "four": (shear_frame([420.0, 400.0, 380.0, 250.0], [9.0e5, 8.0e5, 6.5e5, 4.0e5], [0.03, 0.04, 0.04, 0.03]),
+             2100.0, 12000.0, None),
+    "augusta": (AUGUSTA.superstructure, AUGUSTA.mass_t, AUGUSTA.slider_load_kN,
+                tuple(t[:6] for t in AUGUSTA.tests)),
 }
-#: two tests: (id, u0 m, k0, k1 kN/m per bearing, Q kN, μ)
+#: the shear frames' two tests: (id, u0 m, k0, k1 kN/m per bearing, Q kN, μ)
 TESTS = (("A", 0.11, 1500.0, 420.0, 28.0, 0.010), ("B", 0.08, 1650.0, 450.0, 26.0, 0.0095))
 FS_HZ, HOLD_S, RECORD_S = 1000.0, 5.0, 40.0
 
@@ -39,14 +44,14 @@ FS_HZ, HOLD_S, RECORD_S = 1000.0, 5.0, 40.0
 def write_dataset(folder: Path, building: str, family: str | None, size: str, seed: int) -> dict:
     """Two raw release tests of ``building`` with one injected effect of ``family`` (None: declared
     effects only) in ``folder``; returns what was injected."""
-    masses, storeys, damping, m_total, n_kn = BUILDINGS[building]
-    base = BaseModel(shear_frame(masses, storeys, damping), 1.0)
-    n = len(masses)
+    superstructure, m_total, n_kn, tests = BUILDINGS[building]
+    base = BaseModel(superstructure, 1.0)
+    n = superstructure.n_floors
     rng = np.random.default_rng(seed)
     inject, truth = FAMILIES[family](rng, size) if family else (None, {})
     names = ["GFL-X"] + [f"{i}FL-X" for i in range(1, n + 1)]
     dt = 1.0 / FS_HZ
-    for tid, u0, k0, k1, q, mu in TESTS:
+    for tid, u0, k0, k1, q, mu in tests or TESTS:
         b = base.building(IsolationParameters(k0 / m_total, k1 / m_total, q / m_total, mu * n_kn / m_total, 0.0,
                                               m=m_total))
         if inject is not None and not isinstance(inject, SensorEffect):

@@ -440,8 +440,7 @@ def test_stage2_on_a_two_storey_frames_raw_record(tmp_path):
     # (3 %, 1.5 points, 0.05; measured 0.5 %, 0.3 points, 0.03, mass shares 1.3 %); the cold runs
     # stop short (fitness 0.042, shares 10-14 % off) of the optimum the warm restart reaches (0.0050)
     write_dataset(tmp_path, "two", None, "medium", 3)
-    masses, storeys, damping = BUILDINGS["two"][:3]
-    true = shear_frame(masses, storeys, damping)
+    true = BUILDINGS["two"][0]
     s = superstructure_data(load_processed(tmp_path, ["A"])[0])
     space, total = superstructure_search(2, data=s)
     res = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,

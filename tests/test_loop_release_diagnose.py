@@ -146,6 +146,21 @@ def test_floors_heavier_than_a_tests_mass_are_cut_and_reported():
     assert np.isfinite(d.heldout_error_after)
 
 
+def test_tests_whose_masses_disagree_are_reported():
+    # the same building, one test's stage-1 mass 25 % low (as a near-resonant roof DOF biases it on
+    # a shear frame's record, solvers_bench/other_buildings.py): stated as a finding of stage 1
+    # beyond twice Table 3.3's scatter (7.8 %), silent at the twins' 5 %
+    base, data, start, _ = synthetic(None, "medium", 3)
+    settings = ReleaseSettings(max_rounds=0, fit_evaluations=40, heldout_evaluations=40)
+    for factor, reported in ((0.75, True), (0.95, False)):
+        biased = {**start, "B": dataclasses.replace(start["B"], m=factor * start["B"].m)}
+        d = diagnose_release_data(base, data[:1], data[1:], biased, settings=settings)
+        masses = [f for f in d.findings if (f.stage, f.what) == ("isolation", "mass")]
+        assert bool(masses) == reported
+        if reported:
+            assert "test B" in masses[0].detail and "33%" in masses[0].detail, masses[0].detail
+
+
 def test_a_diagnosis_without_a_heldout_test_says_that_the_bic_alone_decides():
     base, data, start, _ = synthetic(None, "medium", 3)
     settings = ReleaseSettings(max_rounds=0, fit_evaluations=40, heldout_evaluations=40)

@@ -107,6 +107,9 @@ UNUSED = frozenset(RATIOS) - frozenset(SEARCHED)
 _WALL = 1e3
 #: Largest share of a test's mass the floors may take (:meth:`BaseModel.lam_for`).
 FLOOR_SHARE_MAX = 0.95
+#: Spread (largest over smallest, minus one) of the tests' stage-1 masses beyond which the
+#: diagnosis states it: twice the 7.8 % of the eight Augusta tests' (Table 3.3, 2226–2400 t).
+MASS_SPREAD_MAX = 0.156
 #: Relative push-force mismatch below which a test's mass is kept (:meth:`BaseModel.scaled`).
 MASS_SCALE_RTOL = 1e-9
 #: Share of a probed channel offset that the current residual's mean must reach, with its sign,
@@ -1002,6 +1005,17 @@ class Diagnosis:
 
 def _base_findings(base: BaseModel, start: Mapping[str, IsolationParameters]) -> list[Finding]:
     out = []
+    masses = {t: iso.m for t, iso in start.items() if iso.m}
+    if len(masses) > 1:
+        light, heavy = min(masses, key=masses.get), max(masses, key=masses.get)
+        spread = masses[heavy] / masses[light] - 1
+        if spread > MASS_SPREAD_MAX:
+            out.append(Finding("isolation", "mass",
+                               f"the tests' masses from stage 1 span {masses[light]:.0f} t (test {light}) to "
+                               f"{masses[heavy]:.0f} t (test {heavy}), {spread:.0%} on one building, more than "
+                               f"twice the Augusta tests' scatter: stage 1 is biased on at least one (by an "
+                               f"effect the model lacks, or by floors its rigid superstructure cannot follow), "
+                               f"and with its ratios the mass its push force gives"))
     for t, iso in start.items():
         lam = base.lam_for(iso)
         if lam < base.lam:
