@@ -56,7 +56,7 @@ from hbis.identify.datasets import IsolationData, isolation_data, load_processed
 from hbis.identify.pipeline import Finding, identify_building
 from hbis.identify.stage1 import DEFAULT_SEARCH, IsolationParameters, identify_isolation
 from hbis.identify.stage2 import ModalSuperstructure
-from hbis.identify.synthesis import full_building
+from hbis.identify.synthesis import full_building, refine_isolation
 from hbis.model import Building, Superstructure
 from hbis.signal.window import white_noise_sigma
 from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds, split_tests
@@ -1147,8 +1147,10 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
                   mass_t: float | None = None
                   ) -> tuple[BaseModel, dict[str, IsolationParameters], tuple[Finding, ...]]:
     """The identified model the loop starts from: the identification pipeline
-    (:func:`hbis.identify.pipeline.identify_building`, without refinement) on the first record,
-    stage 1 on the others.
+    (:func:`hbis.identify.pipeline.identify_building`) on the first record, stage 1 on the others;
+    every test's stage 1 refined on the flexible model (:func:`hbis.identify.synthesis.refine_isolation`):
+    on a building whose floors move much, the rigid stage 1 is a start the loop's warm refits
+    cannot leave (docs/loop_release.md, The whole chain on other buildings).
 
     Parameters
     ----------
@@ -1202,18 +1204,30 @@ def identify_base(records, *, runs: int = 1, superstructure_runs: int = 6, seed:
                              f"(load cell): the mass is {how}"))
     first_mass = None if records[0].test_id in has_push else (mass if mass is not None else NOMINAL_MASS_T)
     first = _retrying(lambda n: identify_building(records[0], isolation_runs=n, superstructure_runs=superstructure_runs,
-                                                  refine=False, seed=seed, scheduler=scheduler, progress=False,
+                                                  refine=True, seed=seed, scheduler=scheduler, progress=False,
                                                   mass_t=first_mass),
                       lambda r: r.isolation.on_bound, records[0].test_id, runs, found)
-    start[first.test_id] = first.isolation.parameters
+    start[first.test_id] = first.isolation_final.parameters
     found += [f for f in first.findings if not (f.stage == "isolation" and f.what in UNUSED)]
     if mass is None:
-        mass = first.isolation.parameters.m
+        mass = first.isolation_final.parameters.m
+    superstructure, lam = first.superstructure.model, first.synthesis.lam
+
+    def refined(pr, iso: IsolationParameters) -> IsolationParameters:
+        d = isolation_data(pr)
+        try:
+            return refine_isolation(iso, superstructure, lam, disp=d.disp, vel=d.vel, dt=d.dt, u0=d.u0,
+                                    push_force_kN=d.push_force_kN, seed=seed, scheduler=scheduler).parameters
+        except HbisError as exc:
+            found.append(Finding("refinement", "isolation", f"test {pr.test_id}: the flexible refit failed ({exc}); "
+                                 "its rigid stage 1 is kept"))
+            return iso
+
     for pr in records[1:]:
-        if pr.test_id not in start:
-            start[pr.test_id] = stage1(pr, None if pr.test_id in has_push else mass)
+        rigid = start.get(pr.test_id) or stage1(pr, None if pr.test_id in has_push else mass)
+        start[pr.test_id] = refined(pr, rigid)
     start = {pr.test_id: start[pr.test_id] for pr in records}  # in the records' order
-    return BaseModel(first.superstructure.model, first.synthesis.lam), start, tuple(found)
+    return BaseModel(superstructure, lam), start, tuple(found)
 
 
 #: IPOP-CMA-ES runs of stage 1 when the loop's first runs end with a parameter other than ζ on a
