@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -12,11 +13,12 @@ from hbis.engine import Release, simulate_model
 from hbis.errors import ConfigError
 from hbis.identify.datasets import isolation_data, load_processed, superstructure_data
 from hbis.identify.fitness import isolation_fitness, nrmse
-from hbis.identify.stage1 import IsolationParameters, identify_isolation
+from hbis.identify.stage1 import DEFAULT_SEARCH, IsolationParameters, identify_isolation
 from hbis.identify.stage2 import (
     THESIS_TABLE_3_5,
     ModalSuperstructure,
     identify_superstructure,
+    modal_superstructure,
     superstructure_space,
 )
 from hbis.identify.synthesis import full_building, refine_isolation, synthesize
@@ -130,3 +132,21 @@ def test_synthesis_of_identified_stages_is_no_worse_than_the_stages():
     assert syn2.fitness <= 0.6 * syn.fitness and syn2.fitness <= 2 * s2.identification.best_f
     assert np.all(np.array(syn2.nrmse["vel"]) <= np.array(syn.nrmse["vel"]))
     assert syn2.superstructure_mass == pytest.approx(1602.4, rel=0.01)
+
+
+def test_refinement_starts_outside_the_physical_bounds():
+    """Stage 1 searches ratios, so a rigid result can lie outside the physical default bounds at its
+    mass (the breakaway twin's test 10: k0 = 1249 kN/m below 1500); the refinement then moves that
+    bound instead of refusing the start. Twin test 09 from k0 = 1400 kN/m: the same optimum as from
+    the rigid result (measured: equal fitness to 1e-16, k0 2106 kN/m), within 1 % of truth.json."""
+    truth, pr = twin()
+    d1 = isolation_data(pr)
+    s1 = identify_isolation(d1.disp, d1.vel, d1.dt, d1.u0, push_force_kN=d1.push_force_kN, runs=1, scheduler=None)
+    low = dataclasses.replace(s1.parameters, k0_m=s1.parameters.k0_m * 1400.0 / s1.parameters.physical()["k0"])
+    assert low.physical()["k0"] < DEFAULT_SEARCH["lower"]["k0"]
+    ss = modal_superstructure([733.3, 589.5, 279.6], 1 / np.array([4.1, 12.8, 19.9]), [0.0352, 0.0697, 0.028],
+                              [0.452, 0.812, 1.0])
+    kw = dict(disp=d1.disp, vel=d1.vel, dt=d1.dt, u0=d1.u0, push_force_kN=d1.push_force_kN)
+    from_low, from_rigid = refine_isolation(low, ss, 1.0, **kw), refine_isolation(s1.parameters, ss, 1.0, **kw)
+    assert from_low.identification.best_f == pytest.approx(from_rigid.identification.best_f, rel=1e-6)
+    assert from_low.parameters.physical()["k0"] == pytest.approx(truth["tests"]["09"]["params"]["k0"], rel=0.01)

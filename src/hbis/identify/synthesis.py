@@ -36,8 +36,8 @@ from hbis.engine import Release
 from hbis.engine.batch import ReleaseResponse, simulate_release
 from hbis.errors import ConfigError
 from hbis.identify.fitness import nrmse, superstructure_fitness
-from hbis.identify.stage1 import (PHYSICAL_NAMES, IsolationIdentification, IsolationParameters, identify_isolation,
-                                  per_unit_mass)
+from hbis.identify.stage1 import (DEFAULT_SEARCH, PHYSICAL_NAMES, IsolationIdentification, IsolationParameters,
+                                  identify_isolation, per_unit_mass)
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.model import BilinearBearing, Building, CoulombSliders, Superstructure, ViscousDamper
 
@@ -235,8 +235,14 @@ def refine_isolation(isolation: IsolationParameters, superstructure: ModalSupers
     if ph is None:
         raise ConfigError("synthesis needs the building mass: stage 1 had no push force and no given mass")
     floors = per_unit_mass(superstructure.superstructure.scaled(lam), ph["m"])
+    # stage 1 searched ratios, so the rigid result can lie outside the physical default bounds (a
+    # k0/m inside its ratio range at another mass): such a bound moves to half or twice the start
+    lo, hi = DEFAULT_SEARCH["lower"], DEFAULT_SEARCH["upper"]
+    lower = {k: lo[k] if ph[k] >= lo[k] else ph[k] / 2 for k in PHYSICAL_NAMES}
+    upper = {k: hi[k] if ph[k] <= hi[k] else ph[k] * 2 for k in PHYSICAL_NAMES}
     return identify_isolation(disp, vel, dt, u0, push_force_kN=push_force_kN,
                               mass_t=None if push_force_kN is not None else ph["m"],
-                              x0={k: ph[k] for k in PHYSICAL_NAMES}, sigma0=sigma0, ramp_s=ramp_s, N=isolation.N,
+                              x0={k: ph[k] for k in PHYSICAL_NAMES}, lower=lower, upper=upper, sigma0=sigma0,
+                              ramp_s=ramp_s, N=isolation.N,
                               n_bearings=n_bearings, runs=runs, seed=seed, scheduler=scheduler, progress=False,
                               superstructure=floors)
