@@ -1,10 +1,11 @@
-"""Raw release records of shear-frame buildings other than Augusta, in the record format.
+"""Raw release records of buildings in the record format, for the whole chain on other buildings.
 
 Two tests per building (shared/DATA_FORMAT.md: a 5-s hold at the push, the release, accelerations in
 g with 2 mg noise and offsets, the base displacement with 0.05 mm noise, the push force), made by the
 engine from shear frames of 2, 3 and 4 storeys, whose fixed-base higher modes are not stage 2's
-node-pattern completion, or from the Augusta twins' declared building; declared effects only, or one effect of :data:`loop_injection.FAMILIES`.
-For the chain's tests on other buildings and ``solvers_bench/other_buildings.py``.
+node-pattern completion, or from the Augusta twins' declared building; declared effects only, or one
+effect of :data:`loop_injection.FAMILIES`. Used by the stage-2 tests and
+``solvers_bench/other_buildings.py``.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ def write_dataset(folder: Path, building: str, family: str | None, size: str, se
                 "u_res_m": float(disp[-1]), "push_force_kN": float(Release(u0).push_force(b)),
                 "channels": {**{c: {"quantity": "acceleration", "unit": "g", "level": i} for i, c in enumerate(names)},
                              "X-base": {"quantity": "displacement", "unit": "m", "level": 0}},
-                "notes": f"synthetic {n}-storey shear frame ({family or 'declared effects only'}), hbis engine"}
+                "notes": f"synthetic {building} building, {n} storeys ({family or 'declared effects only'}), hbis engine"}
         (folder / f"{tid}.json").write_text(json.dumps(meta, indent=1))
         t = np.arange(disp.size) * dt
         with gzip.open(folder / f"{tid}.csv.gz", "wt") as fh:

@@ -11,7 +11,7 @@ from scipy import signal
 from scipy.optimize import minimize as scipy_minimize
 
 from hbis.errors import ConfigError, ModelError, RecordError
-from hbis.identify.datasets import load_processed, superstructure_data
+from hbis.identify.datasets import SuperstructureData, load_processed, superstructure_data
 from hbis.identify.fitness import nrmse
 from hbis.identify.stage2 import (
     SPECTRAL_SEGMENT_S,
@@ -34,7 +34,7 @@ from hbis.identify.stage2 import (
 from hbis.identify.pipeline import superstructure_search
 from conftest import shared_path, twin09_path
 from buildings import BUILDINGS, write_dataset
-from loop_injection import LIGHT as LIGHT_SPECIMEN, shear_frame
+from loop_injection import LIGHT as LIGHT_SPECIMEN
 
 # Table 3.6, test 9
 M9 = np.array([667.0, 536.0, 254.0])  # t
@@ -272,19 +272,26 @@ def test_twin_superstructure_reproduces_independent_simulator():
         assert np.all(nrmse(rel[key], got) < 1.0), (key, nrmse(rel[key], got))
 
 
-def synthetic_test9(noise=0.02, seed=0):
+def floors_under_test9(model, noise=0.02, seed=0):
+    """(base acceleration, dt, u, v, a): the relative floor response of ``model`` driven by the
+    base acceleration of the independent simulator's test 9, with white noise of ``noise`` times
+    each floor's RMS."""
     ref = np.load(shared_path("reference", "test09_free.npz"))
     ab = ref["a_abs"][:, 0]
     dt = float(ref["time"][1] - ref["time"][0])
-    true = modal_superstructure([733.3, 589.5, 279.6], 1 / np.array([4.1, 12.8, 19.9]),
-                                [0.0352, 0.0697, 0.028], [0.452, 0.812, 1.0])
-    resp = relative_response(true, ab, dt)
+    resp = relative_response(model, ab, dt)
     rng = np.random.default_rng(seed)
 
     def noisy(x):
         return x + noise * np.sqrt(np.mean(x**2, axis=1, keepdims=True)) * rng.standard_normal(x.shape)
 
-    return true, ab, dt, noisy(resp.u), noisy(resp.v), noisy(resp.a)
+    return ab, dt, noisy(resp.u), noisy(resp.v), noisy(resp.a)
+
+
+def synthetic_test9(noise=0.02, seed=0):
+    true = modal_superstructure([733.3, 589.5, 279.6], 1 / np.array([4.1, 12.8, 19.9]),
+                                [0.0352, 0.0697, 0.028], [0.452, 0.812, 1.0])
+    return (true, *floors_under_test9(true, noise, seed))
 
 
 def table35_space(free_total_mass=False):
@@ -354,9 +361,10 @@ def test_fitness_and_validation():
     assert fit_free(x_free[None])[0] == pytest.approx(0.25, abs=1e-12)
 
 
-#: The injection bench's light building (a three-storey shear frame of 3.0/6.8/9.5 Hz) and a four-storey frame
+#: The injection bench's light building (a three-storey shear frame of 3.0/6.8/9.5 Hz) and the four-storey frame
+#: of tests/buildings.py
 LIGHT = LIGHT_SPECIMEN.superstructure
-FOUR = shear_frame([420.0, 400.0, 380.0, 250.0], [9.0e5, 8.0e5, 6.5e5, 4.0e5], [0.03, 0.04, 0.04, 0.03])
+FOUR = BUILDINGS["four"][0]
 
 
 @pytest.mark.parametrize("frame", [LIGHT, FOUR], ids=["3 floors", "4 floors"])
@@ -384,15 +392,9 @@ def test_turned_completion_holds_a_shear_frames_modes(frame):
 def test_stage2_identifies_a_shear_frame():
     # the light frame driven by the twin's test-9 base acceleration, 2 % noise, the default search
     # (Table 3.5), the targets of the synthetic test-9 case: with the angles freed the mass shares
-    # come out within 1 % (measured 0.03 %), fitness 0.0003; the rule alone puts two floors 17 and
+    # come out within 1 % (measured 0.07 %), fitness 0.0003; the rule alone puts two floors 17 and
     # 20 % off, fitness 0.022
-    ref = np.load(shared_path("reference", "test09_free.npz"))
-    ab = ref["a_abs"][:, 0]
-    dt = float(ref["time"][1] - ref["time"][0])
-    resp = relative_response(LIGHT, ab, dt)
-    rng = np.random.default_rng(1)
-    v, a = (x + 0.02 * np.sqrt(np.mean(x**2, axis=1, keepdims=True)) * rng.standard_normal(x.shape)
-            for x in (resp.v, resp.a))
+    ab, dt, _, v, a = floors_under_test9(LIGHT, seed=1)
     space, total = superstructure_search(3)
     share = LIGHT.masses / LIGHT.masses.sum()
     res = identify_superstructure(ab, v, a, dt, space, total_mass=total, runs=6, seed=1, scheduler=None)
@@ -411,26 +413,18 @@ def test_default_search_for_other_numbers_of_floors():
     # Table 3.5 is for three floors; two and four get the same construction, and the periods start
     # from the record's fixed-base response spectrum (6 s of test 9's base acceleration): within
     # one frequency bin (1/SPECTRAL_SEGMENT_S = 0.5 Hz) of the frames' eigenfrequencies (scipy)
-    ref = np.load(shared_path("reference", "test09_free.npz"))
-    ab = ref["a_abs"][:, 0]
-    dt = float(ref["time"][1] - ref["time"][0])
-    two = shear_frame([600.0, 420.0], [6.0e5, 4.0e5], [0.03, 0.04])
-    for frame in (two, FOUR):
+    for frame in (BUILDINGS["two"][0], FOUR):
         n = len(frame.masses)
-        table = superstructure_table(n)
+        ab, dt, u, v, a = floors_under_test9(frame, noise=0.0)
+        periods = spectral_periods(ab, a, dt, n)
+        np.testing.assert_allclose(1 / np.array(periods), frame.frequencies_hz, atol=1 / SPECTRAL_SEGMENT_S)
+        table = superstructure_table(n, periods)
         assert set(table["x0"]) == set(parameter_names(n, free_total_mass=True))
         assert all(table["lower"][k] <= table["x0"][k] <= table["upper"][k] for k in table["x0"])
-        resp = relative_response(frame, ab, dt)
-        periods = spectral_periods(ab, resp.a, dt, n)
-        np.testing.assert_allclose(1 / np.array(periods), frame.frequencies_hz, atol=1 / SPECTRAL_SEGMENT_S)
-
-        class Data:
-            base_acc, rel_acc = ab, resp.a
-        Data.dt = dt
-        space, total = superstructure_search(n, data=Data)
+        space, total = superstructure_search(n, data=SuperstructureData("09", dt, ab, u, v, a))
         assert space.names == parameter_names(n)
         assert [space.x0[space.index(f"T{i + 1}")] for i in range(n)] == list(periods)
-        assert total == pytest.approx(table["x0"]["m_s"])
+        assert total == pytest.approx(1390.0)  # Table 3.5's superstructure mass, in equal floors
     assert superstructure_table(3) == {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}
 
 

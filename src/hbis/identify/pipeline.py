@@ -114,17 +114,15 @@ def superstructure_search(n_floors: int, x0: Mapping[str, float] | None = None,
     """Stage 2's default search: :func:`~hbis.identify.stage2.superstructure_table` (Table 3.5
     for 3 floors) with the total superstructure mass held (no ``m_s``), updated by
     ``x0``/``lower``/``upper`` (names of :func:`~hbis.identify.stage2.parameter_names`). On a
-    building without the table (not 3 floors) the periods start from ``data``'s spectrum
+    building without the table the periods start from ``data``'s spectrum
     (:func:`~hbis.identify.stage2.spectral_periods`), as the table's were read off Augusta's.
 
     Returns the :class:`~hbis.identify.cmaes.ParameterSpace` and the total mass [t] of the
     start, which the mass penalty of Eq 3.18 holds.
     """
     names = parameter_names(n_floors)
-    table = {k: {n: v for n, v in d.items() if n != "m_s"} for k, d in superstructure_table(n_floors).items()}
-    if data is not None and n_floors != 3:
-        periods = spectral_periods(data.base_acc, data.rel_acc, data.dt, n_floors)
-        table["x0"].update({f"T{i}": t for i, t in enumerate(periods, start=1)})
+    periods = None if data is None else spectral_periods(data.base_acc, data.rel_acc, data.dt, n_floors)
+    table = {k: {n: v for n, v in d.items() if n != "m_s"} for k, d in superstructure_table(n_floors, periods).items()}
     given = {"x0": dict(x0 or {}), "lower": dict(lower or {}), "upper": dict(upper or {})}
     for label, mapping in given.items():
         unknown = sorted(set(mapping) - set(names))

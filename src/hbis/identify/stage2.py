@@ -29,8 +29,8 @@ What the data can and cannot fix
   in the mass norm, to simple node-pattern shapes (mode n with n−1 sign changes, Eq 3.17b),
   turned by optional angles ``rot1..rot{(N−1)(N−2)/2}`` [rad] within the continuum. The rule alone
   is close to the Augusta building's modes and 9–25° away from a shear frame's
-  (docs/identification.md, Other buildings); the default search (:func:`superstructure_table`)
-  fits the angles.
+  (docs/identification.md, Other buildings); :func:`identify_superstructure` fits the angles in a
+  warm search after the rule's.
 
 Response. Exact for a base acceleration linear between samples (first-order hold): per mode the
 state is advanced by the closed-form transition matrix and the exact load terms of a linearly
@@ -168,13 +168,17 @@ def rotation_count(n_floors: int) -> int:
     return (n_floors - 1) * (n_floors - 2) // 2
 
 
+def _has_angles(names) -> bool:
+    """Whether stage-2 parameter ``names`` hold the higher modes' angles (``rot…``)."""
+    return any(k.startswith("rot") for k in names)
+
+
 def _turned(Y: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Columns 2..N of ``Y`` (..., N, N) turned by one plane rotation per pair (i, j), i < j, in
-    order; a zero angle leaves the pair exactly as it is."""
+    """Columns 2..N of ``Y`` (..., N, N) turned in place by one plane rotation per pair (i, j),
+    i < j, in order; a zero angle leaves the pair exactly as it is."""
     n = Y.shape[-1]
     if angles.shape[-1] != rotation_count(n):
         raise ModelError(f"complete_modes: {n} floors take {rotation_count(n)} angles, got {angles.shape[-1]}")
-    Y = Y.copy()
     k = 0
     for i in range(1, n):
         for j in range(i + 1, n):
@@ -453,7 +457,7 @@ def superstructure_space(
     """
     keys = set(x0)
     n = sum(1 for k in keys if k.startswith("T"))
-    names = parameter_names(n, free_total_mass="m_s" in keys, rotations=any(k.startswith("rot") for k in keys))
+    names = parameter_names(n, free_total_mass="m_s" in keys, rotations=_has_angles(keys))
     for label, mapping in (("x0", x0), ("lower", lower), ("upper", upper)):
         if set(mapping) != set(names):
             missing = sorted(set(names) - set(mapping))
@@ -532,23 +536,30 @@ def spectral_periods(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float, n_flo
     return tuple(periods)
 
 
-def superstructure_table(n_floors: int) -> dict[str, dict[str, float]]:
+def superstructure_table(n_floors: int, periods: Sequence[float] | None = None) -> dict[str, dict[str, float]]:
     """Start point and bounds of stage 2's search for ``n_floors`` floors (names of
-    :func:`parameter_names` with ``m_s``): :data:`THESIS_TABLE_3_5` for 3 floors;
-    for another number the table's construction (docs/identification.md, Other buildings): its
-    superstructure mass m_s (and ±15 %) in equal floors — the table's masses came from the floor
-    areas, which a record does not hold —, each searched from :data:`FLOOR_SHARE_LOWER` of its
-    start up to m_s; periods from T1 = 0.15 s as T1/n, in [0.02, 1] s; 1 % damping in [0, 10 %]; a
-    first mode linear in height, in [0, 1]. Stage 2 identifies mass ratios only (the synthesis' λ sets the scale), so m_s fixes the units, not
-    the building."""
+    :func:`parameter_names` with ``m_s``).
+
+    :data:`THESIS_TABLE_3_5` for 3 floors, whose periods the thesis read off the Augusta records'
+    spectra. For another number the table's construction (docs/identification.md, Other
+    buildings): its superstructure mass m_s (and ±15 %) in equal floors — the table's masses came
+    from the floor areas, which a record does not hold —, each searched from
+    :data:`FLOOR_SHARE_LOWER` of its start up to m_s; the start ``periods`` [s] read off the record
+    in the same way (:func:`spectral_periods`; without them T1 = 0.15 s and T1/n), in [0.02, 1] s;
+    1 % damping in [0, 10 %]; a first mode linear in height, in [0, 1]. Stage 2 identifies mass
+    ratios only (the synthesis' λ sets the scale), so m_s fixes the units, not the building.
+    """
     n = int(n_floors)
     if n == 3:
         return {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}
     names = parameter_names(n, free_total_mass=True)  # raises for n < 1
     t = THESIS_TABLE_3_5
     m_s = t["x0"]["m_s"]
+    starts = tuple(periods) if periods is not None else tuple(t["x0"]["T1"] / i for i in range(1, n + 1))
+    if len(starts) != n:
+        raise ConfigError(f"superstructure_table: {n} floors take {n} start periods, got {len(starts)}")
     x0 = {"m_s": m_s, **{f"m{i}": m_s / n for i in range(1, n + 1)},
-          **{f"T{i}": t["x0"]["T1"] / i for i in range(1, n + 1)},
+          **{f"T{i}": T for i, T in enumerate(starts, start=1)},
           **{f"zeta{i}": t["x0"]["zeta1"] for i in range(1, n + 1)}, **{f"phi{i}": i / n for i in range(1, n)}}
     lower = {"m_s": t["lower"]["m_s"], **{f"m{i}": FLOOR_SHARE_LOWER * m_s / n for i in range(1, n + 1)},
              **{f"T{i}": t["lower"]["T3"] for i in range(1, n + 1)},
@@ -584,7 +595,7 @@ def _split(X: np.ndarray, names: Sequence[str]):
     periods = X[:, j:j + n]
     zetas = X[:, j + n:j + 2 * n]
     phi1 = np.concatenate([X[:, j + 2 * n:j + 3 * n - 1], np.ones((X.shape[0], 1))], axis=1)
-    rot = X[:, j + 3 * n - 1:] if any(k.startswith("rot") for k in names) else None
+    rot = X[:, j + 3 * n - 1:] if _has_angles(names) else None
     return masses, total, periods, zetas, phi1, rot
 
 
@@ -628,7 +639,7 @@ class SuperstructureFitness:
             )
         n = v.shape[0]
         free = "m_s" in self.names
-        expected = parameter_names(n, free_total_mass=free, rotations=any(k.startswith("rot") for k in self.names))
+        expected = parameter_names(n, free_total_mass=free, rotations=_has_angles(self.names))
         if tuple(self.names) != expected:
             raise ConfigError(f"stage 2: parameters {tuple(self.names)} do not match the {n} floors; expected {expected}")
         if not free and not (self.total_mass is not None and self.total_mass > 0):
@@ -780,7 +791,7 @@ def identify_superstructure(
         checkpoint=checkpoint, progress=progress, tol_x=tol_x, tol_f=tol_f,
     )
     n = fitness.n_floors
-    if turn_runs > 0 and not any(k.startswith("rot") for k in space.names):
+    if turn_runs > 0 and not _has_angles(space.names):
         turned = with_angles(result.space, result.best_x)
         again = minimize(
             dataclasses.replace(fitness, names=turned.names), turned, runs=turn_runs, seed=seed, popsize=popsize,
