@@ -92,6 +92,24 @@ def test_bad_input_exits_1_with_one_message(capsys, extra, message):
     assert err.startswith("hbis identify: error:")
 
 
+def test_start_and_bounds_name_the_parameters_of_the_records_building(capsys, tmp_path):
+    # a two-storey frame's raw record: T1/T2 are its names, T3 is not; started and bounded by the
+    # user, the search keeps T1 inside the bounds and reaches the frame's eigenfrequencies (scipy's
+    # eigenproblem, 3 %: the twin-record target of stage 2)
+    from buildings import BUILDINGS, write_dataset
+
+    write_dataset(tmp_path, "two", None, "medium", 3)
+    true_hz = BUILDINGS["two"][0].frequencies_hz  # 3.32, 7.44 Hz
+    code, out, err = run_cli(capsys, str(tmp_path), "--test", "A", "--stage", "superstructure", "--runs", "1",
+                             "--scheduler", "sync", "--start", "T1=0.31", "--bounds", "T1=0.28:0.32", "--json")
+    assert code == 0, err
+    f = np.array(json.loads(out)["parameters"]["frequencies"])
+    assert 1 / 0.32 <= f[0] <= 1 / 0.28
+    np.testing.assert_allclose(f, true_hz, rtol=0.03)
+    code, _, err = run_cli(capsys, str(tmp_path), "--test", "A", "--stage", "superstructure", "--start", "T3=0.1")
+    assert code == 1 and "unknown parameter 'T3'" in err and "'T2'" in err
+
+
 def test_records_without_floor_channels_and_missing_dataset(capsys, tmp_path):
     # a copy of test 09 with the base channels only: stage 2 has nothing to fit
     src = twin09_path()

@@ -81,8 +81,9 @@ def _number(text: str, option: str, item: str) -> float:
     return value
 
 
-def _settings(args, known: tuple[str, ...]) -> tuple[dict, dict, dict]:
-    """``--start``/``--bounds`` restricted to ``known`` names, percent converted to ratios."""
+def _settings(args, known: tuple[str, ...] | None) -> tuple[dict, dict, dict]:
+    """``--start``/``--bounds`` as name → value mappings, percent converted to ratios; with ``known``
+    given, a name outside it is refused."""
     x0, lower, upper = {}, {}, {}
 
     def scale(name: str) -> float:
@@ -94,7 +95,7 @@ def _settings(args, known: tuple[str, ...]) -> tuple[dict, dict, dict]:
             name = name.strip()
             if not sep or not name:
                 raise ConfigError(f"{option} {item!r}: expected NAME={'VALUE' if option == '--start' else 'LO:HI'}")
-            if name not in known:
+            if known is not None and name not in known:
                 raise ConfigError(f"{option} {item!r}: unknown parameter {name!r} for this stage; known: {list(known)}")
             if option == "--start":
                 x0[name] = _number(value, option, item) * scale(name)
@@ -107,14 +108,20 @@ def _settings(args, known: tuple[str, ...]) -> tuple[dict, dict, dict]:
     return x0, lower, upper
 
 
-def _known_names(args) -> set[str]:
+def _known_names(args, n_floors: int) -> tuple[str, ...]:
+    """The ``--start``/``--bounds`` names of ``args.stage`` on a building of ``n_floors`` floors."""
     from hbis.identify.stage1 import PHYSICAL_NAMES
-    from hbis.identify.stage2 import THESIS_TABLE_3_5
+    from hbis.identify.stage2 import parameter_names
 
     names = set(PHYSICAL_NAMES) if args.stage in ("isolation", "synthesis") else set()
-    if args.stage in ("superstructure", "synthesis"):
-        names |= set(THESIS_TABLE_3_5["x0"]) - {"m_s"}
-    return names
+    if args.stage in ("superstructure", "synthesis") and n_floors >= 1:  # no floors: stage 2 says so
+        names |= set(parameter_names(n_floors))
+    return tuple(sorted(names))
+
+
+def _floors(pr: ProcessedRecord) -> int:
+    """Floors above the base of a processed test (its accelerometer levels 1..N)."""
+    return pr.processed.acc.shape[0] - 1
 
 
 def _checkpoint(args, test_id: str, stage: str) -> Path | None:
@@ -153,35 +160,34 @@ def _declared_superstructure(args) -> Superstructure | None:
 
 def _stage1(args, pr: ProcessedRecord) -> IsolationIdentification:
     from hbis.identify.datasets import isolation_data
-    from hbis.identify.stage1 import PHYSICAL_NAMES, identify_isolation
+    from hbis.identify.stage1 import identify_isolation
 
-    x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
-    pick = (lambda d: {k: v for k, v in d.items() if k in PHYSICAL_NAMES})
     d = isolation_data(pr)
     return identify_isolation(
-        d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, mass_t=args.mass, x0=pick(x0),
-        lower=pick(lower), upper=pick(upper), ramp_s=args.ramp, runs=args.runs, seed=args.seed,
+        d.disp, d.vel, d.dt, d.u0, push_force_kN=d.push_force_kN, mass_t=args.mass, **_isolation_settings(args),
+        ramp_s=args.ramp, runs=args.runs, seed=args.seed,
         scheduler=_scheduler(args), checkpoint=_checkpoint(args, pr.test_id, "isolation"),
         superstructure=_declared_superstructure(args),
     )
 
 
-def _superstructure_settings(args, n_floors: int) -> dict:
-    """``--start``/``--bounds`` of the stage-2 names, as ``{"x0": …, "lower": …, "upper": …}``."""
-    from hbis.identify.stage2 import parameter_names
-
-    names = parameter_names(n_floors)
-    x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
+def _search_settings(args, names: tuple[str, ...]) -> dict:
+    """``--start``/``--bounds`` of ``names``, as ``{"x0": …, "lower": …, "upper": …}`` (the names
+    themselves were checked by :func:`run`)."""
+    x0, lower, upper = _settings(args, None)
     return {k: {n: v for n, v in d.items() if n in names} for k, d in (("x0", x0), ("lower", lower), ("upper", upper))}
 
 
+def _superstructure_settings(args, n_floors: int) -> dict:
+    from hbis.identify.stage2 import parameter_names
+
+    return _search_settings(args, parameter_names(n_floors))
+
+
 def _isolation_settings(args) -> dict:
-    """``--start``/``--bounds`` of the stage-1 names, as ``{"x0": …, "lower": …, "upper": …}``."""
     from hbis.identify.stage1 import PHYSICAL_NAMES
 
-    x0, lower, upper = _settings(args, tuple(sorted(_known_names(args))))
-    return {k: {n: v for n, v in d.items() if n in PHYSICAL_NAMES}
-            for k, d in (("x0", x0), ("lower", lower), ("upper", upper))}
+    return _search_settings(args, tuple(PHYSICAL_NAMES))
 
 
 def _stage2(args, pr: ProcessedRecord) -> SuperstructureIdentification:
@@ -333,10 +339,11 @@ def run(args) -> int:
     checked_mass(args.mass)
     if not (math.isfinite(args.ramp) and args.ramp >= 0):
         raise ConfigError(f"--ramp must be >= 0 s, got {args.ramp}")
-    known = _known_names(args)
-    _settings(args, tuple(sorted(known)))  # reject bad input before any work
+    _settings(args, None)  # reject malformed input before any work
     _declared_superstructure(args)
     tests = load_processed(args.dataset, args.tests)
+    for pr in tests:  # and names the building does not have, before any identification
+        _settings(args, _known_names(args, _floors(pr)))
     outputs = []
     for pr in tests:
         out, results = _identify(args, pr)
