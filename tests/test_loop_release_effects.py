@@ -160,6 +160,16 @@ def test_modes_retune_scales_each_fixed_base_frequency():
     assert np.array_equal(at_null.superstructure.C, b.superstructure.C)
 
 
+def test_damping_refinement_is_the_building_at_its_null():
+    from hbis.loop.release.effects import superstructure_damping
+
+    b = _building()
+    e = superstructure_damping()
+    at_null = augmented_building(b, [AppliedEffect(e, e.start())])
+    assert np.array_equal(at_null.superstructure.K, b.superstructure.K)
+    assert np.array_equal(at_null.superstructure.C, b.superstructure.C)
+
+
 def test_superstructure_scale_keeps_total_mass():
     b = _building()
     aug = augmented_building(b, [AppliedEffect(superstructure_scale(), {"scale": 1.2})])

@@ -131,6 +131,26 @@ def test_retuned_superstructure_moves_each_frequency_and_keeps_modes_and_modal_d
         ss.retuned([1.0, 0.0, 1.0])
 
 
+def test_retuned_superstructure_scales_each_modal_damping_ratio():
+    # the ratio c_n/(2ω_n) of scipy's mass-normalised modes, before and after: factor g on each
+    # ratio, frequencies and mode shapes kept without frequency factors, and the ratio follows the
+    # frequency factor unchanged
+    from scipy.linalg import eigh
+
+    ss = augusta_config().building.superstructure
+    g = np.array([1.3, 0.6, 1.0])
+    w2, phi = eigh(ss.K, np.diag(ss.masses))
+    zeta = np.einsum("in,ij,jn->n", phi, ss.C, phi) / (2 * np.sqrt(w2))
+    for f in (np.ones(3), np.array([1.1, 1.0, 0.95])):
+        new = ss.retuned(f, g)
+        w2n, phin = eigh(new.K, np.diag(new.masses))
+        np.testing.assert_allclose(np.sqrt(w2n), np.sqrt(w2) * f, rtol=1e-10)  # the order is kept
+        np.testing.assert_allclose(np.einsum("in,ij,jn->n", phin, new.C, phin) / (2 * np.sqrt(w2n)), g * zeta,
+                                   rtol=1e-9)
+    with pytest.raises(ModelError, match="damping_factors"):
+        ss.retuned(np.ones(3), [1.0, -0.1, 1.0])
+
+
 def test_superstructure_with_node_links_it_to_its_level():
     ss = augusta_config().building.superstructure
     new = ss.with_node(2, 5.0, 1e4, 20.0)

@@ -108,28 +108,36 @@ class Superstructure:
         lam = check.positive(type(self).__name__, "factor", factor)
         return _derived(self.masses * lam, self.K * lam, self.C * lam)
 
-    def retuned(self, frequency_factors) -> "Superstructure":
-        """Return the superstructure with each fixed-base modal frequency times a factor; masses,
-        mode shapes and modal damping coefficients kept (so each modal damping ratio falls by
-        the factor).
+    def retuned(self, frequency_factors, damping_factors=None) -> "Superstructure":
+        """Return the superstructure with each fixed-base modal frequency times a factor and,
+        optionally, each modal damping ratio times another; masses and mode shapes kept (without
+        damping factors the modal damping ratios are kept too).
 
-        With the mass-normalised modes Φ (ΦᵀMΦ = I, ω² from K φ = ω² M φ),
-        K' = MΦ diag(f² ω²) ΦᵀM and C' = MΦ diag(f ΦᵀCΦ) ΦᵀM.
+        With the mass-normalised modes Φ (ΦᵀMΦ = I, ω² from K φ = ω² M φ) and the modal damping
+        coefficients c_n = φ_nᵀCφ_n = 2ζ_nω_n, K' = MΦ diag(f² ω²) ΦᵀM and
+        C' = MΦ diag(f g c) ΦᵀM: the ratio c'_n/(2ω'_n) = g_n ζ_n.
 
         Parameters
         ----------
         frequency_factors : array_like, shape (N,)
             Factor > 0 on the frequency of each mode, lowest mode first.
+        damping_factors : array_like, shape (N,), optional
+            Factor >= 0 on the damping ratio of each mode (default 1).
         """
-        f = check.array(type(self).__name__, "frequency_factors", frequency_factors, (self.n_floors,))
+        name = type(self).__name__
+        f = check.array(name, "frequency_factors", frequency_factors, (self.n_floors,))
         if np.any(f <= 0):
-            raise ModelError(f"{type(self).__name__}.frequency_factors must be > 0, got {f!r}")
+            raise ModelError(f"{name}.frequency_factors must be > 0, got {f!r}")
+        g = np.ones(self.n_floors) if damping_factors is None else check.array(
+            name, "damping_factors", damping_factors, (self.n_floors,))
+        if np.any(g < 0):
+            raise ModelError(f"{name}.damping_factors must be >= 0, got {g!r}")
         s = 1.0 / np.sqrt(self.masses)
         w2, v = np.linalg.eigh(s[:, None] * self.K * s)  # the symmetric form of K φ = ω² M φ
         phi = s[:, None] * v
         c_modal = np.einsum("in,ij,jn->n", phi, self.C, phi)
         return _derived(self.masses, _superposed(self.masses, phi, np.maximum(w2, 0.0) * f**2),
-                        _superposed(self.masses, phi, np.maximum(c_modal, 0.0) * f))
+                        _superposed(self.masses, phi, np.maximum(c_modal, 0.0) * f * g))
 
     def with_node(self, level: int, mass: float, k: float, c: float) -> "Superstructure":
         """Return the superstructure with one more DOF of ``mass`` [t] linked to floor ``level``

@@ -331,6 +331,17 @@ def _retune_modes(building: Building, v: Mapping[str, float]) -> Building:
     return dataclasses.replace(building, superstructure=ss.retuned(f))
 
 
+def _redamp_first_mode(building: Building, v: Mapping[str, float]) -> Building:
+    ss = building.superstructure
+    if ss is None:
+        raise ModelError("superstructure_damping needs a superstructure")
+    if v["zeta1_factor"] == 1.0:  # the null: the building itself
+        return building
+    g = np.ones(ss.n_floors)
+    g[0] = v["zeta1_factor"]
+    return dataclasses.replace(building, superstructure=ss.retuned(np.ones(ss.n_floors), g))
+
+
 def _scale_superstructure(building: Building, v: Mapping[str, float]) -> Building:
     ss = building.superstructure
     if ss is None:
@@ -360,6 +371,19 @@ def superstructure_modes(n_floors: int) -> ReleaseEffect:
         tuple(EffectParameter(f"f{i + 1}_factor", "-", 0.7, 1.4, 1.0, f"factor on the frequency of mode {i + 1}",
                               log=True) for i in range(n_floors)),
         augment=_retune_modes)
+
+
+def superstructure_damping() -> ReleaseEffect:
+    """The base model's own refinement, not a candidate: the first fixed-base mode's damping
+    ratio of stage 2 times a factor. Stage 2 reads it from the 2-s window after the release, where
+    the accelerometer noise moves it by a tenth of itself from test to test; a loop that held it
+    fixed let a heavily damped DOF stand in for the error. The first mode carries the floors'
+    release response; a factor per higher mode would cost every probe and refit a search
+    dimension for a part of the response they hardly move (docs/loop_release.md)."""
+    return ReleaseEffect(
+        "superstructure_damping", "base", "the first fixed-base mode's damping ratio of the superstructure times a factor",
+        (EffectParameter("zeta1_factor", "-", 0.5, 2.0, 1.0, "factor on the damping ratio of mode 1", log=True),),
+        augment=_redamp_first_mode)
 
 
 def _level_name(level: int, n_floors: int) -> str:
