@@ -18,7 +18,7 @@ from hbis.loop.release.diagnose import (
     fit_model,
 )
 from hbis.loop.release.effects import (AppliedEffect, model_effects, release_library, sensor_effects,
-                                      superstructure_damping, superstructure_scale)
+                                      superstructure_scale)
 from hbis.loop.release.pointer import phases
 from hbis.loop.release.residuals import compared_channels
 from loop_injection import AUGUSTA, SPECIMENS, named, no_negative_probe, synthetic
@@ -82,17 +82,20 @@ def test_a_fit_reevaluated_from_its_own_isolation_gives_its_own_error():
     assert base.scaled(iso, fit.effects, data[0]) is iso
 
 
-def test_the_base_refit_recovers_stage_2s_first_mode_damping():
+def test_the_loop_refits_stage_2s_first_mode_damping_and_adds_no_effect():
     # stage 2 reads ζ1 from a 2-s window where the noise moves it by ~10 % (docs/loop_release.md);
-    # a base whose ζ1 is 0.75 of the generator's: the refit's factor brings it back to the
-    # generator's ζ1 (the injected 1/0.75 = 1.333) within 5 %
+    # clean data on a base whose ζ1 is 0.75 of the generator's: the loop accepts the refinement
+    # (a finding, not an effect) with the generator's ζ1 back (the injected 1/0.75 = 1.333) within
+    # 5 %, and adds nothing else
     base, data, start, _ = synthetic(None, "medium", 3)
     ss = base.superstructure
     off = dataclasses.replace(base, superstructure=dataclasses.replace(ss, damping=ss.damping * [0.75, 1.0, 1.0]))
-    damping = superstructure_damping()
-    fit = fit_model(off, data[:1], (AppliedEffect(superstructure_scale(), {"scale": 1.0}),
-                                    AppliedEffect(damping, damping.start())), start, max_evaluations=600)
-    assert fit.effects[1].values["zeta1_factor"] == pytest.approx(1 / 0.75, rel=0.05)
+    d = diagnose_release_data(off, data[:1], data[1:], start)
+    assert d.effects == (), [(c.name, c.status) for c in d.candidates]
+    (refit,) = [a for a in d.final.effects if a.effect.name == "superstructure_damping"]
+    assert refit.values["zeta1_factor"] == pytest.approx(1 / 0.75, rel=0.05)
+    assert any(f.what == "zeta1" for f in d.findings)
+    no_negative_probe(d)
 
 
 def test_an_offset_must_show_in_every_phase_of_the_record():

@@ -186,4 +186,5 @@ def test_sensor_effects_are_the_analytic_transformations():
     np.testing.assert_allclose(offset.sense({"x": x}, {"offset": 0.02}, DT)["x"], x + 0.02)
     assert gain_lag.family == "sensor.gain_lag" and offset.family == "sensor.offset"
     channels = {"x": ("acc", 0), "y": ("disp", 0)}
-    assert len(release_library(channels)) == len(model_effects()) + 4
+    # the model effects, the refinement of stage 2's first-mode damping, two sensor effects per channel
+    assert len(release_library(channels)) == len(model_effects()) + 1 + 4

@@ -42,8 +42,8 @@ import dataclasses
 import functools
 import math
 import time as _time
-from collections.abc import Collection, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +69,6 @@ from hbis.loop.release.effects import (
     augmented_building,
     release_library,
     simulate_channels,
-    superstructure_damping,
     superstructure_modes,
     superstructure_scale,
 )
@@ -271,39 +270,30 @@ def _normalised_sse(measured: Mapping[str, np.ndarray], model: Mapping[str, np.n
 
 @dataclass(frozen=True)
 class _Layout:
-    """Column layout of a refit: the searched effects' parameters, then each test's ratios; the
-    ``held`` effects (name → values) keep their values."""
+    """Column layout of a refit: the effects' parameters, then each test's ratios."""
 
     effects: tuple[ReleaseEffect, ...]
     tests: tuple[str, ...]
-    held: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
-
-    @property
-    def searched(self) -> tuple[ReleaseEffect, ...]:
-        return tuple(e for e in self.effects if e.name not in self.held)
 
     @property
     def names(self) -> tuple[str, ...]:
-        eff = tuple(f"{e.name}.{p.name}" for e in self.searched for p in e.parameters)
+        eff = tuple(f"{e.name}.{p.name}" for e in self.effects for p in e.parameters)
         return eff + tuple(f"{t}.{r}" for t in self.tests for r in SEARCHED)
 
     @property
     def last(self) -> slice:
-        """Columns of the last effect's parameters (the one a probe adds, never held)."""
-        j = sum(len(e.parameters) for e in self.searched)
+        """Columns of the last effect's parameters (the one a probe adds)."""
+        j = sum(len(e.parameters) for e in self.effects)
         return slice(j - len(self.effects[-1].parameters), j)
 
     def ratio_columns(self, test: str) -> slice:
         """Columns of one test's ratios."""
-        j = sum(len(e.parameters) for e in self.searched) + len(SEARCHED) * self.tests.index(test)
+        j = sum(len(e.parameters) for e in self.effects) + len(SEARCHED) * self.tests.index(test)
         return slice(j, j + len(SEARCHED))
 
     def split(self, x: np.ndarray) -> tuple[list[AppliedEffect], dict[str, np.ndarray]]:
         applied, j = [], 0
         for e in self.effects:
-            if e.name in self.held:
-                applied.append(AppliedEffect(e, dict(self.held[e.name])))
-                continue
             applied.append(AppliedEffect(e, {p.name: float(x[j + i]) for i, p in enumerate(e.parameters)}))
             j += len(e.parameters)
         return applied, {t: x[self.ratio_columns(t)] for t in self.tests}
@@ -321,8 +311,6 @@ def _space(layout: _Layout, start_eff: Sequence[AppliedEffect], start_iso: Mappi
            sigma0: float, sigma0_effects: float) -> ParameterSpace:
     x0, lo, hi, logs, sig = [], [], [], [], []
     for k, (e, a) in enumerate(zip(layout.effects, start_eff)):
-        if e.name in layout.held:
-            continue
         for p in e.parameters:
             x0.append(min(max(a.values[p.name], p.lower), p.upper))
             lo.append(p.lower)
@@ -344,8 +332,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
               start: Mapping[str, IsolationParameters], *, max_evaluations: int = 1200,
               sigma0: float | Sequence[float] = 0.1,
               sigma0_effects: float = 0.3, seed: int = 1, scan: int = 0, spread: int = 0,
-              spread_starts: int = 2, spread_sigma0: float = 0.03, held: Collection[str] = (),
-              scheduler: Any = None) -> ModelFit:
+              spread_starts: int = 2, spread_sigma0: float = 0.03, scheduler: Any = None) -> ModelFit:
     """Refit a model's effect parameters and every training test's ratios (warm start).
 
     Parameters
@@ -372,16 +359,13 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
         CMA-ES runs (same batches), the effect at the small step ``spread_sigma0`` and the ratios at
         the largest of ``sigma0``. For an effect the ratios have absorbed, which they must follow
         far as it grows (docs/loop_release.md, Probes of an absorbed effect).
-    held : collection of str
-        Names of effects kept at their start values (not searched).
     scheduler
         Dask scheduler of the CMA-ES generations (None: in this process, where the batched
         kernel runs the candidates on threads).
 
     The result is never worse than the start point on the training misfit.
     """
-    layout = _Layout(tuple(a.effect for a in effects), tuple(d.test_id for d in train),
-                     {a.effect.name: a.values for a in effects if a.effect.name in held})
+    layout = _Layout(tuple(a.effect for a in effects), tuple(d.test_id for d in train))
     by_id = {d.test_id: d for d in train}
     meas = {d.test_id: measured_channels(d) for d in train}
 
@@ -639,13 +623,6 @@ class ReleaseSettings:
         return self.probe_spread * len(e.parameters) if "isolation" in e.interacts else 0
 
 
-#: Base refinements a probe holds at the current model's values. A probe screens the new effect
-#: with the ratios and the superstructure scale at a small budget, and every further parameter
-#: thins that search: with the three modal damping factors free the breakaway twin's probe ended
-#: at its null. The refit of the leaders frees them with the rest (docs/loop_release.md).
-HELD_IN_PROBES = ("superstructure_damping",)
-
-
 def probe_fit(base: BaseModel, train: Sequence[IsolationData], current: ModelFit, effects: Sequence[AppliedEffect],
               st: ReleaseSettings) -> ModelFit:
     """The probe's fit of the last of ``effects`` (at its null values) added to ``current``: a
@@ -657,7 +634,7 @@ def probe_fit(base: BaseModel, train: Sequence[IsolationData], current: ModelFit
     return fit_model(base, train, effects, current.isolation, max_evaluations=st.probe_evaluations,
                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), seed=st.seed, scan=st.probe_scan,
                      scheduler=st.scheduler, spread=0 if current.added else st.spread_of(effects[-1].effect),
-                     spread_starts=st.probe_spread_starts, held=HELD_IN_PROBES)
+                     spread_starts=st.probe_spread_starts)
 
 
 def record_scales(tests: Sequence[IsolationData]) -> RecordScales:
@@ -716,8 +693,11 @@ class ReleaseProblem:
 
     # --- Problem ---------------------------------------------------------------------------------
     def candidates(self, current: ModelFit) -> Sequence[ReleaseEffect]:
+        """The library's effects not in ``current``; a refinement of the base (family ``base``)
+        only while no effect is added: it corrects what the stages identified, an alternative to
+        the first effect, and acts on the stages' building."""
         used = {a.effect.name for a in current.effects}
-        return [e for e in self.library if e.name not in used]
+        return [e for e in self.library if e.name not in used and not (e.family == "base" and current.added)]
 
     def sse(self, fit: ModelFit) -> float:
         return fit.total_sse
@@ -1071,6 +1051,20 @@ def bound_findings(fit: ModelFit) -> list[Finding]:
     return out
 
 
+def refinement_findings(base: BaseModel, fit: ModelFit) -> list[Finding]:
+    """A refinement of the base that the loop accepted (:func:`~hbis.loop.release.effects.
+    superstructure_damping`): what stage 2 identified, and what the release tests ask for."""
+    out = []
+    for a in fit.effects:
+        if a.effect.name == "superstructure_damping":
+            z, g = float(base.superstructure.damping[0]), a.values["zeta1_factor"]
+            out.append(Finding("superstructure", "zeta1",
+                               f"stage 2's first-mode damping ratio {z:.2%} refitted on the release tests to "
+                               f"{g * z:.2%} (x{g:.3f}): the 2-s window of stage 2 reads it within about a tenth "
+                               "of itself; the error after includes the refit, later effects are judged with it"))
+    return out
+
+
 def diagnose_release_data(
     base: BaseModel,
     train: Sequence[IsolationData],
@@ -1114,8 +1108,7 @@ def diagnose_release_data(
     st = settings
     library = tuple(library if library is not None else
                     release_library(compared_channels(train[0]), base.superstructure.n_floors))
-    damping = superstructure_damping()
-    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}), AppliedEffect(damping, damping.start()))
+    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
     found = list(findings) + _base_findings(base, start)
     if not validate:
         found.append(Finding("split", "no held-out test", "no validation test: a candidate is accepted on "
@@ -1155,7 +1148,7 @@ def diagnose_release_data(
         heldout_isolation_before=held_iso_base, base_model=base, identified=identified,
         force_residual_before=_force_residuals(base, base_fit, train), force_residual_after=force_after,
         ambiguities=rounds.ambiguities, runner_up=rounds.runner_up,
-        findings=tuple(found + bound_findings(final)), pointer=pointer,
+        findings=tuple(found + bound_findings(final) + refinement_findings(base, final)), pointer=pointer,
         amplitude=amplitude, wall_time_s=_time.perf_counter() - t0,
     )
 

@@ -374,12 +374,11 @@ def superstructure_modes(n_floors: int) -> ReleaseEffect:
 
 
 def superstructure_damping() -> ReleaseEffect:
-    """The base model's own refinement, not a candidate: the first fixed-base mode's damping
-    ratio of stage 2 times a factor. Stage 2 reads it from the 2-s window after the release, where
-    the accelerometer noise moves it by a tenth of itself from test to test; a loop that held it
-    fixed let a heavily damped DOF stand in for the error. The first mode carries the floors'
-    release response; a factor per higher mode would cost every probe and refit a search
-    dimension for a part of the response they hardly move (docs/loop_release.md)."""
+    """A refinement of the base model, a candidate of the first round: the first fixed-base mode's
+    damping ratio of stage 2 times a factor. Stage 2 reads it from the 2-s window after the
+    release, where the accelerometer noise moves it by a tenth of itself from test to test; held
+    fixed, it let a heavily damped DOF stand in for the error. Accepted, it is reported with the
+    base's refinements, not as an effect (docs/loop_release.md, Stage 2's damping in the base)."""
     return ReleaseEffect(
         "superstructure_damping", "base", "the first fixed-base mode's damping ratio of the superstructure times a factor",
         (EffectParameter("zeta1_factor", "-", 0.5, 2.0, 1.0, "factor on the damping ratio of mode 1", log=True),),
@@ -518,8 +517,9 @@ def sensor_effects(channels: Mapping[str, tuple[str, int]] | Sequence[str]) -> t
 
 
 def release_library(channels: Mapping[str, tuple[str, int]], n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
-    """Every candidate: the model effects and the sensor effects of the compared ``channels``."""
-    return model_effects(n_floors) + sensor_effects(channels)
+    """Every candidate: the model effects, the refinement of stage 2's first-mode damping and the
+    sensor effects of the compared ``channels``."""
+    return model_effects(n_floors) + (superstructure_damping(),) + sensor_effects(channels)
 
 
 # ---------------------------------------------------------------------------------------------
