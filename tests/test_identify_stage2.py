@@ -447,3 +447,23 @@ def test_stage2_on_a_two_storey_frames_raw_record(tmp_path):
     np.testing.assert_allclose(got.modes, true.modes, atol=0.05)
     np.testing.assert_allclose(got.masses / got.masses.sum(), true.masses / true.masses.sum(), rtol=0.03)
     assert res.identification.best_f < 0.5 * cold.identification.best_f
+
+
+def test_stage2_switches_a_mode_back_on_on_a_four_storey_frames_raw_record(tmp_path):
+    # the four-storey shear frame (2.69/6.65/9.75/12.58 Hz), against its eigenproblem, to the
+    # twin-record targets (3 %, 1.5 points, 0.05, shares 3 %): the rule's search switches mode 4
+    # off (T4 on its 0.02-s bound, ζ4 on 10 %; fitness 0.0226) and the warm search from there
+    # leaves it off; switched on again from the turned modes it comes back (measured 0.03 %,
+    # 0.01 points, shares 1.9 %, fitness 0.0046)
+    write_dataset(tmp_path, "four", None, "medium", 3)
+    true = BUILDINGS["four"][0]
+    s = superstructure_data(load_processed(tmp_path, ["A"])[0])
+    space, total = superstructure_search(4, data=s)
+    got = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
+                                  scheduler=None).model
+    np.testing.assert_allclose(got.frequencies_hz, true.frequencies_hz, rtol=0.03)
+    np.testing.assert_allclose(got.damping, true.damping, atol=0.015)
+    # mode 4's roof is a fifth of its largest floor: shapes compared at their largest component
+    scale = (lambda m: m / np.abs(m).max(axis=0))
+    np.testing.assert_allclose(scale(got.modes), scale(true.modes), atol=0.05)
+    np.testing.assert_allclose(got.masses / got.masses.sum(), true.masses / true.masses.sum(), rtol=0.03)

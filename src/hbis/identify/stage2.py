@@ -583,6 +583,20 @@ def with_angles(space: ParameterSpace, x: Sequence[float]) -> ParameterSpace:
         units=tuple(space.units) + ("rad",) * k, log_scale=tuple(space.log_scale) + (False,) * k)
 
 
+def modes_switched_on(space: ParameterSpace, x: Sequence[float], start: ParameterSpace) -> tuple[float, ...]:
+    """``x`` with every mode whose period ``x`` puts on the lower bound of ``space`` (a mode the
+    search switched off: its response quasi-static, its damping then free to go anywhere) back at
+    ``start``'s period and damping. A search that switched a mode off has no slope to switch it on
+    again (docs/identification.md, Other buildings)."""
+    out = list(map(float, x))
+    sides = space.on_bound(np.asarray(out))
+    for i, name in enumerate(space.names):
+        if name.startswith("T") and sides[i] == "lower":
+            zeta = space.index("zeta" + name[1:])
+            out[i], out[zeta] = start.x0[start.index(name)], start.x0[start.index("zeta" + name[1:])]
+    return tuple(out)
+
+
 def _split(X: np.ndarray, names: Sequence[str]):
     """(masses, total or None, periods, damping, φ1 with roof 1, angles or None) of the rows of
     ``X`` in the order of ``names`` (:func:`parameter_names`)."""
@@ -743,9 +757,12 @@ def identify_superstructure(
 
     The search of ``space`` completes the higher modes by :func:`complete_modes`' rule; a warm
     search (``turn_runs`` runs at :data:`TURN_STEP`) then starts from its optimum with the angles
-    that turn them freed (:func:`with_angles`; none below three floors), and replaces it if its
+    that turn them freed (:func:`with_angles`; none below three floors) and any mode it switched
+    off back at ``space``'s start (:func:`modes_switched_on`), and replaces it if its
     fitness is lower by more than ``tol_f`` (relative: what the repeatability counts as the same
-    optimum). The rule fits the Augusta building's modes, not a shear frame's, and cold runs on
+    optimum); a mode still off after it is switched on once more from that optimum, where the
+    angles have turned the modes (the rule's completion can be too far off for the mode to help
+    before). The rule fits the Augusta building's modes, not a shear frame's, and cold runs on
     a two-storey frame stop short of an optimum the warm restart reaches (docs/identification.md,
     Other buildings).
 
@@ -791,14 +808,18 @@ def identify_superstructure(
         checkpoint=checkpoint, progress=progress, tol_x=tol_x, tol_f=tol_f,
     )
     n = fitness.n_floors
-    if turn_runs > 0 and not _has_angles(space.names):
-        turned = with_angles(result.space, result.best_x)
+    def warm(result, start: ParameterSpace):
         again = minimize(
-            dataclasses.replace(fitness, names=turned.names), turned, runs=turn_runs, seed=seed, popsize=popsize,
+            dataclasses.replace(fitness, names=start.names), start, runs=turn_runs, seed=seed, popsize=popsize,
             options=options, scheduler=scheduler, progress=progress, tol_x=tol_x, tol_f=tol_f,
         )
-        if again.best_f < (1 - tol_f) * result.best_f:  # a better optimum, not the same one again
-            result = again
+        return again if again.best_f < (1 - tol_f) * result.best_f else result  # better, not the same again
+
+    if turn_runs > 0 and not _has_angles(space.names):
+        result = warm(result, with_angles(result.space, modes_switched_on(result.space, result.best_x, space)))
+        on = modes_switched_on(result.space, result.best_x, space)
+        if _has_angles(result.space.names) and on != tuple(result.best_x):  # still off: on again, modes turned
+            result = warm(result, dataclasses.replace(result.space, x0=on, sigma0=TURN_STEP))
     masses, _, periods, zetas, phi1, rot = _split(np.asarray(result.best_x), result.space.names)
     model = modal_superstructure(masses[0], periods[0], zetas[0], phi1[0], None if rot is None else rot[0])
     resp = relative_response(model, a_b[:n_w], dt)
