@@ -592,8 +592,8 @@ def modes_switched_on(space: ParameterSpace, x: Sequence[float], start: Paramete
     sides = space.on_bound(np.asarray(out))
     for i, name in enumerate(space.names):
         if name.startswith("T") and sides[i] == "lower":
-            zeta = space.index("zeta" + name[1:])
-            out[i], out[zeta] = start.x0[start.index(name)], start.x0[start.index("zeta" + name[1:])]
+            zeta = "zeta" + name[1:]
+            out[i], out[space.index(zeta)] = start.x0[start.index(name)], start.x0[start.index(zeta)]
     return tuple(out)
 
 
@@ -808,6 +808,7 @@ def identify_superstructure(
         checkpoint=checkpoint, progress=progress, tol_x=tol_x, tol_f=tol_f,
     )
     n = fitness.n_floors
+
     def warm(result, start: ParameterSpace):
         again = minimize(
             dataclasses.replace(fitness, names=start.names), start, runs=turn_runs, seed=seed, popsize=popsize,

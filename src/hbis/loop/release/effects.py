@@ -41,6 +41,9 @@ stage 1's viscous damper (the loop holds ζ at 0: linear damping in the isolatio
     spring-damper (frequency f_a on a fixed level, damping ζ_a), taken from that level's mass so
     that the total mass stays: β [-], f_a [Hz], ζ_a [-]. Its fit frees the superstructure's modal
     frequencies too (``interacts``): stage 2 has absorbed the DOF into the modes it identified.
+``superstructure_damping`` (base)
+    Not an effect: stage 2's first-mode damping ratio times a factor [-], a candidate of the
+    first round that, accepted, refines the base (stage 2 reads it within about a tenth).
 ``gain_lag:<channel>`` (sensor.gain_lag), ``offset:<channel>`` (sensor.offset)
     Sensor effects on one compared channel: a gain g [-] with a time lag τ [s] (model read at
     t − τ), and a constant offset [channel unit].
