@@ -428,42 +428,41 @@ def test_default_search_for_other_numbers_of_floors():
     assert superstructure_table(3) == {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}
 
 
-def test_stage2_on_a_two_storey_frames_raw_record(tmp_path):
-    # the whole chain (raw record → processing → the default search started from the record's
-    # spectrum) on a two-storey shear frame, against its eigenproblem, to the twin-record targets
-    # (3 %, 1.5 points, 0.05; measured 0.5 %, 0.3 points, 0.03, mass shares 1.3 %); the cold runs
-    # stop short (fitness 0.042, shares 10-14 % off) of the optimum the warm restart reaches (0.0050)
-    write_dataset(tmp_path, "two", None, "medium", 3)
-    true = BUILDINGS["two"][0]
-    s = superstructure_data(load_processed(tmp_path, ["A"])[0])
-    space, total = superstructure_search(2, data=s)
-    res = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
-                                  scheduler=None)
-    cold = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
-                                   scheduler=None, turn_runs=0)
-    got = res.model
+def raw_record_stage2(folder, building: str):
+    """(the frame of ``tests/buildings.py``, stage 2 on test A of its raw record, seed 3, as a
+    function of :func:`identify_superstructure`'s options): the whole chain from the record format
+    to the default search started from the record's spectrum."""
+    write_dataset(folder, building, None, "medium", 3)
+    s = superstructure_data(load_processed(folder, ["A"])[0])
+    space, total = superstructure_search(s.rel_vel.shape[0], data=s)
+    return BUILDINGS[building][0], lambda **kw: identify_superstructure(
+        s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1, scheduler=None, **kw)
+
+
+def assert_frame_recovered(got, true, shapes=lambda m: m):
+    """The twin-record targets of stage 2 against the frame's eigenproblem: frequencies 3 %,
+    damping 1.5 points, mode shapes 0.05 (as ``shapes`` normalises them; roof = 1 by default),
+    mass shares 3 %."""
     np.testing.assert_allclose(got.frequencies_hz, true.frequencies_hz, rtol=0.03)
     np.testing.assert_allclose(got.damping, true.damping, atol=0.015)
-    np.testing.assert_allclose(got.modes, true.modes, atol=0.05)
+    np.testing.assert_allclose(shapes(got.modes), shapes(true.modes), atol=0.05)
     np.testing.assert_allclose(got.masses / got.masses.sum(), true.masses / true.masses.sum(), rtol=0.03)
+
+
+def test_stage2_on_a_two_storey_frames_raw_record(tmp_path):
+    # measured 0.5 %, 0.3 points, 0.03, mass shares 1.3 %; the cold runs stop short (fitness
+    # 0.042, shares 10-14 % off) of the optimum the warm restart reaches (0.0050)
+    true, stage2 = raw_record_stage2(tmp_path, "two")
+    res, cold = stage2(), stage2(turn_runs=0)
+    assert_frame_recovered(res.model, true)
     assert res.identification.best_f < 0.5 * cold.identification.best_f
 
 
 def test_stage2_switches_a_mode_back_on_on_a_four_storey_frames_raw_record(tmp_path):
-    # the four-storey shear frame (2.69/6.65/9.75/12.58 Hz), against its eigenproblem, to the
-    # twin-record targets (3 %, 1.5 points, 0.05, shares 3 %): the rule's search switches mode 4
-    # off (T4 on its 0.02-s bound, ζ4 on 10 %; fitness 0.0226) and the warm search from there
-    # leaves it off; switched on again from the turned modes it comes back (measured 0.03 %,
-    # 0.01 points, shares 1.9 %, fitness 0.0046)
-    write_dataset(tmp_path, "four", None, "medium", 3)
-    true = BUILDINGS["four"][0]
-    s = superstructure_data(load_processed(tmp_path, ["A"])[0])
-    space, total = superstructure_search(4, data=s)
-    got = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
-                                  scheduler=None).model
-    np.testing.assert_allclose(got.frequencies_hz, true.frequencies_hz, rtol=0.03)
-    np.testing.assert_allclose(got.damping, true.damping, atol=0.015)
-    # mode 4's roof is a fifth of its largest floor: shapes compared at their largest component
-    scale = (lambda m: m / np.abs(m).max(axis=0))
-    np.testing.assert_allclose(scale(got.modes), scale(true.modes), atol=0.05)
-    np.testing.assert_allclose(got.masses / got.masses.sum(), true.masses / true.masses.sum(), rtol=0.03)
+    # the four-storey shear frame (2.69/6.65/9.75/12.58 Hz): the rule's search switches mode 4 off
+    # (T4 on its 0.02-s bound, ζ4 on 10 %; fitness 0.0226) and the warm search from there leaves it
+    # off; switched on again from the turned modes it comes back (measured 0.03 %, 0.01 points,
+    # shares 1.9 %, fitness 0.0046). Mode 4's roof is a fifth of its largest floor: its shapes
+    # are compared at their largest component
+    true, stage2 = raw_record_stage2(tmp_path, "four")
+    assert_frame_recovered(stage2().model, true, shapes=lambda m: m / np.abs(m).max(axis=0))

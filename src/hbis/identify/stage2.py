@@ -809,12 +809,14 @@ def identify_superstructure(
     )
     n = fitness.n_floors
 
-    def warm(result, start: ParameterSpace):
+    def warm(best, start: ParameterSpace):
+        """``best``, or a warm search from ``start`` if it is better by more than ``tol_f`` (not
+        the same optimum again)."""
         again = minimize(
             dataclasses.replace(fitness, names=start.names), start, runs=turn_runs, seed=seed, popsize=popsize,
             options=options, scheduler=scheduler, progress=progress, tol_x=tol_x, tol_f=tol_f,
         )
-        return again if again.best_f < (1 - tol_f) * result.best_f else result  # better, not the same again
+        return again if again.best_f < (1 - tol_f) * best.best_f else best
 
     if turn_runs > 0 and not _has_angles(space.names):
         result = warm(result, with_angles(result.space, modes_switched_on(result.space, result.best_x, space)))
