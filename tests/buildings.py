@@ -16,14 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from loop_injection import AUGUSTA, FAMILIES, shear_frame
+from loop_injection import AUGUSTA, FAMILIES, declared_isolation, injected_effect, shear_frame
 
 from hbis.engine import Release
 from hbis.identify.datasets import isolation_data, load_processed
-from hbis.identify.stage1 import IsolationParameters
 from hbis.io.units import G
 from hbis.loop.release.diagnose import BaseModel, fit_model
-from hbis.loop.release.effects import AppliedEffect, ReleaseEffect, simulate_channels
+from hbis.loop.release.effects import AppliedEffect, simulate_channels
 from hbis.model.sensors import SensorEffect
 
 
@@ -43,12 +42,6 @@ TESTS = (("A", 0.11, 1500.0, 420.0, 28.0, 0.010), ("B", 0.08, 1650.0, 450.0, 26.
 FS_HZ, HOLD_S, RECORD_S = 1000.0, 5.0, 40.0
 
 
-def _isolation(test, m_total: float, n_kn: float) -> IsolationParameters:
-    """The generator's isolation of one test row (id, u0 m, k0, k1 kN/m per bearing, Q kN, μ)."""
-    _, _, k0, k1, q, mu = test[:6]
-    return IsolationParameters(k0 / m_total, k1 / m_total, q / m_total, mu * n_kn / m_total, 0.0, m=m_total)
-
-
 def write_dataset(folder: Path, building: str, family: str | None, size: str, seed: int) -> dict:
     """Two raw release tests of ``building`` with one injected effect of ``family`` (None: declared
     effects only) in ``folder``; returns what was injected."""
@@ -61,7 +54,7 @@ def write_dataset(folder: Path, building: str, family: str | None, size: str, se
     dt = 1.0 / FS_HZ
     for test in tests or TESTS:
         tid, u0 = test[:2]
-        b = base.building(_isolation(test, m_total, n_kn))
+        b = base.building(declared_isolation(test, m_total, n_kn))
         if inject is not None and not isinstance(inject, SensorEffect):
             b = inject(b)
         levels = {f"{q_}{i}": (q_, i) for q_ in ("disp", "acc") for i in range(n + 1)}
@@ -98,19 +91,11 @@ def generator_errors(folder: Path, building: str, family: str | None, size: str,
     model's refit explains to within the acceptance threshold of this error is not in the data)."""
     superstructure, m_total, n_kn, tests = BUILDINGS[building]
     inject = FAMILIES[family](np.random.default_rng(seed), size)[0] if family else None
-    if isinstance(inject, SensorEffect):
-        key = inject.channel
-
-        def sense(ch, _values, dt):
-            return {**ch, key: inject.apply(ch[key], dt)}
-        effect = ReleaseEffect("generator", family, "the injected sensor effect", (), sense=sense)
-    else:
-        effect = ReleaseEffect("generator", family or "base", "the injected effect", (),
-                               augment=lambda b, _values: inject(b) if inject else b)
+    effect = (AppliedEffect(injected_effect(inject, family), {}),)
     rows = {t[0]: t for t in tests or TESTS}
     out = {}
     for d in (isolation_data(r) for r in load_processed(folder)):
-        iso = _isolation(rows[d.test_id], m_total, n_kn)
-        out[d.test_id] = fit_model(BaseModel(superstructure, 1.0), [d], (AppliedEffect(effect, {}),),
-                                   {d.test_id: iso}, max_evaluations=0).error
+        out[d.test_id] = fit_model(BaseModel(superstructure, 1.0), [d], effect,
+                                   {d.test_id: declared_isolation(rows[d.test_id], m_total, n_kn)},
+                                   max_evaluations=0).error
     return out

@@ -184,6 +184,24 @@ FAMILIES = {
 }
 
 
+def declared_isolation(test, m: float, n_kn: float) -> IsolationParameters:
+    """The declared isolation of one test row (id, u0 m, k0, k1 kN/m per bearing, Q kN, μ[, ζ]) of a
+    building of mass ``m`` [t] on sliders of load ``n_kn`` [kN]."""
+    _, _, k0, k1, q, mu, *zeta = test
+    return IsolationParameters(k0 / m, k1 / m, q / m, mu * n_kn / m, zeta[0] if zeta else 0.0, m=m)
+
+
+def injected_effect(inject, family: str | None) -> ReleaseEffect:
+    """A :data:`FAMILIES` injection (a building transform, a SensorEffect, or None for declared
+    effects only) as a candidate without parameters: the generator's own model in a fit."""
+    if isinstance(inject, SensorEffect):
+        def sense(ch, _values, dt):
+            return {**ch, inject.channel: inject.apply(ch[inject.channel], dt)}
+        return ReleaseEffect("injected", family, "the injected effect", (), sense=sense, channel=inject.channel)
+    return ReleaseEffect("injected", family or "base", "the injected effect", (),
+                         augment=lambda b, _v: inject(b) if inject is not None else b)
+
+
 def synthetic(family: str | None, size: str = "medium", seed: int = 3, specimen: Specimen = AUGUSTA,
               inject=None):
     """(base model, [IsolationData A, B], stage-1 starts, truth) with one injected effect of
@@ -195,9 +213,9 @@ def synthetic(family: str | None, size: str = "medium", seed: int = 3, specimen:
     M, N = specimen.mass_t, specimen.slider_load_kN
     data, start = [], {}
     names = {"disp0": "u_b", "vel0": "v_b", **{f"acc{i}": c for i, c in enumerate(CHANNELS)}}
-    for tid, u0, k0, k1, Q, mu, zeta in specimen.tests:
-        iso = IsolationParameters(k0 / M, k1 / M, Q / M, mu * N / M, zeta, m=M)
-        b = base.building(iso)
+    for test in specimen.tests:
+        tid, u0, k0, k1, Q, mu, _ = test
+        b = base.building(declared_isolation(test, M, N))
         if inject is not None and not isinstance(inject, SensorEffect):
             b = inject(b)
         levels = {f"{q}{i}": (q, i) for q in ("disp", "vel", "acc") for i in range(4)}
@@ -226,16 +244,10 @@ def injected_heldout(family: str, size: str, seed: int, specimen: Specimen, base
     refitted from the loop's start as the loop refits every model's. What a loop that found the
     effect exactly would reach: the reference a diagnosis's after-error is measured against."""
     inject, _ = FAMILIES[family](np.random.default_rng(seed), size)  # synthetic's first draws
-    if isinstance(inject, SensorEffect):
-        def sense(ch, _values, dt, s=inject):
-            return {**ch, s.channel: s.apply(ch[s.channel], dt)}
-        truth = ReleaseEffect("injected", family, "the injected effect", (), sense=sense, channel=inject.channel)
-    else:
-        truth = ReleaseEffect("injected", family, "the injected effect", (), augment=lambda b, _v: inject(b))
-    tid, _, k0, k1, q, mu, zeta = specimen.tests[0]
-    m, n = specimen.mass_t, specimen.slider_load_kN
-    fit = fit_model(base, data[:1], (AppliedEffect(superstructure_scale(), {"scale": 1.0}), AppliedEffect(truth, {})),
-                    {tid: IsolationParameters(k0 / m, k1 / m, q / m, mu * n / m, zeta, m=m)}, max_evaluations=0)
+    test = specimen.tests[0]
+    fit = fit_model(base, data[:1], (AppliedEffect(superstructure_scale(), {"scale": 1.0}),
+                                     AppliedEffect(injected_effect(inject, family), {})),
+                    {test[0]: declared_isolation(test, specimen.mass_t, specimen.slider_load_kN)}, max_evaluations=0)
     held, _ = heldout_errors(base, fit, data[1:], {d.test_id: dataclasses.replace(start[d.test_id], zeta=0.0)
                                                    for d in data[1:]})  # ζ held at 0, as the loop holds it
     return float(np.mean([np.mean(list(e.values())) for e in held.values()]))
