@@ -56,3 +56,16 @@ def test_sensor_reading_is_gain_times_the_late_motion_plus_offset():
     x = np.sin(2 * np.pi * 1.5 * t)
     got = SensorEffect("c", 0.9, 0.02, 0.3).apply(x, dt)
     np.testing.assert_allclose(got[20:], 0.9 * np.sin(2 * np.pi * 1.5 * (t[20:] - 0.02)) + 0.3, atol=1e-12)
+
+
+def test_sensor_correction_recovers_the_motion_from_its_reading():
+    # the reading computed in closed form (not by apply); the correction reads it between samples,
+    # so the error is the linear interpolation's, h²/8·max|x''|
+    dt, lag = 0.001, 0.0234
+    w = 2 * np.pi * 1.5
+    t = np.arange(3000) * dt
+    reading = 0.9 * np.sin(w * (t - lag)) + 0.3
+    got = SensorEffect("c", 0.9, lag, 0.3).correct(reading, dt)
+    keep = t < t[-1] - lag
+    np.testing.assert_allclose(got[keep], np.sin(w * t[keep]), atol=dt**2 / 8 * w**2 * 1.01)
+    assert np.all(got[~keep] == (reading[-1] - 0.3) / 0.9)  # past the record: its last sample held

@@ -206,3 +206,77 @@ def test_an_effect_parameter_pinned_to_a_bound_of_its_range_is_a_finding():
     inside = tau.upper * (tau.lower / tau.upper) ** 0.01
     fit = dataclasses.replace(fit, effects=(AppliedEffect(branch, {"stiffness_ratio": 0.05, "tau_s": inside}),))
     assert bound_findings(fit) == []
+
+
+def test_a_reidentified_diagnosis_reports_the_first_base_and_exports_both_models(tmp_path):
+    # a roof gain and lag on synthetic records: the loop once without it, and again from another
+    # base model (λ 0.99: what a re-identification changes) holding the gain at the injected values.
+    # The merged diagnosis keeps the first's errors before and the second's after, and its two
+    # exported configs, rerun by the single-run engine (not the loop's batched path), give the
+    # first's base errors and the second's final errors to 0.1 pp
+    from hbis.loop.release.diagnose import reidentified
+    from hbis.loop.release.export import config_errors, model_configs
+    from hbis.config import load_config
+    from hbis.model.sensors import SensorEffect
+
+    base, data, start, truth = synthetic("sensor.gain_lag", "medium", 3)
+    gain = next(e for e in sensor_effects(["3FL-X"]) if e.name == "gain_lag:3FL-X")
+    settings = ReleaseSettings(max_rounds=0, fit_evaluations=300, heldout_evaluations=200)
+    first = diagnose_release_data(base, data[:1], data[1:], start, settings=settings)
+    second = diagnose_release_data(dataclasses.replace(base, lam=0.99), data[:1], data[1:], start, settings=settings,
+                                   effects=(AppliedEffect(gain, dict(truth)),))
+    assert second.heldout_error_after < first.heldout_error_after  # the gain explains the roof
+    sensors = (SensorEffect("3FL-X", truth["gain"], truth["lag_s"]),)
+    d = reidentified(first, second, sensors)
+    assert (d.error_before, d.heldout_error_before, d.identified) == (first.error_before, first.heldout_error_before,
+                                                                      first.identified)
+    assert (d.error_after, d.heldout_error_after) == (second.error_after, second.heldout_error_after)
+    assert [a.effect.name for a in d.effects] == ["gain_lag:3FL-X"]
+    assert [f.what for f in d.findings].count("reidentified") == 1
+    after = {**d.final.errors, **d.heldout_after}
+    before = {**d.base.errors, **d.heldout_before}
+    for t, texts in model_configs(d, {x.test_id: x for x in data}).items():
+        for label, want in (("final", after[t]), ("base", before[t])):
+            path = tmp_path / f"{t}_{label}.toml"
+            path.write_text(texts[label])
+            got = config_errors(load_config(path), next(x for x in data if x.test_id == t))
+            assert np.mean(list(got.values())) == pytest.approx(np.mean(list(want.values())), abs=0.1), (t, label)
+    kept = reidentified(second, first, sensors)  # the second pass worse: the first is kept, and says so
+    assert kept.error_after == second.error_after and kept.base_model_before is None
+    assert "not kept" in kept.findings[-1].detail
+
+
+def test_a_record_corrected_for_its_sensor_reads_the_motion(tmp_path):
+    # raw records of the three-storey frame whose roof channel reads 1 + x times the motion, a few
+    # ms late: corrected for that sensor's gain and processed again, the roof channel matches the
+    # generator's building (with the lag) as closely as the raw one matches it with the gain too,
+    # to 0.1 pp: the processing is linear and its windows scale-free, but a floor's baseline is
+    # fitted to the boundary displacements of the base's transducer, which the gain does not
+    # scale (measured: 5.91 against 5.93 %); the other channels are those of the raw record. (A lag's correction reads the noise between samples, which lowers
+    # its variance, (1 − f)² + f² at a fraction f of a sample: tests/test_config_export.py checks it
+    # on a clean signal.)
+    from buildings import BUILDINGS, TESTS, write_dataset
+    from hbis.identify.datasets import corrected, isolation_data, load_processed
+    from hbis.loop.release.diagnose import BaseModel
+    from hbis.model.sensors import SensorEffect
+    from loop_injection import declared_isolation
+
+    truth = write_dataset(tmp_path, "three", "sensor.gain_lag", "medium", 3)
+    sensor = SensorEffect("3FL-X", truth["gain"])
+    superstructure, m_total, n_kn, _ = BUILDINGS["three"]
+    gain = next(e for e in sensor_effects(["3FL-X"]) if e.name == "gain_lag:3FL-X")
+    neutral = AppliedEffect(superstructure_scale(), {"scale": 1.0})
+    for pr, row in zip(load_processed(tmp_path), TESTS):
+        start = {row[0]: declared_isolation(row, m_total, n_kn)}
+
+        def roof(d, *effects):
+            return fit_model(BaseModel(superstructure, 1.0), [d], (neutral, *effects), start,
+                             max_evaluations=0).errors[row[0]]
+
+        raw, fixed = isolation_data(pr), isolation_data(corrected(pr, [sensor]))
+        lag = AppliedEffect(gain, {"gain": 1.0, "lag_s": truth["lag_s"]})
+        with_sensor, without = roof(raw, AppliedEffect(gain, dict(truth))), roof(fixed, lag)
+        assert without["3FL-X"] == pytest.approx(with_sensor["3FL-X"], abs=0.1)
+        assert roof(raw, lag)["3FL-X"] > without["3FL-X"] + 1  # the gain (5.8 %) is worth 2.3 pp
+        for c in ("u_b", "v_b", "GFL-X", "1FL-X", "2FL-X"):
+            assert without[c] == pytest.approx(with_sensor[c], abs=1e-9), c

@@ -13,16 +13,17 @@ Each selected test is loaded (:func:`hbis.io.records.load_dataset`), processed b
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from hbis.errors import ConfigError, RecordError
 from hbis.io.records import TestRecord, load_dataset
+from hbis.model.sensors import SensorEffect
 from hbis.signal import AUGUSTA_STORY_HEIGHTS_M, ProcessedTest, process_test
 
-__all__ = ["ProcessedRecord", "IsolationData", "SuperstructureData", "load_processed",
+__all__ = ["ProcessedRecord", "IsolationData", "SuperstructureData", "load_processed", "corrected",
            "isolation_data", "superstructure_data"]
 
 
@@ -122,6 +123,21 @@ def load_processed(dataset: str | Path, test_ids: Sequence[str] | None = None,
             raise ConfigError(f"{folder}: no test {', '.join(map(repr, missing))}; tests there: {sorted(by_id)}")
         records = [by_id[t] for t in dict.fromkeys(test_ids)]
     return [ProcessedRecord(r, process_test(r, story_heights_m=_story_heights(r, story_heights_m))) for r in records]
+
+
+def corrected(pr: ProcessedRecord, sensors: Sequence[SensorEffect],
+              story_heights_m: Sequence[float] | None = None) -> ProcessedRecord:
+    """The test with each raw channel of ``sensors`` corrected (:meth:`SensorEffect.correct`, SI
+    units) and processed again: what the processing and every stage read when a channel's gain,
+    lag or offset has been found. A sensor of a channel the record does not hold (``u_b``,
+    ``v_b``: processed signals) is an error."""
+    data = dict(pr.record.data)
+    for s in sensors:
+        if s.channel not in data:
+            raise ConfigError(f"test {pr.test_id}: no raw channel {s.channel!r} to correct; channels: {sorted(data)}")
+        data[s.channel] = s.correct(data[s.channel], pr.record.dt)
+    record = replace(pr.record, data=data)
+    return ProcessedRecord(record, process_test(record, story_heights_m=_story_heights(record, story_heights_m)))
 
 
 def isolation_data(pr: ProcessedRecord) -> IsolationData:

@@ -46,3 +46,13 @@ class SensorEffect:
             t = np.arange(x.shape[-1]) * dt
             x = np.apply_along_axis(lambda row: np.interp(t - self.lag_s, t, row), -1, x)
         return self.gain * x + self.offset
+
+    def correct(self, reading: np.ndarray, dt: float) -> np.ndarray:
+        """The motion a sampled ``reading`` of this channel measured: ``(reading(t + lag_s) −
+        offset) / gain``, the inverse of :meth:`apply` (linear interpolation between samples; the
+        last ``lag_s`` of a late reading hold its last sample)."""
+        x = (np.asarray(reading, dtype=float) - self.offset) / self.gain
+        if self.lag_s != 0.0:
+            t = np.arange(x.shape[-1]) * dt
+            x = np.apply_along_axis(lambda row: np.interp(t + self.lag_s, t, row), -1, x)
+        return x

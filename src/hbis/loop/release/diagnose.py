@@ -52,12 +52,13 @@ import numpy as np
 from hbis.engine import Release
 from hbis.errors import ConfigError, HbisError, ModelError
 from hbis.identify.cmaes import ParameterSpace, minimize
-from hbis.identify.datasets import IsolationData, isolation_data, load_processed
+from hbis.identify.datasets import IsolationData, corrected, isolation_data, load_processed
 from hbis.identify.pipeline import Finding, identify_building
 from hbis.identify.stage1 import DEFAULT_SEARCH, IsolationParameters, identify_isolation
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.identify.synthesis import full_building, refine_isolation
 from hbis.model import Building, Superstructure
+from hbis.model.sensors import SensorEffect
 from hbis.signal.window import white_noise_sigma
 from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_rounds, split_tests
 from hbis.loop.diagnose import effective_samples
@@ -68,6 +69,7 @@ from hbis.loop.release.effects import (
     ReleaseEffect,
     augmented_building,
     release_library,
+    sensor_model,
     simulate_channels,
     superstructure_modes,
     superstructure_scale,
@@ -694,10 +696,11 @@ class ReleaseProblem:
     # --- Problem ---------------------------------------------------------------------------------
     def candidates(self, current: ModelFit) -> Sequence[ReleaseEffect]:
         """The library's effects not in ``current``; a refinement of the base (family ``base``)
-        only while no effect is added: it corrects what the stages identified, an alternative to
+        only while the loop has added no effect to the base's: it corrects what the stages identified, an alternative to
         the first effect, and acts on the stages' building."""
         used = {a.effect.name for a in current.effects}
-        return [e for e in self.library if e.name not in used and not (e.family == "base" and current.added)]
+        added = len(current.added) > len(self.base_fit.added)
+        return [e for e in self.library if e.name not in used and not (e.family == "base" and added)]
 
     def sse(self, fit: ModelFit) -> float:
         return fit.total_sse
@@ -929,6 +932,9 @@ class Diagnosis:
     amplitude : dict
         ``{"u0_m": [...], "k0_m": [...], "slope_log_k0_log_u0": float or None}`` over all tests.
     wall_time_s : float
+    base_model_before : BaseModel or None
+        The model ``base`` was fitted with when the diagnosis re-identified the superstructure
+        from corrected records (:func:`diagnose_release`); None: ``base_model``.
     """
 
     base: ModelFit
@@ -952,6 +958,7 @@ class Diagnosis:
     pointer: Pointer
     amplitude: dict
     wall_time_s: float
+    base_model_before: BaseModel | None = None
 
     @property
     def heldout_identified_error(self) -> float | None:
@@ -1074,6 +1081,7 @@ def diagnose_release_data(
     library: Sequence[ReleaseEffect] | None = None,
     settings: ReleaseSettings = ReleaseSettings(),
     findings: Sequence[Finding] = (),
+    effects: Sequence[AppliedEffect] = (),
     progress=None,
 ) -> Diagnosis:
     """Run the loop (module notes) on processed release tests.
@@ -1090,6 +1098,10 @@ def diagnose_release_data(
     settings : ReleaseSettings
     findings : sequence of Finding
         Findings of the identification the loop starts from (reported with its own).
+    effects : sequence of AppliedEffect
+        Effects the base model holds from the start, refitted with it from their values (the
+        sensor effects a diagnosis found before its records were corrected and re-identified,
+        :func:`diagnose_release`); reported among the added effects.
     progress : callable, optional
         ``progress(text)`` called at every step (probe, refit, polish).
 
@@ -1108,7 +1120,7 @@ def diagnose_release_data(
     st = settings
     library = tuple(library if library is not None else
                     release_library(compared_channels(train[0]), base.superstructure.n_floors))
-    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}),)
+    neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}), *effects)
     found = list(findings) + _base_findings(base, start)
     if not validate:
         found.append(Finding("split", "no held-out test", "no validation test: a candidate is accepted on "
@@ -1279,6 +1291,36 @@ def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
     return split_tests(list(u0), train, validate, by_push)
 
 
+def reidentified(first: Diagnosis, second: Diagnosis, sensors: Sequence[SensorEffect]) -> Diagnosis:
+    """The diagnosis after a re-identification (:func:`diagnose_release`): ``second`` (the loop
+    again, on the stages identified from the records corrected for ``sensors``, the sensor effects
+    of ``first`` held in its base) with the errors before, the candidates and the findings of
+    ``first`` before its own, when its final error is the lower (held-out, or training without
+    held-out tests); otherwise ``first`` with that measured as a finding."""
+    def final(d: Diagnosis) -> float:
+        return d.heldout_error_after if d.heldout_error_after is not None else d.error_after
+
+    which = ", ".join(f"{s.channel} (gain {s.gain:.4g}, lag {1e3 * s.lag_s:.3g} ms, offset {s.offset:.3g})"
+                      for s in sensors)
+    kind = "held-out" if first.heldout_error_after is not None else "training"
+    if not final(second) < final(first):
+        return dataclasses.replace(first, findings=first.findings + (Finding(
+            "identification", "reidentified", f"the records corrected for {which} and identified again: the "
+            f"loop on them ends at a {kind} error of {final(second):.2f} % against {final(first):.2f} %; not kept"),))
+    last = max((c.round for c in first.candidates), default=0)
+    return dataclasses.replace(
+        second, base=first.base, error_before=first.error_before, heldout_error_before=first.heldout_error_before,
+        heldout_before=first.heldout_before, heldout_isolation_before=first.heldout_isolation_before,
+        identified=first.identified, force_residual_before=first.force_residual_before,
+        candidates=first.candidates + tuple(dataclasses.replace(c, round=c.round + last) for c in second.candidates),
+        ambiguities=first.ambiguities + second.ambiguities, runner_up=first.runner_up + second.runner_up,
+        findings=first.findings + (Finding(
+            "identification", "reidentified", f"the records corrected for {which} and identified again, the "
+            f"sensor effects held in the base: {kind} error {final(first):.2f} → {final(second):.2f} % "
+            f"(rounds from {last + 1} on)"),) + second.findings,
+        base_model_before=first.base_model)
+
+
 def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, validate: Sequence[str] | None = None,
                      *, seed: int = 1, runs: int = 1, superstructure_runs: int = 6, scheduler=None,
                      progress: bool | None = None, settings: ReleaseSettings | None = None,
@@ -1335,6 +1377,19 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
                                   [isolation_data(records[t]) for t in validate], start, settings=settings,
                                   findings=found, progress=say, **options)
+        sensors = [s for s in sensor_model(d.effects) if s.channel in records[train[0]].record.data]
+        if sensors:
+            say("re-identification")
+            fixed = {t: corrected(pr, sensors) for t, pr in records.items()}
+            base2, start2, found2 = identify_base([fixed[t] for t in (*train, *validate)], runs=runs,
+                                                  superstructure_runs=superstructure_runs, seed=seed,
+                                                  scheduler=loop_scheduler, mass_t=mass_t)
+            held = tuple(a for a in d.effects if a.effect.sense is not None
+                         and a.effect.channel in {s.channel for s in sensors})
+            d2 = diagnose_release_data(base2, [isolation_data(records[t]) for t in train],
+                                       [isolation_data(records[t]) for t in validate], start2, settings=settings,
+                                       findings=found2, effects=held, progress=say, **options)
+            d = reidentified(d, d2, sensors)
     finally:
         bar.close()
     return dataclasses.replace(d, wall_time_s=_time.perf_counter() - t0)

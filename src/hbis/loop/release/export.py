@@ -42,8 +42,9 @@ def model_configs(diagnosis, data: Mapping[str, IsolationData]) -> dict[str, dic
         release = Release(d.u0, base.ramp_s)
         duration = round((d.disp.shape[1] + 2) * d.dt + base.ramp_s, 6)
         texts = {}
-        for label, fit, isos in (("final", diagnosis.final, iso_final), ("base", diagnosis.base, iso_base)):
-            building = base.building(isos[t], fit.effects)
+        for label, fit, isos, model in (("final", diagnosis.final, iso_final, base),
+                                        ("base", diagnosis.base, iso_base, diagnosis.base_model_before or base)):
+            building = model.building(isos[t], fit.effects)
             texts[label] = config_toml(
                 building, release, d.dt, duration, sensors=sensor_model(fit.effects),
                 comment=f"{'Augmented' if label == 'final' else 'Base'} model of test {t} from hbis diagnose: "
