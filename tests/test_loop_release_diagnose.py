@@ -280,3 +280,49 @@ def test_a_record_corrected_for_its_sensor_reads_the_motion(tmp_path):
         assert roof(raw, lag)["3FL-X"] > without["3FL-X"] + 1  # the gain (5.8 %) is worth 2.3 pp
         for c in ("u_b", "v_b", "GFL-X", "1FL-X", "2FL-X"):
             assert without[c] == pytest.approx(with_sensor[c], abs=1e-9), c
+
+
+def test_a_diagnosis_that_finds_a_sensor_identifies_the_corrected_records_again(tmp_path, monkeypatch):
+    # the command's path with the stages and the loop replaced by stand-ins: a first diagnosis that
+    # accepts a roof gain makes the records be identified again with that channel divided by the
+    # gain (the others untouched) and the loop run from that base with the gain held; a second
+    # identification that stops leaves the first diagnosis, with what stopped it as a finding
+    import hbis.loop.release.diagnose as dg
+    from buildings import write_dataset
+    from hbis.errors import ModelError
+
+    write_dataset(tmp_path, "three", None, "medium", 3)
+    base, data, start, _ = synthetic(None, "medium", 3)
+    gain = next(e for e in sensor_effects(["3FL-X"]) if e.name == "gain_lag:3FL-X")
+    cheap = ReleaseSettings(max_rounds=0, fit_evaluations=20, heldout_evaluations=20)
+    first = diagnose_release_data(base, data[:1], data[1:], start, settings=cheap)
+    found = dataclasses.replace(first, final=dataclasses.replace(
+        first.final, effects=first.final.effects + (AppliedEffect(gain, {"gain": 1.25, "lag_s": 0.0}),)))
+    seen, held = [], []
+
+    def identify(records, **kw):
+        seen.append({r.test_id: r.record.data for r in records})
+        if len(seen) == 2 and stop:
+            raise ModelError("stage 2 stopped")
+        return base, {r.test_id: start[r.test_id] for r in records}, ()
+
+    def loop(*args, effects=(), **kw):
+        held.append(effects)
+        return found if not effects else dataclasses.replace(first, heldout_error_after=first.heldout_error_after - 1)
+
+    monkeypatch.setattr(dg, "identify_base", identify)
+    monkeypatch.setattr(dg, "diagnose_release_data", loop)
+    for stop in (False, True):
+        seen.clear(), held.clear()
+        d = dg.diagnose_release(tmp_path, progress=False)
+        assert len(seen) == 2
+        for t, raw in seen[0].items():
+            np.testing.assert_allclose(seen[1][t]["3FL-X"], raw["3FL-X"] / 1.25, rtol=1e-12)
+            assert all(np.array_equal(seen[1][t][c], raw[c]) for c in raw if c != "3FL-X")
+        why = [f.detail for f in d.findings if f.what == "reidentified"]
+        if stop:
+            assert len(held) == 1 and d.heldout_error_after == found.heldout_error_after
+            assert len(why) == 1 and "stage 2 stopped" in why[0]
+        else:
+            assert [a.effect.name for a in held[1]] == ["gain_lag:3FL-X"]
+            assert d.heldout_error_after == first.heldout_error_after - 1 and len(why) == 1

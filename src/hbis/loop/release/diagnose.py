@@ -1380,16 +1380,23 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         sensors = [s for s in sensor_model(d.effects) if s.channel in records[train[0]].record.data]
         if sensors:
             say("re-identification")
-            fixed = {t: corrected(pr, sensors) for t, pr in records.items()}
-            base2, start2, found2 = identify_base([fixed[t] for t in (*train, *validate)], runs=runs,
-                                                  superstructure_runs=superstructure_runs, seed=seed,
-                                                  scheduler=loop_scheduler, mass_t=mass_t)
-            held = tuple(a for a in d.effects if a.effect.sense is not None
-                         and a.effect.channel in {s.channel for s in sensors})
-            d2 = diagnose_release_data(base2, [isolation_data(records[t]) for t in train],
-                                       [isolation_data(records[t]) for t in validate], start2, settings=settings,
-                                       findings=found2, effects=held, progress=say, **options)
-            d = reidentified(d, d2, sensors)
+            try:
+                fixed = {t: corrected(pr, [s for s in sensors if s.channel in pr.record.data])
+                         for t, pr in records.items()}
+                base2, start2, found2 = identify_base([fixed[t] for t in (*train, *validate)], runs=runs,
+                                                      superstructure_runs=superstructure_runs, seed=seed,
+                                                      scheduler=loop_scheduler, mass_t=mass_t)
+                held = tuple(a for a in d.effects if a.effect.sense is not None
+                             and a.effect.channel in {s.channel for s in sensors})
+                d2 = diagnose_release_data(base2, [isolation_data(records[t]) for t in train],
+                                           [isolation_data(records[t]) for t in validate], start2,
+                                           settings=settings, findings=found2, effects=held, progress=say, **options)
+            except HbisError as exc:  # the first diagnosis stands; what stopped the second is a finding
+                d = dataclasses.replace(d, findings=d.findings + (Finding(
+                    "identification", "reidentified", f"the records corrected for the sensor effects found could "
+                    f"not be identified again: {exc}"),))
+            else:
+                d = reidentified(d, d2, sensors)
     finally:
         bar.close()
     return dataclasses.replace(d, wall_time_s=_time.perf_counter() - t0)
