@@ -59,7 +59,9 @@ def test_superstructure_json_array_for_several_tests(capsys):
     assert [x["test_id"] for x in d] == ["09", "10"]
     for x in d:
         assert set(x["parameters"]) == {"masses", "frequencies", "damping", "modes"}
-        assert len(x["parameters"]["frequencies"]) == 3 and x["repeat"] == "1/1"
+        # one run asked; when it leaves a mode switched off, a warm search of two runs with the
+        # modes turned follows and its count is reported (identify_superstructure's turn_runs)
+        assert len(x["parameters"]["frequencies"]) == 3 and x["repeat"] in ("1/1", "1/2", "2/2")
         assert {"K_ss", "C_ss"} <= set(x["derived"])
 
 

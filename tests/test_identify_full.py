@@ -82,10 +82,13 @@ def test_truth_is_near_the_optimum_and_unphysical_candidates_are_walled(twin09):
 def test_one_stage_fit_recovers_the_truth_from_a_start_outside_the_tolerances(twin09):
     """Every parameter starts 10-20 % off the truth (random sign and size), well outside the
     3-5 % tolerances checked, and the search (step 15 % of each start value, 3 IPOP runs of
-    4,000 evaluations) must end inside them and below the truth's fitness.
+    6,000 evaluations) must end inside them and below the truth's fitness.
 
-    Measured: run 2 of 3 reaches it (f -121.51 against -120.98 at the truth): m -0.17 %,
-    k0 -0.33 %, k1 +0.03 %, Q -0.38 %, mu -0.75 %, f +0.04 / -0.42 / +0.14 %. Not every start
+    Measured: run 2 of 3 reaches it (f -122.99 against -121.07 at the truth): m -0.16 %,
+    k0 -0.31 %, k1 -0.01 %, Q -0.35 %, mu -0.62 %. With the record's onset on a sample the truth
+    scored -120.98 and 4,000 evaluations reached -121.51; with the onset between two samples
+    (docs/signal.md §3.1) the truth fits better and 4,000 evaluations stop at -120.97, still
+    descending. Not every start
     that far off gets there: from T1 +12 %, T2 -10 %, T3 +10 % (isolation 12-20 % off) the
     isolation is recovered but all three runs leave mode 3 in another minimum (f3 +54 %), the
     trap that makes stage 2 use restarts; so ``--stage full`` starts from the two-stage result
@@ -99,7 +102,7 @@ def test_one_stage_fit_recovers_the_truth_from_a_start_outside_the_tolerances(tw
     start["zeta"] = 0.002
     assert np.all(np.abs(np.log(np.delete(offset, 4))) >= 0.1)  # >= 10.5 % off, isolation ratios and periods too
     res = identify_full(iso, sup, space=full_space(3, start=start, step=0.15), runs=3, seed=1,
-                        progress=False, maxfevals=4000)
+                        progress=False, maxfevals=6000)
     p = res.parameters
     print("one-stage:", {k: round(v, 5) for k, v in p.items()}, "NRMSE", res.nrmse, "eval/s", res.evaluations_per_s)
     assert res.identification.best_f <= FullFitness(iso, sup)(xt[None])[0]

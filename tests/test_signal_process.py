@@ -59,7 +59,13 @@ def test_boundary_conditions_and_residual(twin, tid):
         assert p.disp[lev, 0] == r.u0_m and p.disp[lev, -1] == pytest.approx(r.u_res_m, abs=1e-12)
     # the sidecar's u_res is the truth rounded to 0.1 mm
     assert p.disp[0, -1] == pytest.approx(truth[tid]["true_response"]["u_res_end_of_record_m"], abs=6e-5)
-    assert p.time[0] == 0 and p.t1 == pytest.approx(r.time[0] + round((p.t1 - r.time[0]) / r.dt) * r.dt)
+    # time 0 is t1, between two samples: every channel is the record read there and every dt on
+    # (linear interpolation of the record's own samples)
+    assert p.time[0] == 0
+    j = np.arange(200)
+    for lev, name in enumerate(p.channels):
+        np.testing.assert_allclose(p.raw_acc[lev, :200], np.interp(p.t1 + j * r.dt, r.time, r.data[name]),
+                                   rtol=0, atol=1e-9 * np.abs(r.data[name]).max())
 
 
 @pytest.mark.parametrize("tid", IDS)
@@ -94,7 +100,7 @@ def test_automatic_window_lands_on_the_true_motion(twin, tid):
     # t1 is the onset of the base motion: the end of the stick while the push load
     # drops by twice the friction force (truth's first event, ~3.5 ms after the ramp starts)
     t_slip = t_rel + truth[tid]["true_response"]["events"][0]["t"]
-    assert abs(p.t1 - t_slip) <= 0.002
+    assert abs(p.t1 - t_slip) <= 0.0005  # within half a sample, which no onset on a sample can be
     assert p.windows["GFL-25X"].automatic and p.windows["GFL-25X"].t2 == p.t2_base
     # floors ring on after the base sticks: they never end before it
     assert all(w.t2 >= p.t2_base for w in p.windows.values())
@@ -243,3 +249,27 @@ def test_a_record_without_motion_is_rejected_with_its_name(tmp_path):
 
     with pytest.raises(RecordError, match=r"q\.csv\.gz: channel 'B': no strong motion"):
         process_test(load_test(tmp_path / "q.json"), story_heights_m=())
+
+
+@pytest.mark.parametrize("twin_name", ["augusta-twin-breakaway", "augusta-twin-vfriction", "augusta-twin-appendage"])
+@pytest.mark.parametrize("every", [1, 4])
+def test_onset_between_two_samples(twin_name, every):
+    # the generator's slip onset from its truth: the ramp's start plus the stick while the push
+    # falls by the friction it held and the breakaway capacity the other way, (F_f + F_s)/P0·t_r
+    # (F_s = F_f, or μ_s/μ·F_f with breakaway friction). At 1 kHz within half a sample of it (the
+    # breakaway's step included, which the former hinge put a sample early); every fourth sample
+    # kept (250 Hz, no anti-alias filter), within half a sample too, where a hinge of a ramp alone
+    # was 3–6 ms early (docs/signal.md §3.1)
+    from conftest import shared_path
+    from hbis.signal.window import detect_onset
+
+    folder = shared_path(twin_name)
+    truth = json.loads((folder / "truth.json").read_text())["tests"]
+    for r in load_dataset(folder):
+        sc = truth[r.test_id]["scenario"]
+        held = sc["isolation_at_release"]
+        ratio = (truth[r.test_id].get("effect") or {}).get("ratio_mu_s_over_mu", 1.0)
+        t_slip = sc["t_release_s"] + (1 + ratio) * held["F_f"] / held["P0"] * sc["release_ramp_s"]
+        base = r.data["GFL-25X"][::every]
+        t1, _, _ = detect_onset(base, r.dt * every)
+        assert abs(r.time[0] + t1 * r.dt * every - t_slip) <= 0.5 * r.dt * every, r.test_id

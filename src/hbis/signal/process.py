@@ -2,14 +2,15 @@
 
 Time 0 of the processed arrays is t1, the detected onset of the base motion
 (the end of the initial stick after the push load starts to drop; see
-docs/signal.md).  The arrays run to t2, the latest end of strong motion over all
+docs/signal.md), which lies between two samples: every channel is re-read on the
+grid that starts there (linear interpolation).  The arrays run to t2, the latest end of strong motion over all
 signals; a signal whose own motion ended earlier is held at rest after its own
 end (acceleration and velocity 0, absolute displacement u_res, relative 0).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -40,7 +41,8 @@ class ProcessOptions:
     lowcut_hz : float
         Corner of the zero-phase FIR low-cut filter of the relative response (Hz).
     t1_s, t2_s : float, optional
-        Manual start and base end of strong motion (record time, s).
+        Manual start (record time, s; between two samples if it is given so) and base end of
+        strong motion (record time, s).
     eps1 : float, optional
         Manual threshold on dCSA_n/dt (1/s), Eq 2.8a.
     eps_v : float, optional
@@ -75,7 +77,8 @@ class ProcessedTest:
     time : numpy.ndarray
         Time from t1 (s); time[0] = 0.
     t1, t2 : float
-        Record times (s) of the first and last sample of ``time``.
+        Record times (s) of the first and last sample of ``time`` (the grid that starts at t1,
+        between two of the record's samples).
     t2_base : float
         Record time (s) of the end of the base motion.
     channels : tuple of str
@@ -85,7 +88,7 @@ class ProcessedTest:
     u0, u_res : float
         Boundary displacements (m).
     raw_acc : numpy.ndarray
-        Raw accelerations cut to the grid (m/s²).
+        Raw accelerations re-read on the grid (m/s²).
     acc, vel, disp : numpy.ndarray
         Adjusted absolute acceleration (m/s²), velocity (m/s), displacement (m,
         relative to the fixed ground).
@@ -176,11 +179,26 @@ def _level_channels(record: TestRecord) -> tuple[list[str], str | None]:
     return accs, (disps[0] if disps else None)
 
 
-def _index(record: TestRecord, t_s: float, what: str) -> int:
-    i = int(round((t_s - record.time[0]) / record.dt))
-    if not 0 < i < len(record.time) - 1:
+def _position(record: TestRecord, t_s: float, what: str) -> float:
+    """``t_s`` [s] in samples from the record's start (between two samples)."""
+    x = (t_s - record.time[0]) / record.dt
+    if not 0 < x < len(record.time) - 1:
         raise RecordError(f"{what} = {t_s!r} s lies outside the record {record.path}")
-    return i
+    return float(x)
+
+
+def _index(record: TestRecord, t_s: float, what: str) -> int:
+    return int(round(_position(record, t_s, what)))
+
+
+def _read_earlier(record: TestRecord, shift: float) -> TestRecord:
+    """The record re-read ``shift`` ∈ [0, 1) samples earlier (linear interpolation; the first
+    sample holds): sample m at time t_m − shift·dt, so that t1 falls on a sample."""
+    if shift == 0.0:
+        return record
+    m = np.arange(len(record.time), dtype=float)
+    return replace(record, time=record.time - shift * record.dt,
+                   data={name: np.interp(m - shift, m, x) for name, x in record.data.items()})
 
 
 def _window(record, name, acc, i1, eps1, options, *, i_from, override_end=None):
@@ -219,7 +237,8 @@ def process_test(record: TestRecord, options: ProcessOptions | None = None, **ov
     """Run the processing chain of Ch 2 on one release test.
 
     1. Window (Sec 2.3): common start t1 from the base acceleration
-       (:func:`~hbis.signal.window.detect_onset`); end of each signal from its
+       (:func:`~hbis.signal.window.detect_onset`, between two samples: every
+       channel is re-read on the grid from t1); end of each signal from its
        raw velocity trend (:func:`~hbis.signal.window.detect_end`), floors and
        relative signals not before the base.
     2. Baseline fitting (Eqs 2.1–2.6) of each absolute acceleration with
@@ -254,12 +273,18 @@ def process_test(record: TestRecord, options: ProcessOptions | None = None, **ov
     base = record.data[names[0]]
     if options.t1_s is None:
         try:
-            i1, eps1, _ = detect_onset(base, dt, eps1=options.eps1)
+            t1, eps1, _ = detect_onset(base, dt, eps1=options.eps1)
         except RecordError as exc:
             raise RecordError(f"{record.path}: channel {names[0]!r}: {exc}") from None
     else:
-        i1 = _index(record, options.t1_s, "t1")
+        t1 = _position(record, options.t1_s, "t1")
         eps1 = float("nan")
+    i1 = int(np.ceil(t1 - 1e-9))
+    # the windows read the samples as recorded (re-read between samples the noise is smaller,
+    # which would move their thresholds); the fitted arrays and every time, the grid from t1
+    raw = record.data
+    record = _read_earlier(record, i1 - t1)
+    base = raw[names[0]]
     i2_override = None if options.t2_s is None else _index(record, options.t2_s, "t2")
     if i2_override is not None and i2_override <= i1 + 4:
         raise RecordError(f"t2 = {options.t2_s!r} s must lie after t1 = {record.time[i1]!r} s")
@@ -268,13 +293,12 @@ def process_test(record: TestRecord, options: ProcessOptions | None = None, **ov
     windows = {names[0]: win}
     ends = {names[0]: i2b}
     for name in names[1:]:
-        ends[name], windows[name] = _window(record, name, record.data[name], i1, eps1, options,
-                                            i_from=i2b)
-    rel_raw = {name: record.data[name] - base for name in names[1:]}
+        ends[name], windows[name] = _window(record, name, raw[name], i1, eps1, options, i_from=i2b)
     windows_rel, ends_rel = {}, {}
-    for name, acc in rel_raw.items():
-        ends_rel[name], windows_rel[name] = _window(record, f"{name} - {names[0]}", acc, i1, eps1,
+    for name in names[1:]:
+        ends_rel[name], windows_rel[name] = _window(record, f"{name} - {names[0]}", raw[name] - base, i1, eps1,
                                                     options, i_from=i2b)
+    rel_raw = {name: record.data[name] - record.data[names[0]] for name in names[1:]}
     i_end = max(list(ends.values()) + list(ends_rel.values()))
     n = i_end - i1 + 1
     acc, vel, disp = (np.empty((len(names), n)) for _ in range(3))

@@ -123,21 +123,36 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return edges[::2], edges[1::2]
 
 
-def _hinge(y: np.ndarray) -> int:
-    """Index k minimising the LS misfit of y ≈ c0 + c1·max(j − k, 0) (a change point)."""
+def _onset_between_samples(y: np.ndarray) -> float:
+    """Sub-sample position of the change point of ``y``: the least-squares hinge
+    y ≈ c0 + J·[j ≥ k] + s·max(j − k, 0) over every k, at k − clip(J/s, 0, 1).
+
+    A ramp that starts at a fraction φ of a sample before sample k reads s·(j − k) + s·φ at
+    j ≥ k: the jump J = s·φ gives the fraction back. A step (breakaway friction letting go, a
+    sudden release) starts within the sample interval before k, where the samples cannot tell
+    where: a jump larger than a sample's ramp, |J| > |s|, places it at k − 1, the last sample at
+    rest (docs/signal.md §3.1)."""
     j = np.arange(len(y), dtype=float)
-    best, best_k = np.inf, 1
+    best, best_k, best_c = np.inf, 1, np.zeros(3)
     for k in range(1, len(y) - 2):
-        X = np.column_stack([np.ones_like(j), np.maximum(j - k, 0.0)])
+        X = np.column_stack([np.ones_like(j), (j >= k).astype(float), np.maximum(j - k, 0.0)])
         c, *_ = np.linalg.lstsq(X, y, rcond=None)
         sse = float(np.sum((X @ c - y) ** 2))
         if sse < best:
-            best, best_k = sse, k
-    return best_k
+            best, best_k, best_c = sse, k, c
+    jump, slope = float(best_c[1]), float(best_c[2])
+    if abs(jump) > abs(slope):  # a step, whatever the ramp after it does
+        return best_k - 1.0
+    return best_k - min(max(jump / slope, 0.0), 1.0) if slope != 0 else float(best_k)
 
 
-def detect_onset(acc, dt: float, *, eps1: float | None = None) -> tuple[int, float, float]:
-    """Start of strong motion: the sample where the release motion begins.
+#: The onset's hinge reads this much of the motion after its first sample beyond 10σ (at least
+#: two samples): the slope of the ramp, while the push still falls (the release ramp).
+ONSET_RAMP_S = 0.005
+
+
+def detect_onset(acc, dt: float, *, eps1: float | None = None) -> tuple[float, float, float]:
+    """Start of strong motion: where, between two samples, the release motion begins.
 
     1. The event is located at the largest |a − median|.  σ is the MAD noise
        level of the samples before it.
@@ -145,9 +160,10 @@ def detect_onset(acc, dt: float, *, eps1: float | None = None) -> tuple[int, flo
        ε1 = (K_ONSET·σ)² / CSA(t_max) (automatic) or the given ``eps1``; the
        coarse start is the end of the last run below ε1 lasting PRE_QUIET_S
        before the event (spikes earlier in the record are thus ignored).
-    3. A hinge (quiet level, then a ramp) is fitted by least squares from
-       0.1 s before the coarse start to the first sample beyond 10σ; its knee
-       is t1.
+    3. A hinge (quiet level, then a jump and a ramp) is fitted by least squares
+       from 0.1 s before the coarse start to ONSET_RAMP_S after the first sample
+       beyond 10σ; t1 lies between two samples, where its jump and slope place
+       it (:func:`_onset_between_samples`).
 
     Parameters
     ----------
@@ -160,8 +176,8 @@ def detect_onset(acc, dt: float, *, eps1: float | None = None) -> tuple[int, flo
 
     Returns
     -------
-    i1 : int
-        Index of t1.
+    i1 : float
+        Position of t1 in samples (between two samples).
     eps1 : float
         Threshold used (1/s).
     sigma : float
@@ -193,10 +209,11 @@ def detect_onset(acc, dt: float, *, eps1: float | None = None) -> tuple[int, flo
     coarse = int(ends[long][-1]) + w - 1
     lo = max(0, coarse - round(0.1 / dt))
     beyond = np.flatnonzero(np.abs(dev[coarse:i_pk + 1]) > 10 * sigma)
-    hi = coarse + (int(beyond[0]) if beyond.size else i_pk - coarse) + 1
+    hi = coarse + (int(beyond[0]) if beyond.size else i_pk - coarse) + 1 + max(2, round(ONSET_RAMP_S / dt))
+    hi = min(hi, a.size)
     if hi - lo < 5:
-        return coarse, eps, sigma
-    return lo + _hinge(a[lo:hi]), eps, sigma
+        return float(coarse), eps, sigma
+    return lo + _onset_between_samples(a[lo:hi]), eps, sigma
 
 
 def detect_end(
@@ -233,8 +250,8 @@ def detect_end(
         Raw acceleration (any unit).
     dt : float
         Time step (s).
-    i1 : int
-        Index of t1.
+    i1 : float
+        Position of t1 in samples (between two samples).
     i_from : int, optional
         Earliest possible end (default i1).  Floors cannot stop before the base.
     eps_v : float, optional
