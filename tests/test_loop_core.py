@@ -1,6 +1,7 @@
 """The diagnosis core's rounds on a problem made by hand: a probe that ends above the model it
 started from is an optimiser failure and is never refitted; the best accepted candidate is added;
-a tie with another family is reported as ambiguous, a clear margin as a runner-up; a candidate
+a tie with another family is reported as ambiguous, a clear margin as a runner-up, and of tied
+candidates the one with fewer parameters is added; a candidate
 whose signature the residual lacks is set aside, whatever its score; the split."""
 
 from dataclasses import dataclass
@@ -61,6 +62,11 @@ class Hand:
     def delta_bic(self, current, fit):
         return -10.0
 
+    sizes: dict = {}  # parameters of each effect (1 when not given)
+
+    def n_parameters(self, fit):
+        return sum(self.sizes.get(e.name, 1) for e in fit.effects)
+
     def polish(self, fit):
         return Fit(fit.sse, fit.heldout, fit.effects)
 
@@ -91,6 +97,24 @@ def test_a_tie_between_families_is_ambiguous_and_a_clear_margin_a_runner_up():
     r = run_rounds(Hand({"a": 0.5, "b": 0.9, "c": 0.6}, {"a": 8.0, "b": 9.9, "c": 9.0}), Fit(1.0, 10.0),
                    max_rounds=1, rule=AcceptanceRule())
     assert r.ambiguities == () and r.runner_up == (("c", pytest.approx(1.0)),)
+
+
+def test_of_tied_candidates_the_one_with_fewer_parameters_is_added():
+    # a 8.00 % with three parameters, c 8.05 % with one: within the tie margin (0.1 pp) the data
+    # cannot prefer a, so c is added, a is its runner-up ahead of it, and the tie is still stated;
+    # outside the margin (c 9.0 %) the lower error wins whatever the sizes
+    problem = Hand({"a": 0.5, "b": 0.9, "c": 0.6}, {"a": 8.0, "b": 9.9, "c": 8.05})
+    problem.sizes = {"a": 3, "c": 1}
+    r = run_rounds(problem, Fit(1.0, 10.0), max_rounds=1)
+    assert [e.name for e in r.added] == ["c"]
+    (a,) = [rec for rec in r.records if rec.name == "a"]
+    assert a.status == "runner-up" and a.reason.startswith("accepted, 0.05 pp ahead of c, within the tie margin")
+    (amb,) = r.ambiguities
+    assert amb.names == ("c", "a") and amb.margin_pp == pytest.approx(0.05)
+    assert r.runner_up == (("a", pytest.approx(0.05)),)
+    problem = Hand({"a": 0.5, "b": 0.9, "c": 0.6}, {"a": 8.0, "b": 9.9, "c": 9.0})
+    problem.sizes = {"a": 3, "c": 1}
+    assert [e.name for e in run_rounds(problem, Fit(1.0, 10.0), max_rounds=1).added] == ["a"]
 
 
 class NoHeldout(Hand):

@@ -24,7 +24,9 @@ Vocabulary
 
 Rounds (:func:`run_rounds`): probe every candidate (a probe whose effect's signature the residual
 lacks is set aside) → refit the ``top_k`` leaders → accept on the
-held-out error and the BIC → add the best, polish it → repeat until none is accepted. A problem
+held-out error and the BIC → add the best (of those within the tie margin of the lowest held-out
+error, the one with the fewest fitted parameters: the records cannot prefer the larger model) →
+polish it → repeat until none is accepted. A problem
 (release tests, device tests) implements :class:`Problem`, the few operations the rounds need.
 """
 
@@ -371,6 +373,10 @@ class Problem(Protocol):
     def delta_bic(self, current: Any, fit: Any) -> float:
         """BIC(fit) − BIC(current)."""
 
+    def n_parameters(self, fit: Any) -> int:
+        """Fitted parameters of a fit: of two accepted candidates within the tie margin, the one
+        with fewer is chosen."""
+
     def polish(self, fit: Any) -> Any:
         """The accepted model refitted once more (small steps, local polish)."""
 
@@ -492,19 +498,27 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
         if not accepted:
             break
         accepted.sort(key=lambda a: a[0])
+        tie = rule.tie(held)
+        if held is not None:  # within the noise of the held-out error the simpler model is chosen
+            tied = [a for a in accepted if a[0] - accepted[0][0] <= tie]
+            simplest = min(tied, key=lambda a: (problem.n_parameters(a[1]), a[0]))
+            accepted.remove(simplest)
+            accepted.insert(0, simplest)
         key, chosen, effect, _ = accepted[0]
         unit = "pp" if held is not None else "in BIC"  # without held-out data the BIC ranks
-        for other_key, _, other, idx in accepted[1:]:
+        for other_key, other_fit, other, idx in accepted[1:]:
             rec = records[idx]
             margin = float(other_key - key)
+            where = (f"{margin:.2f} {unit} behind {effect.name}" if margin >= 0 else
+                     f"{-margin:.2f} {unit} ahead of {effect.name}, within the tie margin {tie:.2f} pp, with "
+                     f"{problem.n_parameters(other_fit)} parameters against {problem.n_parameters(chosen)}")
             records[idx] = CandidateRecord(rec.name, rec.family, rec.round, rec.score, "runner-up",
-                                           f"accepted, {margin:.2f} {unit} behind {effect.name}: " + rec.reason,
+                                           f"accepted, {where}: " + rec.reason,
                                            rec.train_error, rec.heldout_error, rec.delta_bic, rec.parameters)
         if len(accepted) > 1:
             other_key, _, other, _ = accepted[1]
-            margin = float(other_key - key)
+            margin = abs(float(other_key - key))
             runners.append((other.name, margin))
-            tie = rule.tie(held)
             if held is not None and other.family != effect.family and margin <= tie:
                 ambiguities.append(Ambiguity((effect.name, other.name), (effect.family, other.family), margin, tie,
                                              separating_test(effect.family, other.family)))

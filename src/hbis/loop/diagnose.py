@@ -536,6 +536,9 @@ class DeviceProblem:
                                          * c.fit_mask.mean() for c in self.train))
         return self._n_eff[key][1]
 
+    def n_parameters(self, fit: Fit) -> int:
+        return fit.k
+
     def delta_bic(self, current: Fit, fit: Fit) -> float:
         n_eff = self.n_eff(current)
         _, b0 = information_criteria(current.sse_fit, current.n_fit, current.k, n_eff)

@@ -796,6 +796,9 @@ class ReleaseProblem:
     def train_error(self, fit: ModelFit) -> float:
         return fit.error
 
+    def n_parameters(self, fit: ModelFit) -> int:
+        return fit.n_parameters
+
     def delta_bic(self, current: ModelFit, fit: ModelFit) -> float:
         return _delta_bic(current, fit, self.n_eff)
 
