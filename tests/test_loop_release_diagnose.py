@@ -252,9 +252,9 @@ def test_a_record_corrected_for_its_sensor_reads_the_motion(tmp_path):
     # generator's building (with the lag) as closely as the raw one matches it with the gain too,
     # to 0.1 pp: the processing is linear and its windows scale-free, but a floor's baseline is
     # fitted to the boundary displacements of the base's transducer, which the gain does not
-    # scale (measured: 5.91 against 5.93 %); the other channels are those of the raw record. (A lag's correction reads the noise between samples, which lowers
-    # its variance, (1 − f)² + f² at a fraction f of a sample: tests/test_config_export.py checks it
-    # on a clean signal.)
+    # scale (measured: 5.91 against 5.93 %); the other channels are those of the raw record. (A
+    # lag's correction reads the noise between samples, which lowers its variance, (1 − f)² + f²
+    # at a fraction f of a sample: tests/test_config_export.py checks it on a clean signal.)
     from buildings import BUILDINGS, TESTS, write_dataset
     from hbis.identify.datasets import corrected, isolation_data, load_processed
     from hbis.loop.release.diagnose import BaseModel
@@ -313,7 +313,8 @@ def test_a_diagnosis_that_finds_a_sensor_identifies_the_corrected_records_again(
     monkeypatch.setattr(dg, "identify_base", identify)
     monkeypatch.setattr(dg, "diagnose_release_data", loop)
     for stop in (False, True):
-        seen.clear(), held.clear()
+        seen.clear()
+        held.clear()
         d = dg.diagnose_release(tmp_path, progress=False)
         assert len(seen) == 2
         for t, raw in seen[0].items():

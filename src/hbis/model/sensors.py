@@ -41,18 +41,20 @@ class SensorEffect:
 
     def apply(self, x: np.ndarray, dt: float) -> np.ndarray:
         """The reading of a sampled history ``x`` (last axis: time at step ``dt`` [s])."""
-        x = np.asarray(x, dtype=float)
-        if self.lag_s != 0.0:
-            t = np.arange(x.shape[-1]) * dt
-            x = np.apply_along_axis(lambda row: np.interp(t - self.lag_s, t, row), -1, x)
-        return self.gain * x + self.offset
+        return self.gain * _read_at(x, dt, -self.lag_s) + self.offset
 
     def correct(self, reading: np.ndarray, dt: float) -> np.ndarray:
         """The motion a sampled ``reading`` of this channel measured: ``(reading(t + lag_s) −
         offset) / gain``, the inverse of :meth:`apply` (linear interpolation between samples; the
         last ``lag_s`` of a late reading hold its last sample)."""
-        x = (np.asarray(reading, dtype=float) - self.offset) / self.gain
-        if self.lag_s != 0.0:
-            t = np.arange(x.shape[-1]) * dt
-            x = np.apply_along_axis(lambda row: np.interp(t + self.lag_s, t, row), -1, x)
+        return _read_at((np.asarray(reading, dtype=float) - self.offset) / self.gain, dt, self.lag_s)
+
+
+def _read_at(x, dt: float, shift_s: float) -> np.ndarray:
+    """``x`` (last axis: time at step ``dt`` [s]) read ``shift_s`` [s] later at every sample, by
+    linear interpolation; beyond the ends the end samples hold."""
+    x = np.asarray(x, dtype=float)
+    if shift_s == 0.0:
         return x
+    t = np.arange(x.shape[-1]) * dt
+    return np.apply_along_axis(lambda row: np.interp(t + shift_s, t, row), -1, x)

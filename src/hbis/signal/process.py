@@ -284,7 +284,6 @@ def process_test(record: TestRecord, options: ProcessOptions | None = None, **ov
     # which would move their thresholds); the fitted arrays and every time, the grid from t1
     raw = record.data
     record = _read_earlier(record, i1 - t1)
-    base = raw[names[0]]
     i2_override = None if options.t2_s is None else _index(record, options.t2_s, "t2")
     if i2_override is not None and i2_override <= i1 + 4:
         raise RecordError(f"t2 = {options.t2_s!r} s must lie after t1 = {record.time[i1]!r} s")

@@ -143,7 +143,7 @@ def _onset_between_samples(y: np.ndarray) -> float:
     jump, slope = float(best_c[1]), float(best_c[2])
     if abs(jump) > abs(slope):  # a step, whatever the ramp after it does
         return best_k - 1.0
-    return best_k - min(max(jump / slope, 0.0), 1.0) if slope != 0 else float(best_k)
+    return best_k - max(jump / slope, 0.0) if slope else float(best_k)  # |J/s| <= 1 here
 
 
 #: The onset's hinge reads this much of the motion after its first sample beyond 10σ (at least
@@ -250,8 +250,8 @@ def detect_end(
         Raw acceleration (any unit).
     dt : float
         Time step (s).
-    i1 : float
-        Position of t1 in samples (between two samples).
+    i1 : int
+        Index of t1.
     i_from : int, optional
         Earliest possible end (default i1).  Floors cannot stop before the base.
     eps_v : float, optional

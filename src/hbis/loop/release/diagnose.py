@@ -1372,28 +1372,27 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
     try:
         say("identification")
         loop_scheduler = None if scheduler in (None, "local") else scheduler
-        base, start, found = identify_base([records[t] for t in (*train, *validate)], runs=runs,
-                                           superstructure_runs=superstructure_runs, seed=seed,
-                                           scheduler=loop_scheduler, mass_t=mass_t)
         settings = settings or ReleaseSettings(seed=seed, scheduler=loop_scheduler,
                                                workers=None if scheduler == "local" else 1)
-        d = diagnose_release_data(base, [isolation_data(records[t]) for t in train],
-                                  [isolation_data(records[t]) for t in validate], start, settings=settings,
-                                  findings=found, progress=say, **options)
+
+        def diagnose(identified_from: Mapping[str, Any], effects: Sequence[AppliedEffect] = ()) -> Diagnosis:
+            """The loop on the raw records from the base identified on ``identified_from``."""
+            base, start, found = identify_base([identified_from[t] for t in (*train, *validate)], runs=runs,
+                                               superstructure_runs=superstructure_runs, seed=seed,
+                                               scheduler=loop_scheduler, mass_t=mass_t)
+            return diagnose_release_data(base, [isolation_data(records[t]) for t in train],
+                                         [isolation_data(records[t]) for t in validate], start, settings=settings,
+                                         findings=found, effects=effects, progress=say, **options)
+
+        d = diagnose(records)
         sensors = [s for s in sensor_model(d.effects) if s.channel in records[train[0]].record.data]
         if sensors:
             say("re-identification")
+            channels = {s.channel for s in sensors}
             try:
-                fixed = {t: corrected(pr, [s for s in sensors if s.channel in pr.record.data])
-                         for t, pr in records.items()}
-                base2, start2, found2 = identify_base([fixed[t] for t in (*train, *validate)], runs=runs,
-                                                      superstructure_runs=superstructure_runs, seed=seed,
-                                                      scheduler=loop_scheduler, mass_t=mass_t)
-                held = tuple(a for a in d.effects if a.effect.sense is not None
-                             and a.effect.channel in {s.channel for s in sensors})
-                d2 = diagnose_release_data(base2, [isolation_data(records[t]) for t in train],
-                                           [isolation_data(records[t]) for t in validate], start2,
-                                           settings=settings, findings=found2, effects=held, progress=say, **options)
+                d2 = diagnose({t: corrected(pr, [s for s in sensors if s.channel in pr.record.data])
+                               for t, pr in records.items()},
+                              tuple(a for a in d.effects if a.effect.sense is not None and a.effect.channel in channels))
             except HbisError as exc:  # the first diagnosis stands; what stopped the second is a finding
                 d = dataclasses.replace(d, findings=d.findings + (Finding(
                     "identification", "reidentified", f"the records corrected for the sensor effects found could "
