@@ -134,7 +134,8 @@ def _two_maxwell(rng, size):
     return inject, {"stiffness_ratio": kappa, "tau_s": (t1, t2)}
 
 
-def _dof(level):
+def _dof(level: int | None = None):
+    """A DOF on ``level`` (None: the roof, whatever the building's height)."""
     def make(rng, size):
         beta = _size(rng, 0.003, 0.03, size)
         f, z = rng.uniform(1.5, 6.0), rng.uniform(0.01, 0.05)
@@ -142,7 +143,8 @@ def _dof(level):
         def inject(b):
             m = beta * b.total_mass
             w = 2 * math.pi * f
-            return with_node(b, level, m, m * w * w, 2 * z * m * w, 0.0)
+            at = b.superstructure.n_floors if level is None else level
+            return with_node(b, at, m, m * w * w, 2 * z * m * w, 0.0)
         return inject, {"mass_ratio": beta, "freq_hz": f, "zeta_a": z}
     return make
 
@@ -177,7 +179,7 @@ FAMILIES = {
     "friction.breakaway": _breakaway,
     "rubber.smooth_hysteresis": _three_rubber_groups,
     "rubber.viscoelastic": _two_maxwell,
-    "structure.dof": _dof(3),
+    "structure.dof": _dof(),
     "structure.damping": _damping,
     "sensor.gain_lag": _gain_lag("3FL-X"),
     "sensor.offset": _offset("u_b", 0.01),

@@ -22,6 +22,7 @@ from hbis.identify.stage2 import (
     energies,
     identify_superstructure,
     modal_superstructure,
+    modes_in_order,
     node_reference_shapes,
     parameter_names,
     relative_response,
@@ -32,6 +33,7 @@ from hbis.identify.stage2 import (
     superstructure_table,
 )
 from hbis.identify.pipeline import superstructure_search
+from hbis.identify.cmaes import ParameterSpace
 from conftest import shared_path, twin09_path
 from buildings import BUILDINGS, write_dataset
 from loop_injection import LIGHT as LIGHT_SPECIMEN
@@ -428,11 +430,11 @@ def test_default_search_for_other_numbers_of_floors():
     assert superstructure_table(3) == {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}
 
 
-def raw_record_stage2(folder, building: str):
-    """(the frame of ``tests/buildings.py``, stage 2 on test A of its raw record, seed 3, as a
+def raw_record_stage2(folder, building: str, seed: int = 3):
+    """(the frame of ``tests/buildings.py``, stage 2 on test A of its raw record of ``seed``, as a
     function of :func:`identify_superstructure`'s options): the whole chain from the record format
     to the default search started from the record's spectrum."""
-    write_dataset(folder, building, None, "medium", 3)
+    write_dataset(folder, building, None, "medium", seed)
     s = superstructure_data(load_processed(folder, ["A"])[0])
     space, total = superstructure_search(s.rel_vel.shape[0], data=s)
     return BUILDINGS[building][0], lambda **kw: identify_superstructure(
@@ -466,3 +468,32 @@ def test_stage2_switches_a_mode_back_on_on_a_four_storey_frames_raw_record(tmp_p
     # are compared at their largest component
     true, stage2 = raw_record_stage2(tmp_path, "four")
     assert_frame_recovered(stage2().model, true, shapes=lambda m: m / np.abs(m).max(axis=0))
+
+
+def test_modes_in_order_sorts_the_periods_with_their_damping():
+    # a point with modes 3 and 4 swapped (T3 < T4) and turned: sorted back, each damping with its
+    # period, the angles at zero (the completion), the rest untouched
+    n = 4
+    names = parameter_names(n, rotations=True)
+    x = {**{f"m{i}": 300.0 + i for i in range(1, 5)}, "T1": 0.37, "T2": 0.15, "T3": 0.08, "T4": 0.10,
+         "zeta1": 0.03, "zeta2": 0.04, "zeta3": 0.045, "zeta4": 0.031, "phi1": 0.3, "phi2": 0.6, "phi3": 0.85,
+         **{f"rot{i}": -0.7 for i in range(1, 4)}}
+    space = ParameterSpace(names, tuple(x[k] for k in names),
+                           lower=tuple(-1.0 if k.startswith("rot") else 0.0 for k in names),
+                           upper=tuple(1.0 if k.startswith("rot") else 1e4 for k in names), sigma0=0.1)
+    got = dict(zip(names, modes_in_order(space, space.x0)))
+    assert [got[f"T{i}"] for i in range(1, 5)] == [0.37, 0.15, 0.10, 0.08]
+    assert [got[f"zeta{i}"] for i in range(1, 5)] == [0.03, 0.04, 0.031, 0.045]
+    assert all(got[f"rot{i}"] == 0.0 for i in range(1, 4))
+    assert all(got[k] == x[k] for k in names if k[0] in "mp")
+
+
+def test_stage2_puts_swapped_modes_in_order_on_a_four_storey_frames_raw_record(tmp_path):
+    # the four-storey frame's record of seed 5: the search gives mode 3 (two nodes) 12.5 Hz and
+    # mode 4 (three) 9.8 Hz, the angle rot3 on its bound (fitness 0.0147), a model whose release
+    # response is 12.8 % off where the frame's is 6.6 %; from the periods put in order the warm
+    # search reaches the frame (measured: frequencies within 0.25 %, fitness 0.0044)
+    true, stage2 = raw_record_stage2(tmp_path, "four", seed=5)
+    res = stage2()
+    assert res.periods_decreasing
+    assert_frame_recovered(res.model, true, shapes=lambda m: m / np.abs(m).max(axis=0))

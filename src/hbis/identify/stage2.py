@@ -494,6 +494,9 @@ ROTATION_BOUND = math.pi / 4
 #: angles mix the modes and most runs end with one switched off (docs/identification.md, Other
 #: buildings).
 TURN_STEP = 0.05
+#: Warm searches of :func:`identify_superstructure` from its optimum repaired (a mode switched off
+#: switched on, the modes put in order), each only while the previous one found a better optimum.
+MODE_REPAIRS = 3
 #: Lower bound of a floor's mass over its equal-share start when no table gives the floors: a
 #: roof of a third of the other floors' mass lies within it.
 FLOOR_SHARE_LOWER = 0.3
@@ -595,6 +598,27 @@ def modes_switched_on(space: ParameterSpace, x: Sequence[float], start: Paramete
             zeta = "zeta" + name[1:]
             out[i], out[space.index(zeta)] = start.x0[start.index(name)], start.x0[start.index(zeta)]
     return tuple(out)
+
+
+def modes_in_order(space: ParameterSpace, x: Sequence[float]) -> tuple[float, ...]:
+    """``x`` with the periods in decreasing order, each damping ratio moved with its period and
+    the angles back at zero (clipped into ``space``'s box; ``x`` itself if they are in order): mode n, the completion's n−1-node
+    mode, then gets the n-th longest period. A search that gave a higher mode a longer period than
+    a lower one (periods are not forced to decrease, :func:`identify_superstructure`) has fitted
+    the two modes' shapes to each other's frequencies, an optimum the angles cannot turn out of
+    (docs/identification.md, Other buildings)."""
+    names = list(space.names)
+    out = np.array(x, dtype=float)
+    t = [i for i, k in enumerate(names) if k.startswith("T")]
+    z = [names.index("zeta" + names[i][1:]) for i in t]
+    if np.all(np.diff(out[t]) <= 0):
+        return tuple(map(float, x))
+    order = np.argsort(-out[t], kind="stable")
+    out[t], out[z] = out[t][order], out[z][order]
+    for i, k in enumerate(names):
+        if k.startswith("rot"):
+            out[i] = 0.0
+    return tuple(np.clip(out, space.lower, space.upper).tolist())
 
 
 def _split(X: np.ndarray, names: Sequence[str]):
@@ -820,9 +844,16 @@ def identify_superstructure(
 
     if turn_runs > 0 and not _has_angles(space.names):
         result = warm(result, with_angles(result.space, modes_switched_on(result.space, result.best_x, space)))
-        on = modes_switched_on(result.space, result.best_x, space)
-        if _has_angles(result.space.names) and on != tuple(result.best_x):  # still off: on again, modes turned
-            result = warm(result, dataclasses.replace(result.space, x0=on, sigma0=TURN_STEP))
+        for _ in range(MODE_REPAIRS if _has_angles(result.space.names) else 0):
+            # a mode still off: on again, the modes turned; the modes out of order: in order
+            x = tuple(map(float, result.best_x))
+            repaired = modes_in_order(result.space, modes_switched_on(result.space, x, space))
+            if repaired == x:
+                break
+            again = warm(result, dataclasses.replace(result.space, x0=repaired, sigma0=TURN_STEP))
+            if again is result:
+                break
+            result = again
     masses, _, periods, zetas, phi1, rot = _split(np.asarray(result.best_x), result.space.names)
     model = modal_superstructure(masses[0], periods[0], zetas[0], phi1[0], None if rot is None else rot[0])
     resp = relative_response(model, a_b[:n_w], dt)
