@@ -23,6 +23,7 @@ from hbis.identify.stage2 import (
     identify_superstructure,
     modal_superstructure,
     modes_in_order,
+    repaired_starts,
     node_reference_shapes,
     parameter_names,
     relative_response,
@@ -430,11 +431,11 @@ def test_default_search_for_other_numbers_of_floors():
     assert superstructure_table(3) == {k: dict(v) for k, v in THESIS_TABLE_3_5.items()}
 
 
-def raw_record_stage2(folder, building: str, seed: int = 3):
-    """(the frame of ``tests/buildings.py``, stage 2 on test A of its raw record of ``seed``, as a
+def raw_record_stage2(folder, building: str):
+    """(the frame of ``tests/buildings.py``, stage 2 on test A of its raw record, seed 3, as a
     function of :func:`identify_superstructure`'s options): the whole chain from the record format
     to the default search started from the record's spectrum."""
-    write_dataset(folder, building, None, "medium", seed)
+    write_dataset(folder, building, None, "medium", 3)
     s = superstructure_data(load_processed(folder, ["A"])[0])
     space, total = superstructure_search(s.rel_vel.shape[0], data=s)
     return BUILDINGS[building][0], lambda **kw: identify_superstructure(
@@ -470,30 +471,68 @@ def test_stage2_switches_a_mode_back_on_on_a_four_storey_frames_raw_record(tmp_p
     assert_frame_recovered(stage2().model, true, shapes=lambda m: m / np.abs(m).max(axis=0))
 
 
+def _four_floor_space(**x):
+    """A four-floor stage-2 space with angles, started at ``x`` (defaults: modes in order)."""
+    names = parameter_names(4, rotations=True)
+    x = {**{f"m{i}": 300.0 + i for i in range(1, 5)}, "T1": 0.37, "T2": 0.15, "T3": 0.10, "T4": 0.08,
+         "zeta1": 0.03, "zeta2": 0.04, "zeta3": 0.031, "zeta4": 0.045, "phi1": 0.3, "phi2": 0.6, "phi3": 0.85,
+         **{f"rot{i}": -0.7 for i in range(1, 4)}, **x}
+    lower = {"m": 100.0, "T": 0.02, "z": 0.0, "p": -2.0, "r": -1.0}
+    upper = {"m": 2000.0, "T": 1.0, "z": 0.1, "p": 2.0, "r": 1.0}
+    return ParameterSpace(names, tuple(x[k] for k in names), lower=tuple(lower[k[0]] for k in names),
+                          upper=tuple(upper[k[0]] for k in names), sigma0=0.1)
+
+
 def test_modes_in_order_sorts_the_periods_with_their_damping():
-    # a point with modes 3 and 4 swapped (T3 < T4) and turned: sorted back, each damping with its
-    # period, the angles at zero (the completion), the rest untouched
-    n = 4
-    names = parameter_names(n, rotations=True)
-    x = {**{f"m{i}": 300.0 + i for i in range(1, 5)}, "T1": 0.37, "T2": 0.15, "T3": 0.08, "T4": 0.10,
-         "zeta1": 0.03, "zeta2": 0.04, "zeta3": 0.045, "zeta4": 0.031, "phi1": 0.3, "phi2": 0.6, "phi3": 0.85,
-         **{f"rot{i}": -0.7 for i in range(1, 4)}}
-    space = ParameterSpace(names, tuple(x[k] for k in names),
-                           lower=tuple(-1.0 if k.startswith("rot") else 0.0 for k in names),
-                           upper=tuple(1.0 if k.startswith("rot") else 1e4 for k in names), sigma0=0.1)
+    # modes 3 and 4 swapped (T3 < T4) and turned: sorted back, each damping with its period, the
+    # angles at zero (the completion), the rest untouched; a point in order is returned as it is
+    space = _four_floor_space(T3=0.08, T4=0.10, zeta3=0.045, zeta4=0.031)
+    names, x = space.names, dict(zip(space.names, space.x0))
     got = dict(zip(names, modes_in_order(space, space.x0)))
     assert [got[f"T{i}"] for i in range(1, 5)] == [0.37, 0.15, 0.10, 0.08]
     assert [got[f"zeta{i}"] for i in range(1, 5)] == [0.03, 0.04, 0.031, 0.045]
     assert all(got[f"rot{i}"] == 0.0 for i in range(1, 4))
     assert all(got[k] == x[k] for k in names if k[0] in "mp")
+    ordered = _four_floor_space()
+    assert modes_in_order(ordered, ordered.x0) == ordered.x0
 
 
-def test_stage2_puts_swapped_modes_in_order_on_a_four_storey_frames_raw_record(tmp_path):
-    # the four-storey frame's record of seed 5: the search gives mode 3 (two nodes) 12.5 Hz and
-    # mode 4 (three) 9.8 Hz, the angle rot3 on its bound (fitness 0.0147), a model whose release
-    # response is 12.8 % off where the frame's is 6.6 %; from the periods put in order the warm
-    # search reaches the frame (measured: frequencies within 0.25 %, fitness 0.0044)
-    true, stage2 = raw_record_stage2(tmp_path, "four", seed=5)
-    res = stage2()
+def test_repaired_starts_of_switched_off_parked_and_swapped_modes():
+    start = _four_floor_space()
+    names = start.names
+    T, Z = names.index("T3"), names.index("zeta3")
+    # in order, every mode on: nothing to repair
+    assert repaired_starts(start, start.x0, start) == []
+    # mode 3 parked at mode 1's frequency with its damping on the bound: switched on, i.e. back at
+    # the start's period and damping, the angles kept; then in order: that one start
+    parked = _four_floor_space(T3=0.40, zeta3=0.1)
+    assert repaired_starts(parked, parked.x0, start) == [start.x0]
+    # parked without the damping bound: out of order with modes 1 and 2; in order, and each of the
+    # three modes alone back at the start (mode 3's is the start itself)
+    parked = _four_floor_space(T3=0.40, zeta3=0.05)
+    got = repaired_starts(parked, parked.x0, start)
+    assert len(got) == 4 and got[0] == modes_in_order(parked, parked.x0) and got[3] == start.x0
+    assert dict(zip(names, got[0]))["T1"] == 0.40
+    # two modes swapped, no bound hit: in order, and each of the two back at the start
+    swapped = _four_floor_space(T3=0.08, T4=0.10)
+    got = repaired_starts(swapped, swapped.x0, start)
+    assert len(got) == 3
+    assert got[0] == modes_in_order(swapped, swapped.x0)
+    assert got[1][T] == 0.10 and got[2][names.index("T4")] == 0.08
+
+
+@pytest.mark.parametrize("family", [None, "friction.breakaway"], ids=["declared", "breakaway"])
+def test_stage2_repairs_its_optimum_on_four_storey_frames_raw_records(tmp_path, family):
+    # the four-storey frame's records of seed 5 (test A), where the search and the first warm
+    # search end with a mode out of place: declared effects only, mode 4 switched off (50 Hz,
+    # fitness 0.0226; in another run modes 3 and 4 swapped, 12.5 and 9.8 Hz, 0.0147); with a
+    # breakaway slider, mode 3 parked at 2.48 Hz beside mode 1 with its damping on the 10 % bound
+    # (0.065). Before the repairs the loop's base models were 12.8 and 29.6 % off where the
+    # generator's are 6.6 %; repaired (measured): frequencies within 0.25 %, fitness 0.0044, 0.0043
+    write_dataset(tmp_path, "four", family, "medium", 5)
+    s = superstructure_data(load_processed(tmp_path, ["A"])[0])
+    space, total = superstructure_search(s.rel_vel.shape[0], data=s)
+    res = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
+                                  scheduler=None)
     assert res.periods_decreasing
-    assert_frame_recovered(res.model, true, shapes=lambda m: m / np.abs(m).max(axis=0))
+    assert_frame_recovered(res.model, FOUR, shapes=lambda m: m / np.abs(m).max(axis=0))

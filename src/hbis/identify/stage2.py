@@ -494,8 +494,8 @@ ROTATION_BOUND = math.pi / 4
 #: angles mix the modes and most runs end with one switched off (docs/identification.md, Other
 #: buildings).
 TURN_STEP = 0.05
-#: Warm searches of :func:`identify_superstructure` from its optimum repaired (a mode switched off
-#: switched on, the modes put in order), each only while the previous one found a better optimum.
+#: Warm searches of :func:`identify_superstructure` from its optimum repaired
+#: (:func:`repaired_starts`), each only while the previous one found a better optimum.
 MODE_REPAIRS = 3
 #: Lower bound of a floor's mass over its equal-share start when no table gives the floors: a
 #: roof of a third of the other floors' mass lies within it.
@@ -588,14 +588,15 @@ def with_angles(space: ParameterSpace, x: Sequence[float]) -> ParameterSpace:
 
 def modes_switched_on(space: ParameterSpace, x: Sequence[float], start: ParameterSpace) -> tuple[float, ...]:
     """``x`` with every mode whose period ``x`` puts on the lower bound of ``space`` (a mode the
-    search switched off: its response quasi-static, its damping then free to go anywhere) back at
-    ``start``'s period and damping. A search that switched a mode off has no slope to switch it on
+    search switched off: its response quasi-static, its damping then free to go anywhere) or whose
+    damping it puts on the upper bound (a mode parked beside another, taking up what that one
+    leaves) back at ``start``'s period and damping. A search that switched a mode off has no slope to switch it on
     again (docs/identification.md, Other buildings)."""
     out = list(map(float, x))
     sides = space.on_bound(np.asarray(out))
     for i, name in enumerate(space.names):
-        if name.startswith("T") and sides[i] == "lower":
-            zeta = "zeta" + name[1:]
+        zeta = "zeta" + name[1:]
+        if name.startswith("T") and (sides[i] == "lower" or sides[space.index(zeta)] == "upper"):
             out[i], out[space.index(zeta)] = start.x0[start.index(name)], start.x0[start.index(zeta)]
     return tuple(out)
 
@@ -619,6 +620,33 @@ def modes_in_order(space: ParameterSpace, x: Sequence[float]) -> tuple[float, ..
         if k.startswith("rot"):
             out[i] = 0.0
     return tuple(np.clip(out, space.lower, space.upper).tolist())
+
+
+def repaired_starts(space: ParameterSpace, x: Sequence[float], start: ParameterSpace) -> list[tuple[float, ...]]:
+    """Starts of a warm search that repair the optimum ``x`` of ``space`` (empty: nothing to repair).
+
+    A mode switched off is switched on (:func:`modes_switched_on`). If the periods are then out of
+    order, which mode is wrong the order does not say: a higher mode parked at a lower one's
+    frequency with its damping on the bound (taking up what the lower one leaves), or two modes
+    that swapped their frequencies. So the starts are the modes put in order
+    (:func:`modes_in_order`) and, for each mode out of order, that mode alone back at ``start``'s
+    period and damping, the angles kept.
+    """
+    x = tuple(map(float, x))
+    on = modes_switched_on(space, x, start)
+    names = list(space.names)
+    t = [i for i, k in enumerate(names) if k.startswith("T")]
+    periods = np.asarray(on)[t]
+    inverted = [a for a in range(len(t)) if np.any(periods[:a] < periods[a]) or np.any(periods[a + 1:] > periods[a])]
+    if not inverted:
+        return [] if on == x else [on]
+    out = [modes_in_order(space, on)]
+    for a in inverted:
+        y = list(on)
+        zeta = names.index("zeta" + names[t[a]][1:])
+        y[t[a]], y[zeta] = start.x0[start.index(names[t[a]])], start.x0[start.index(names[zeta])]
+        out.append(tuple(y))
+    return out
 
 
 def _split(X: np.ndarray, names: Sequence[str]):
@@ -833,24 +861,23 @@ def identify_superstructure(
     )
     n = fitness.n_floors
 
-    def warm(best, start: ParameterSpace):
-        """``best``, or a warm search from ``start`` if it is better by more than ``tol_f`` (not
-        the same optimum again)."""
+    def warm(best, start: ParameterSpace, others: Sequence[ParameterSpace] = ()):
+        """``best``, or a warm search from ``start`` (and one run from each of ``others``, in the
+        same batches) if it is better by more than ``tol_f`` (not the same optimum again)."""
         again = minimize(
             dataclasses.replace(fitness, names=start.names), start, runs=turn_runs, seed=seed, popsize=popsize,
-            options=options, scheduler=scheduler, progress=progress, tol_x=tol_x, tol_f=tol_f,
+            options=options, scheduler=scheduler, progress=progress, tol_x=tol_x, tol_f=tol_f, starts=others,
         )
         return again if again.best_f < (1 - tol_f) * best.best_f else best
 
     if turn_runs > 0 and not _has_angles(space.names):
         result = warm(result, with_angles(result.space, modes_switched_on(result.space, result.best_x, space)))
         for _ in range(MODE_REPAIRS if _has_angles(result.space.names) else 0):
-            # a mode still off: on again, the modes turned; the modes out of order: in order
-            x = tuple(map(float, result.best_x))
-            repaired = modes_in_order(result.space, modes_switched_on(result.space, x, space))
-            if repaired == x:
+            repaired = repaired_starts(result.space, result.best_x, space)
+            if not repaired:
                 break
-            again = warm(result, dataclasses.replace(result.space, x0=repaired, sigma0=TURN_STEP))
+            first, *others = (dataclasses.replace(result.space, x0=x, sigma0=TURN_STEP) for x in repaired)
+            again = warm(result, first, others)
             if again is result:
                 break
             result = again
