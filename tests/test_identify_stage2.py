@@ -507,12 +507,16 @@ def test_repaired_starts_of_switched_off_parked_and_swapped_modes():
     # the start's period and damping, the angles kept; then in order: that one start
     parked = _four_floor_space(T3=0.40, zeta3=0.1)
     assert repaired_starts(parked, parked.x0, start) == [start.x0]
-    # parked without the damping bound: out of order with modes 1 and 2; in order, and each of the
-    # three modes alone back at the start (mode 3's is the start itself)
+    # parked without the damping bound: out of order with modes 1 and 2; in order, and mode 3 alone
+    # back at the start (which is the start itself; modes 1 and 2 back at it are the point itself)
     parked = _four_floor_space(T3=0.40, zeta3=0.05)
     got = repaired_starts(parked, parked.x0, start)
-    assert len(got) == 4 and got[0] == modes_in_order(parked, parked.x0) and got[3] == start.x0
+    assert got == [modes_in_order(parked, parked.x0), start.x0]
     assert dict(zip(names, got[0]))["T1"] == 0.40
+    # switched off (T3 on its lower bound): switched on at each start given, each once
+    off = _four_floor_space(T3=0.02, zeta3=0.1)
+    record = _four_floor_space(T3=0.12)
+    assert repaired_starts(off, off.x0, start, record, start) == [start.x0, record.x0]
     # two modes swapped, no bound hit: in order, and each of the two back at the start
     swapped = _four_floor_space(T3=0.08, T4=0.10)
     got = repaired_starts(swapped, swapped.x0, start)
@@ -521,18 +525,21 @@ def test_repaired_starts_of_switched_off_parked_and_swapped_modes():
     assert got[1][T] == 0.10 and got[2][names.index("T4")] == 0.08
 
 
-@pytest.mark.parametrize("family", [None, "friction.breakaway"], ids=["declared", "breakaway"])
-def test_stage2_repairs_its_optimum_on_four_storey_frames_raw_records(tmp_path, family):
-    # the four-storey frame's records of seed 5 (test A), where the search and the first warm
-    # search end with a mode out of place: declared effects only, mode 4 switched off (50 Hz,
-    # fitness 0.0226; in another run modes 3 and 4 swapped, 12.5 and 9.8 Hz, 0.0147); with a
-    # breakaway slider, mode 3 parked at 2.48 Hz beside mode 1 with its damping on the 10 % bound
-    # (0.065). Before the repairs the loop's base models were 12.8 and 29.6 % off where the
-    # generator's are 6.6 %; repaired (measured): frequencies within 0.25 %, fitness 0.0044, 0.0043
-    write_dataset(tmp_path, "four", family, "medium", 5)
+@pytest.mark.parametrize("building,family", [("four", None), ("four", "friction.breakaway"), ("three", "sensor.offset")],
+                         ids=["four declared", "four breakaway", "three offset"])
+def test_stage2_repairs_its_optimum_on_shear_frames_raw_records(tmp_path, building, family):
+    # records of seed 5 (test A) where the search and the first warm search end with a mode out
+    # of place. Four storeys, declared effects only: mode 4 switched off (50 Hz, fitness 0.0226; in
+    # another run modes 3 and 4 swapped, 12.5 and 9.8 Hz, 0.0147); with a breakaway slider: mode 3
+    # parked at 2.48 Hz beside mode 1, its damping on the 10 % bound (0.065). Three storeys (Table
+    # 3.5's start, 20 Hz for a 9.68-Hz mode): mode 3 switched off (0.057), and switched on at the
+    # table's start it goes off again; at the record's spectral period it comes back. Before the
+    # repairs the loop's base models were 12.8, 29.6 and 14.5 % off where the generator's are 6.6,
+    # 6.6 and 4.5 %. Repaired (measured): frequencies within 0.25 %, fitness 0.0044, 0.0043, 0.0033
+    write_dataset(tmp_path, building, family, "medium", 5)
     s = superstructure_data(load_processed(tmp_path, ["A"])[0])
     space, total = superstructure_search(s.rel_vel.shape[0], data=s)
     res = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
                                   scheduler=None)
     assert res.periods_decreasing
-    assert_frame_recovered(res.model, FOUR, shapes=lambda m: m / np.abs(m).max(axis=0))
+    assert_frame_recovered(res.model, BUILDINGS[building][0], shapes=lambda m: m / np.abs(m).max(axis=0))

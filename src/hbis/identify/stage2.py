@@ -622,31 +622,37 @@ def modes_in_order(space: ParameterSpace, x: Sequence[float]) -> tuple[float, ..
     return tuple(np.clip(out, space.lower, space.upper).tolist())
 
 
-def repaired_starts(space: ParameterSpace, x: Sequence[float], start: ParameterSpace) -> list[tuple[float, ...]]:
+def repaired_starts(space: ParameterSpace, x: Sequence[float], *starts: ParameterSpace) -> list[tuple[float, ...]]:
     """Starts of a warm search that repair the optimum ``x`` of ``space`` (empty: nothing to repair).
 
-    A mode switched off is switched on (:func:`modes_switched_on`). If the periods are then out of
-    order, which mode is wrong the order does not say: a higher mode parked at a lower one's
-    frequency with its damping on the bound (taking up what the lower one leaves), or two modes
-    that swapped their frequencies. So the starts are the modes put in order
-    (:func:`modes_in_order`) and, for each mode out of order, that mode alone back at ``start``'s
-    period and damping, the angles kept.
+    A mode switched off is switched on (:func:`modes_switched_on`) at each of ``starts``' periods
+    and damping (the search's own start, and the periods read off the record: a table's start can
+    lie far from another building's mode). If the periods are then out of order, which mode is
+    wrong the order does not say: a higher mode parked at a lower one's frequency with its damping
+    on the bound (taking up what the lower one leaves), or two modes that swapped their
+    frequencies. So the starts are the modes put in order (:func:`modes_in_order`) and, for each
+    mode out of order, that mode alone back at a start's period and damping, the angles kept.
+    Each start once, in this order.
     """
     x = tuple(map(float, x))
-    on = modes_switched_on(space, x, start)
     names = list(space.names)
     t = [i for i, k in enumerate(names) if k.startswith("T")]
-    periods = np.asarray(on)[t]
-    inverted = [a for a in range(len(t)) if np.any(periods[:a] < periods[a]) or np.any(periods[a + 1:] > periods[a])]
-    if not inverted:
-        return [] if on == x else [on]
-    out = [modes_in_order(space, on)]
-    for a in inverted:
-        y = list(on)
-        zeta = names.index("zeta" + names[t[a]][1:])
-        y[t[a]], y[zeta] = start.x0[start.index(names[t[a]])], start.x0[start.index(names[zeta])]
-        out.append(tuple(y))
-    return out
+    out: list[tuple[float, ...]] = []
+    for start in starts:
+        on = modes_switched_on(space, x, start)
+        periods = np.asarray(on)[t]
+        inverted = [a for a in range(len(t))
+                    if np.any(periods[:a] < periods[a]) or np.any(periods[a + 1:] > periods[a])]
+        if not inverted:
+            out.append(on)
+            continue
+        out.append(modes_in_order(space, on))
+        for a in inverted:
+            y = list(on)
+            zeta = names.index("zeta" + names[t[a]][1:])
+            y[t[a]], y[zeta] = start.x0[start.index(names[t[a]])], start.x0[start.index(names[zeta])]
+            out.append(tuple(np.clip(y, space.lower, space.upper).tolist()))
+    return [y for i, y in enumerate(out) if y != x and y not in out[:i]]
 
 
 def _split(X: np.ndarray, names: Sequence[str]):
@@ -861,26 +867,27 @@ def identify_superstructure(
     )
     n = fitness.n_floors
 
-    def warm(best, start: ParameterSpace, others: Sequence[ParameterSpace] = ()):
-        """``best``, or a warm search from ``start`` (and one run from each of ``others``, in the
-        same batches) if it is better by more than ``tol_f`` (not the same optimum again)."""
+    def warm(best, start: ParameterSpace):
+        """``best``, or a warm search from ``start`` if it is better by more than ``tol_f`` (not
+        the same optimum again)."""
         again = minimize(
             dataclasses.replace(fitness, names=start.names), start, runs=turn_runs, seed=seed, popsize=popsize,
-            options=options, scheduler=scheduler, progress=progress, tol_x=tol_x, tol_f=tol_f, starts=others,
+            options=options, scheduler=scheduler, progress=progress, tol_x=tol_x, tol_f=tol_f,
         )
         return again if again.best_f < (1 - tol_f) * best.best_f else best
 
     if turn_runs > 0 and not _has_angles(space.names):
         result = warm(result, with_angles(result.space, modes_switched_on(result.space, result.best_x, space)))
+        read = spectral_periods(a_b, a, dt, n)
+        record = dataclasses.replace(space, x0=tuple(
+            float(np.clip(read[int(k[1:]) - 1], space.lower[i], space.upper[i])) if k[0] == "T" and k[1:].isdigit()
+            else space.x0[i] for i, k in enumerate(space.names)))
         for _ in range(MODE_REPAIRS if _has_angles(result.space.names) else 0):
-            repaired = repaired_starts(result.space, result.best_x, space)
-            if not repaired:
+            before = result
+            for x in repaired_starts(result.space, result.best_x, space, record):
+                result = warm(result, dataclasses.replace(before.space, x0=x, sigma0=TURN_STEP))
+            if result is before:
                 break
-            first, *others = (dataclasses.replace(result.space, x0=x, sigma0=TURN_STEP) for x in repaired)
-            again = warm(result, first, others)
-            if again is result:
-                break
-            result = again
     masses, _, periods, zetas, phi1, rot = _split(np.asarray(result.best_x), result.space.names)
     model = modal_superstructure(masses[0], periods[0], zetas[0], phi1[0], None if rot is None else rot[0])
     resp = relative_response(model, a_b[:n_w], dt)
