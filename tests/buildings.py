@@ -10,6 +10,8 @@ effect of :data:`loop_injection.FAMILIES`. Used by the stage-2 tests and
 
 from __future__ import annotations
 
+import dataclasses
+
 import gzip
 import json
 from pathlib import Path
@@ -42,6 +44,19 @@ TESTS = (("A", 0.11, 1500.0, 420.0, 28.0, 0.010), ("B", 0.08, 1650.0, 450.0, 26.
 FS_HZ, HOLD_S, RECORD_S = 1000.0, 5.0, 40.0
 
 
+def channel_names(n_floors: int) -> list[str]:
+    """The accelerometer channels of a frame of ``n_floors``, base first."""
+    return ["GFL-X"] + [f"{i}FL-X" for i in range(1, n_floors + 1)]
+
+
+def on_building(inject, names: list[str]):
+    """``inject``, a sensor effect on a channel the building has not (the Augusta roof's ``3FL-X``
+    on a two-storey frame) moved to its roof channel."""
+    if isinstance(inject, SensorEffect) and inject.channel not in names + ["u_b", "v_b"]:
+        return dataclasses.replace(inject, channel=names[-1])
+    return inject
+
+
 def write_dataset(folder: Path, building: str, family: str | None, size: str, seed: int) -> dict:
     """Two raw release tests of ``building`` with one injected effect of ``family`` (None: declared
     effects only) in ``folder``; returns what was injected."""
@@ -50,7 +65,8 @@ def write_dataset(folder: Path, building: str, family: str | None, size: str, se
     n = superstructure.n_floors
     rng = np.random.default_rng(seed)
     inject, truth = FAMILIES[family](rng, size) if family else (None, {})
-    names = ["GFL-X"] + [f"{i}FL-X" for i in range(1, n + 1)]
+    names = channel_names(n)
+    inject = on_building(inject, names)
     dt = 1.0 / FS_HZ
     for test in tests or TESTS:
         tid, u0 = test[:2]
@@ -91,6 +107,7 @@ def generator_errors(folder: Path, building: str, family: str | None, size: str,
     model's refit explains to within the acceptance threshold of this error is not in the data)."""
     superstructure, m_total, n_kn, tests = BUILDINGS[building]
     inject = FAMILIES[family](np.random.default_rng(seed), size)[0] if family else None
+    inject = on_building(inject, channel_names(superstructure.n_floors))
     effect = (AppliedEffect(injected_effect(inject, family), {}),)
     rows = {t[0]: t for t in tests or TESTS}
     out = {}
