@@ -586,39 +586,47 @@ def with_angles(space: ParameterSpace, x: Sequence[float]) -> ParameterSpace:
         units=tuple(space.units) + ("rad",) * k, log_scale=tuple(space.log_scale) + (False,) * k)
 
 
+def _mode_columns(names: Sequence[str]) -> list[tuple[int, int]]:
+    """(period column, damping column) of each mode n = 1..N in ``names``."""
+    names = list(names)
+    return [(i, names.index("zeta" + k[1:])) for i, k in enumerate(names) if k.startswith("T")]
+
+
+def _at_start(out: list[float], space: ParameterSpace, start: ParameterSpace, mode: int) -> None:
+    """Put ``mode`` (0-based) of ``out`` (a point of ``space``) back at ``start``'s period and damping."""
+    for i in _mode_columns(space.names)[mode]:
+        out[i] = start.x0[start.index(space.names[i])]
+
+
 def modes_switched_on(space: ParameterSpace, x: Sequence[float], start: ParameterSpace) -> tuple[float, ...]:
     """``x`` with every mode whose period ``x`` puts on the lower bound of ``space`` (a mode the
     search switched off: its response quasi-static, its damping then free to go anywhere) or whose
     damping it puts on the upper bound (a mode parked beside another, taking up what that one
-    leaves) back at ``start``'s period and damping. A search that switched a mode off has no slope to switch it on
-    again (docs/identification.md, Other buildings)."""
+    leaves) back at ``start``'s period and damping. A search that switched a mode off has no slope
+    to switch it on again (docs/identification.md, Other buildings)."""
     out = list(map(float, x))
     sides = space.on_bound(np.asarray(out))
-    for i, name in enumerate(space.names):
-        zeta = "zeta" + name[1:]
-        if name.startswith("T") and (sides[i] == "lower" or sides[space.index(zeta)] == "upper"):
-            out[i], out[space.index(zeta)] = start.x0[start.index(name)], start.x0[start.index(zeta)]
+    for mode, (t, z) in enumerate(_mode_columns(space.names)):
+        if sides[t] == "lower" or sides[z] == "upper":
+            _at_start(out, space, start, mode)
     return tuple(out)
 
 
 def modes_in_order(space: ParameterSpace, x: Sequence[float]) -> tuple[float, ...]:
     """``x`` with the periods in decreasing order, each damping ratio moved with its period and
-    the angles back at zero (clipped into ``space``'s box; ``x`` itself if they are in order): mode n, the completion's n−1-node
-    mode, then gets the n-th longest period. A search that gave a higher mode a longer period than
-    a lower one (periods are not forced to decrease, :func:`identify_superstructure`) has fitted
-    the two modes' shapes to each other's frequencies, an optimum the angles cannot turn out of
-    (docs/identification.md, Other buildings)."""
-    names = list(space.names)
+    the angles back at zero (clipped into ``space``'s box; ``x`` itself if they are in order):
+    mode n, the completion's n−1-node mode, then gets the n-th longest period. A search that gave
+    a higher mode a longer period than a lower one (periods are not forced to decrease,
+    :func:`identify_superstructure`) has fitted the two modes' shapes to each other's
+    frequencies, an optimum the angles cannot turn out of (docs/identification.md, Other
+    buildings)."""
     out = np.array(x, dtype=float)
-    t = [i for i, k in enumerate(names) if k.startswith("T")]
-    z = [names.index("zeta" + names[i][1:]) for i in t]
+    t, z = (list(c) for c in zip(*_mode_columns(space.names)))
     if np.all(np.diff(out[t]) <= 0):
         return tuple(map(float, x))
     order = np.argsort(-out[t], kind="stable")
     out[t], out[z] = out[t][order], out[z][order]
-    for i, k in enumerate(names):
-        if k.startswith("rot"):
-            out[i] = 0.0
+    out[[i for i, k in enumerate(space.names) if k.startswith("rot")]] = 0.0
     return tuple(np.clip(out, space.lower, space.upper).tolist())
 
 
@@ -632,26 +640,21 @@ def repaired_starts(space: ParameterSpace, x: Sequence[float], *starts: Paramete
     on the bound (taking up what the lower one leaves), or two modes that swapped their
     frequencies. So the starts are the modes put in order (:func:`modes_in_order`) and, for each
     mode out of order, that mode alone back at a start's period and damping, the angles kept.
-    Each start once, in this order.
+    ``starts`` share ``space``'s bounds. Each start once, in this order.
     """
     x = tuple(map(float, x))
-    names = list(space.names)
-    t = [i for i, k in enumerate(names) if k.startswith("T")]
+    t = [c[0] for c in _mode_columns(space.names)]
     out: list[tuple[float, ...]] = []
     for start in starts:
         on = modes_switched_on(space, x, start)
         periods = np.asarray(on)[t]
-        inverted = [a for a in range(len(t))
-                    if np.any(periods[:a] < periods[a]) or np.any(periods[a + 1:] > periods[a])]
-        if not inverted:
-            out.append(on)
-            continue
-        out.append(modes_in_order(space, on))
-        for a in inverted:
+        misplaced = [a for a in range(len(t))
+                     if np.any(periods[:a] < periods[a]) or np.any(periods[a + 1:] > periods[a])]
+        out.append(modes_in_order(space, on))  # ``on`` itself when nothing is misplaced
+        for mode in misplaced:
             y = list(on)
-            zeta = names.index("zeta" + names[t[a]][1:])
-            y[t[a]], y[zeta] = start.x0[start.index(names[t[a]])], start.x0[start.index(names[zeta])]
-            out.append(tuple(np.clip(y, space.lower, space.upper).tolist()))
+            _at_start(y, space, start, mode)
+            out.append(tuple(y))
     return [y for i, y in enumerate(out) if y != x and y not in out[:i]]
 
 
@@ -878,10 +881,10 @@ def identify_superstructure(
 
     if turn_runs > 0 and not _has_angles(space.names):
         result = warm(result, with_angles(result.space, modes_switched_on(result.space, result.best_x, space)))
-        read = spectral_periods(a_b, a, dt, n)
-        record = dataclasses.replace(space, x0=tuple(
-            float(np.clip(read[int(k[1:]) - 1], space.lower[i], space.upper[i])) if k[0] == "T" and k[1:].isdigit()
-            else space.x0[i] for i, k in enumerate(space.names)))
+        x0 = list(space.x0)
+        for (i, _), period in zip(_mode_columns(space.names), spectral_periods(a_b, a, dt, n)):
+            x0[i] = float(np.clip(period, space.lower[i], space.upper[i]))
+        record = dataclasses.replace(space, x0=tuple(x0))  # the periods read off the record
         for _ in range(MODE_REPAIRS if _has_angles(result.space.names) else 0):
             before = result
             for x in repaired_starts(result.space, result.best_x, space, record):
