@@ -32,6 +32,7 @@ from hbis.identify.stage2 import (
     spectral_periods,
     superstructure_space,
     superstructure_table,
+    unheld_peaks,
 )
 from hbis.identify.pipeline import superstructure_search
 from hbis.identify.cmaes import ParameterSpace
@@ -523,6 +524,44 @@ def test_repaired_starts_of_switched_off_parked_and_swapped_modes():
     assert len(got) == 3
     assert got[0] == modes_in_order(swapped, swapped.x0)
     assert got[1][T] == 0.10 and got[2][names.index("T4")] == 0.08
+
+
+def test_unheld_peaks_starts_a_mode_that_went_off_at_the_lowest_free_peak_of_its_slot():
+    start = _four_floor_space()
+    names = start.names
+    col = {k: names.index(k) for k in ("T1", "T2", "T3", "T4")}
+    # mode 4 off (T4 on its lower bound) above modes at 2.7, 6.8 and 9.8 Hz; the record's peaks,
+    # highest first: a spurious 41.5 Hz, peaks the modes hold (within 20 %), then 13 and 20 Hz; the
+    # result is the search's space (its start) with that mode at the peak
+    off = _four_floor_space(T1=1 / 2.7, T2=1 / 6.8, T3=1 / 9.8, T4=0.02, zeta4=0.1)
+    got = unheld_peaks(start, off.x0, (41.5, 2.5, 13.0, 7.5, 10.5, 20.0))
+    assert got.x0[col["T4"]] == pytest.approx(1 / 13.0)
+    assert [got.x0[col[k]] for k in ("T1", "T2", "T3")] == [start.x0[col[k]] for k in ("T1", "T2", "T3")]
+    # modes 3 and 4 off: the slot above 6.8 Hz gives them the two lowest free peaks in order
+    off2 = _four_floor_space(T1=1 / 2.7, T2=1 / 6.8, T3=0.02, T4=0.02, zeta3=0.1, zeta4=0.1)
+    got = unheld_peaks(start, off2.x0, (41.5, 2.5, 13.0, 7.5, 10.5, 20.0))
+    assert (got.x0[col["T3"]], got.x0[col["T4"]]) == pytest.approx((1 / 10.5, 1 / 13.0))
+    # no free peak in the slot: the mode keeps the space's start; nothing off: the start itself
+    got = unheld_peaks(start, off.x0, (2.5, 7.5, 10.5))
+    assert got.x0 == start.x0
+    assert unheld_peaks(start, start.x0, (41.5, 13.0)).x0 == start.x0
+
+
+def test_stage2_repairs_a_mode_off_beside_a_roof_dof(tmp_path):
+    # four storeys with a DOF on the roof (seed 7, small): the record's four highest peaks are
+    # 2.5, 7.5, 13 and a spurious 41.5 Hz (where the base input is weak), its 10-Hz peak lower;
+    # mode 3 takes the 13-Hz start down to 9.8 Hz and mode 4 goes off (50 Hz, fitness 0.0269),
+    # and back on at the search's or the record's start it goes off again. Started at the record's
+    # lowest peak above mode 3 that no mode holds (13 Hz) it comes back (measured 2.69/6.81/9.81/
+    # 12.58 Hz for the frame's 2.69/6.65/9.75/12.58, fitness 0.0080); the roof DOF moves mode 2
+    write_dataset(tmp_path, "four", "structure.dof", "small", 7)
+    s = superstructure_data(load_processed(tmp_path, ["A"])[0])
+    space, total = superstructure_search(s.rel_vel.shape[0], data=s)
+    res = identify_superstructure(s.base_acc, s.rel_vel, s.rel_acc, s.dt, space, total_mass=total, runs=6, seed=1,
+                                  scheduler=None)
+    assert res.periods_decreasing
+    assert not any(res.identification.on_bound[res.identification.space.index(f"T{i}")] for i in range(1, 5))
+    np.testing.assert_allclose(res.model.frequencies_hz, BUILDINGS["four"][0].frequencies_hz, rtol=0.03)
 
 
 @pytest.mark.parametrize("building,family", [("four", None), ("four", "friction.breakaway"), ("three", "sensor.offset")],

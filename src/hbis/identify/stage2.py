@@ -508,15 +508,13 @@ SPECTRAL_BAND_HZ = (1.0, 50.0)
 SPECTRAL_SEGMENT_S = 2.0
 
 
-def spectral_periods(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float, n_floors: int) -> tuple[float, ...]:
-    """Start periods [s] of stage 2 read off the record, as the thesis read Table 3.5's off the
-    Fourier amplitude spectra of the recorded accelerations (Sec 3.5.3): the ``n_floors`` highest
-    peaks of the fixed-base superstructure's frequency response Σ_floors |S_ba/S_bb|² (Welch
-    estimates over :data:`SPECTRAL_SEGMENT_S` segments of the base acceleration ``base_acc``
-    and the relative floor accelerations ``rel_acc`` (N, n_samples), both m/s²) in
-    :data:`SPECTRAL_BAND_HZ`, each at least 20 % in frequency from a higher one. The spectrum of
-    the floors alone peaks at the isolated building's modes, not the fixed-base ones stage 2
-    fits. Missing peaks (a short or quiet record) continue the last period as T/k. Decreasing."""
+def frf_peaks(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float) -> tuple[float, ...]:
+    """Frequencies [Hz] of the peaks of the fixed-base superstructure's frequency response
+    Σ_floors |S_ba/S_bb|² (Welch estimates over :data:`SPECTRAL_SEGMENT_S` segments of the base
+    acceleration ``base_acc`` and the relative floor accelerations ``rel_acc`` (N, n_samples), both
+    m/s²) in :data:`SPECTRAL_BAND_HZ`, highest first, each at least 20 % in frequency from a
+    higher one. The spectrum of the floors alone peaks at the isolated building's modes, not the
+    fixed-base ones stage 2 fits."""
     from scipy import signal
 
     x = np.asarray(base_acc, dtype=float)
@@ -529,14 +527,52 @@ def spectral_periods(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float, n_flo
     peak = np.flatnonzero(inside[1:-1] & (frf[1:-1] > frf[:-2]) & (frf[1:-1] >= frf[2:])) + 1
     chosen: list[float] = []
     for i in peak[np.argsort(frf[peak])[::-1]]:
-        if len(chosen) == n_floors:
-            break
-        if all(abs(f[i] - c) > 0.2 * min(f[i], c) for c in chosen):
+        if not _held(float(f[i]), chosen):
             chosen.append(float(f[i]))
+    return tuple(chosen)
+
+
+def _held(f: float, others: Sequence[float]) -> bool:
+    """Whether frequency ``f`` lies within 20 % of one of ``others`` (the smaller of the two)."""
+    return any(abs(f - c) <= 0.2 * min(f, c) for c in others)
+
+
+def spectral_periods(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float, n_floors: int) -> tuple[float, ...]:
+    """Start periods [s] of stage 2 read off the record, as the thesis read Table 3.5's off the
+    Fourier amplitude spectra of the recorded accelerations (Sec 3.5.3): the ``n_floors`` highest
+    peaks of :func:`frf_peaks`. Missing peaks (a short or quiet record) continue the last
+    period as T/k. Decreasing."""
+    chosen = frf_peaks(base_acc, rel_acc, dt)[:n_floors]
     periods = sorted((1.0 / c for c in chosen), reverse=True) or [THESIS_TABLE_3_5["x0"]["T1"]]
     while len(periods) < n_floors:
         periods.append(periods[-1] * len(periods) / (len(periods) + 1))
     return tuple(periods)
+
+
+def unheld_peaks(space: ParameterSpace, x: Sequence[float], peaks_hz: Sequence[float]) -> ParameterSpace:
+    """``space`` started at ``x`` with every mode ``x`` switched off or parked
+    (:func:`modes_switched_on`'s test) at the period of a peak of ``peaks_hz`` (:func:`frf_peaks`)
+    that no mode of ``x`` holds (within 20 %): the lowest such peak above the mode below it that
+    is on and below the one above it, one peak a mode (mode n is the n-th slowest); a mode with
+    no such peak keeps ``space``'s start. The record's first ``n_floors`` peaks can be held by the
+    modes that are on while a weaker one is the mode that went off (a four-storey frame whose
+    10-Hz peak ranked below a spurious one at 41 Hz, where the base input is weak)."""
+    out = list(map(float, x))
+    sides = space.on_bound(np.asarray(out))
+    cols = _mode_columns(space.names)
+    off = {m for m, (t, z) in enumerate(cols) if sides[t] == "lower" or sides[z] == "upper"}
+    on = {m: 1.0 / out[t] for m, (t, _) in enumerate(cols) if m not in off}
+    free = sorted(f for f in peaks_hz if not _held(f, list(on.values())))
+    x0 = list(space.x0)
+    for mode in sorted(off):
+        below = max((f for m, f in on.items() if m < mode), default=0.0)
+        above = min((f for m, f in on.items() if m > mode), default=np.inf)
+        slot = [f for f in free if below < f < above]
+        if slot:
+            t = cols[mode][0]
+            x0[t] = float(np.clip(1.0 / slot[0], space.lower[t], space.upper[t]))
+            free.remove(slot[0])
+    return dataclasses.replace(space, x0=tuple(x0))
 
 
 def superstructure_table(n_floors: int, periods: Sequence[float] | None = None) -> dict[str, dict[str, float]]:
@@ -885,9 +921,11 @@ def identify_superstructure(
         for (i, _), period in zip(_mode_columns(space.names), spectral_periods(a_b, a, dt, n)):
             x0[i] = float(np.clip(period, space.lower[i], space.upper[i]))
         record = dataclasses.replace(space, x0=tuple(x0))  # the periods read off the record
+        peaks = frf_peaks(a_b, a, dt)
         for _ in range(MODE_REPAIRS if _has_angles(result.space.names) else 0):
             before = result
-            for x in repaired_starts(result.space, result.best_x, space, record):
+            unheld = unheld_peaks(space, result.best_x[:len(space.names)], peaks)
+            for x in repaired_starts(result.space, result.best_x, space, record, unheld):
                 result = warm(result, dataclasses.replace(before.space, x0=x, sigma0=TURN_STEP))
             if result is before:
                 break
