@@ -282,6 +282,37 @@ def test_a_record_corrected_for_its_sensor_reads_the_motion(tmp_path):
             assert without[c] == pytest.approx(with_sensor[c], abs=1e-9), c
 
 
+def test_the_records_are_corrected_for_the_sensors_added_and_for_the_best_runner_up_sensor():
+    # a roof gain judged on the superstructure its channel distorted can lose to a DOF and be added
+    # after it at a fraction of its size (seed 11: 0.994 for 0.933, after dof:roof); the round-1
+    # runner-up holds the size (0.931), so both are hypotheses to identify the records again from.
+    # Sensors on derived channels (u_b) and candidates that did not pass the rule are not
+    from types import SimpleNamespace
+    from hbis.loop.core import CandidateRecord
+    from hbis.loop.release.diagnose import sensor_hypotheses
+
+    library = release_library({"GFL-X": ("acc", 0), "3FL-X": ("acc", 3), "u_b": ("disp", 0)}, 3)
+    by = {e.name: e for e in library}
+
+    def record(name, status, held, **values):
+        return CandidateRecord(name, by[name].family, 1, 0.1, status, "", 1.0, held, -5.0, values)
+
+    rounds = (record("dof:roof", "accepted", 8.6, mass_ratio=0.008, freq_hz=5.4, zeta_a=0.19),
+              record("gain_lag:3FL-X", "runner-up", 11.97, gain=0.931, lag_s=0.0037),
+              record("gain_lag:GFL-X", "runner-up", 12.5, gain=1.01, lag_s=0.0),
+              record("gain_lag:u_b", "runner-up", 9.0, gain=1.02, lag_s=0.0),
+              record("offset:3FL-X", "rejected", 7.0, offset=0.01))
+    raw = {"GFL-X": None, "3FL-X": None}
+    dof = AppliedEffect(by["dof:roof"], {"mass_ratio": 0.008, "freq_hz": 5.4, "zeta_a": 0.19})
+    added = AppliedEffect(by["gain_lag:3FL-X"], {"gain": 0.994, "lag_s": 0.0057})
+    runner = (AppliedEffect(by["gain_lag:3FL-X"], {"gain": 0.931, "lag_s": 0.0037}),)
+    got = sensor_hypotheses(SimpleNamespace(effects=(dof,), candidates=rounds), library, raw)
+    assert got == [runner]
+    got = sensor_hypotheses(SimpleNamespace(effects=(dof, added), candidates=rounds), library, raw)
+    assert got == [(added,), runner]
+    assert sensor_hypotheses(SimpleNamespace(effects=(dof,), candidates=rounds[:1] + rounds[3:]), library, raw) == []
+
+
 def test_a_diagnosis_that_finds_a_sensor_identifies_the_corrected_records_again(tmp_path, monkeypatch):
     # the command's path with the stages and the loop replaced by stand-ins: a first diagnosis that
     # accepts a roof gain makes the records be identified again with that channel divided by the

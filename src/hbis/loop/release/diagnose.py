@@ -1294,6 +1294,29 @@ def default_split(u0: Mapping[str, float], train: Sequence[str] | None,
     return split_tests(list(u0), train, validate, by_push)
 
 
+def sensor_hypotheses(d: Diagnosis, library: Sequence[ReleaseEffect], raw_channels
+                      ) -> list[tuple[AppliedEffect, ...]]:
+    """Sets of sensor effects on raw record channels (``raw_channels``) to correct the records for
+    before they are identified again (:func:`diagnose_release`): those ``d`` added, and the sensor
+    candidate that passed the acceptance rule but was not added (``runner-up``) with the lowest
+    held-out error, at its refitted values. A gain on a floor channel distorts stage 2, which fits
+    that channel: judged on the distorted superstructure the right candidate can lose to an effect
+    that frees the modes (a DOF), or be added after it at a fraction of its size; only the records
+    corrected and identified again show what each is worth (docs/loop_release.md, A sensor found)."""
+    out = []
+    added = tuple(a for a in d.effects if a.effect.sense is not None and a.effect.channel in raw_channels)
+    if added:
+        out.append(added)
+    by_name = {e.name: e for e in library}
+    rivals = [c for c in d.candidates if c.status == "runner-up" and c.name in by_name
+              and by_name[c.name].sense is not None and by_name[c.name].channel in raw_channels
+              and c.heldout_error is not None]
+    if rivals:
+        best = min(rivals, key=lambda c: c.heldout_error)
+        out.append((AppliedEffect(by_name[best.name], dict(best.parameters)),))
+    return out
+
+
 def reidentified(first: Diagnosis, second: Diagnosis, sensors: Sequence[SensorEffect]) -> Diagnosis:
     """The diagnosis after a re-identification (:func:`diagnose_release`): ``second`` (the loop
     again, on the stages identified from the records corrected for ``sensors``, the sensor effects
@@ -1385,14 +1408,14 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
                                          findings=found, effects=effects, progress=say, **options)
 
         d = diagnose(records)
-        sensors = [s for s in sensor_model(d.effects) if s.channel in records[train[0]].record.data]
-        if sensors:
+        library = release_library(compared_channels(isolation_data(records[train[0]])),
+                                  d.base_model.superstructure.n_floors)
+        for held in sensor_hypotheses(d, library, records[train[0]].record.data):
+            sensors = sensor_model(held)
             say("re-identification")
-            channels = {s.channel for s in sensors}
             try:
                 d2 = diagnose({t: corrected(pr, [s for s in sensors if s.channel in pr.record.data])
-                               for t, pr in records.items()},
-                              tuple(a for a in d.effects if a.effect.sense is not None and a.effect.channel in channels))
+                               for t, pr in records.items()}, held)
             except HbisError as exc:  # the first diagnosis stands; what stopped the second is a finding
                 d = dataclasses.replace(d, findings=d.findings + (Finding(
                     "identification", "reidentified", f"the records corrected for the sensor effects found could "
