@@ -531,7 +531,7 @@ def test_unheld_peaks_starts_a_mode_that_went_off_at_the_lowest_free_peak_of_its
     names = start.names
     col = {k: names.index(k) for k in ("T1", "T2", "T3", "T4")}
     # mode 4 off (T4 on its lower bound) above modes at 2.7, 6.8 and 9.8 Hz; the record's peaks,
-    # highest first: a spurious 41.5 Hz, peaks the modes hold (within 20 %), then 13 and 20 Hz; the
+    # highest first: a spurious 41.5 Hz, the peaks nearest the modes (which hold them), 13 and 20 Hz; the
     # result is the search's space (its start) with that mode at the peak
     off = _four_floor_space(T1=1 / 2.7, T2=1 / 6.8, T3=1 / 9.8, T4=0.02, zeta4=0.1)
     got = unheld_peaks(start, off.x0, (41.5, 2.5, 13.0, 7.5, 10.5, 20.0))

@@ -552,17 +552,20 @@ def spectral_periods(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float, n_flo
 def unheld_peaks(space: ParameterSpace, x: Sequence[float], peaks_hz: Sequence[float]) -> ParameterSpace:
     """``space`` started at ``x`` with every mode ``x`` switched off or parked
     (:func:`modes_switched_on`'s test) at the period of a peak of ``peaks_hz`` (:func:`frf_peaks`)
-    that no mode of ``x`` holds (within 20 %): the lowest such peak above the mode below it that
-    is on and below the one above it, one peak a mode (mode n is the n-th slowest); a mode with
-    no such peak keeps ``space``'s start. The record's first ``n_floors`` peaks can be held by the
-    modes that are on while a weaker one is the mode that went off (a four-storey frame whose
-    10-Hz peak ranked below a spurious one at 41 Hz, where the base input is weak)."""
+    that no mode of ``x`` holds — a mode that is on holds the peak nearest to its frequency —: the
+    lowest such peak above the mode below it that is on and below the one above it, one peak a
+    mode (mode n is the n-th slowest); a mode with no such peak keeps ``space``'s start. The
+    record's first ``n_floors`` peaks can be held by the modes that are on while a weaker one is
+    the mode that went off (a four-storey frame whose 10-Hz peak ranked below a spurious one at
+    41 Hz, where the base input is weak)."""
     out = list(map(float, x))
     sides = space.on_bound(np.asarray(out))
     cols = _mode_columns(space.names)
     off = {m for m, (t, z) in enumerate(cols) if sides[t] == "lower" or sides[z] == "upper"}
     on = {m: 1.0 / out[t] for m, (t, _) in enumerate(cols) if m not in off}
-    free = sorted(f for f in peaks_hz if not _held(f, list(on.values())))
+    peaks = np.asarray(peaks_hz, dtype=float)
+    held = {int(np.argmin(np.abs(peaks - f))) for f in on.values()} if peaks.size else set()
+    free = sorted(float(f) for i, f in enumerate(peaks) if i not in held)
     x0 = list(space.x0)
     for mode in sorted(off):
         below = max((f for m, f in on.items() if m < mode), default=0.0)
