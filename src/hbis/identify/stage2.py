@@ -527,22 +527,22 @@ def frf_peaks(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float) -> tuple[flo
     peak = np.flatnonzero(inside[1:-1] & (frf[1:-1] > frf[:-2]) & (frf[1:-1] >= frf[2:])) + 1
     chosen: list[float] = []
     for i in peak[np.argsort(frf[peak])[::-1]]:
-        if not _held(float(f[i]), chosen):
+        if all(abs(f[i] - c) > 0.2 * min(f[i], c) for c in chosen):
             chosen.append(float(f[i]))
     return tuple(chosen)
-
-
-def _held(f: float, others: Sequence[float]) -> bool:
-    """Whether frequency ``f`` lies within 20 % of one of ``others`` (the smaller of the two)."""
-    return any(abs(f - c) <= 0.2 * min(f, c) for c in others)
 
 
 def spectral_periods(base_acc: np.ndarray, rel_acc: np.ndarray, dt: float, n_floors: int) -> tuple[float, ...]:
     """Start periods [s] of stage 2 read off the record, as the thesis read Table 3.5's off the
     Fourier amplitude spectra of the recorded accelerations (Sec 3.5.3): the ``n_floors`` highest
-    peaks of :func:`frf_peaks`. Missing peaks (a short or quiet record) continue the last
-    period as T/k. Decreasing."""
-    chosen = frf_peaks(base_acc, rel_acc, dt)[:n_floors]
+    peaks of :func:`frf_peaks` (:func:`periods_of_peaks`)."""
+    return periods_of_peaks(frf_peaks(base_acc, rel_acc, dt), n_floors)
+
+
+def periods_of_peaks(peaks_hz: Sequence[float], n_floors: int) -> tuple[float, ...]:
+    """The periods [s] of the ``n_floors`` first of ``peaks_hz`` (highest first), decreasing;
+    missing peaks (a short or quiet record) continue the last period as T/k."""
+    chosen = list(peaks_hz)[:n_floors]
     periods = sorted((1.0 / c for c in chosen), reverse=True) or [THESIS_TABLE_3_5["x0"]["T1"]]
     while len(periods) < n_floors:
         periods.append(periods[-1] * len(periods) / (len(periods) + 1))
@@ -921,10 +921,10 @@ def identify_superstructure(
     if turn_runs > 0 and not _has_angles(space.names):
         result = warm(result, with_angles(result.space, modes_switched_on(result.space, result.best_x, space)))
         x0 = list(space.x0)
-        for (i, _), period in zip(_mode_columns(space.names), spectral_periods(a_b, a, dt, n)):
+        peaks = frf_peaks(a_b, a, dt)
+        for (i, _), period in zip(_mode_columns(space.names), periods_of_peaks(peaks, n)):
             x0[i] = float(np.clip(period, space.lower[i], space.upper[i]))
         record = dataclasses.replace(space, x0=tuple(x0))  # the periods read off the record
-        peaks = frf_peaks(a_b, a, dt)
         for _ in range(MODE_REPAIRS if _has_angles(result.space.names) else 0):
             before = result
             unheld = unheld_peaks(space, result.best_x[:len(space.names)], peaks)
