@@ -551,18 +551,16 @@ def periods_of_peaks(peaks_hz: Sequence[float], n_floors: int) -> tuple[float, .
 
 def unheld_peaks(space: ParameterSpace, x: Sequence[float], peaks_hz: Sequence[float]) -> ParameterSpace:
     """``space`` started at ``x`` with every mode ``x`` switched off or parked
-    (:func:`modes_switched_on`'s test) at the period of a peak of ``peaks_hz`` (:func:`frf_peaks`)
+    (:func:`_modes_off`) at the period of a peak of ``peaks_hz`` (:func:`frf_peaks`)
     that no mode of ``x`` holds — a mode that is on holds the peak nearest to its frequency —: the
     lowest such peak above the mode below it that is on and below the one above it, one peak a
     mode (mode n is the n-th slowest); a mode with no such peak keeps ``space``'s start. The
     record's first ``n_floors`` peaks can be held by the modes that are on while a weaker one is
     the mode that went off (a four-storey frame whose 10-Hz peak ranked below a spurious one at
     41 Hz, where the base input is weak)."""
-    out = list(map(float, x))
-    sides = space.on_bound(np.asarray(out))
     cols = _mode_columns(space.names)
-    off = {m for m, (t, z) in enumerate(cols) if sides[t] == "lower" or sides[z] == "upper"}
-    on = {m: 1.0 / out[t] for m, (t, _) in enumerate(cols) if m not in off}
+    off = _modes_off(space, x)
+    on = {m: 1.0 / float(x[t]) for m, (t, _) in enumerate(cols) if m not in off}
     peaks = np.asarray(peaks_hz, dtype=float)
     held = {int(np.argmin(np.abs(peaks - f))) for f in on.values()} if peaks.size else set()
     free = sorted(float(f) for i, f in enumerate(peaks) if i not in held)
@@ -631,6 +629,13 @@ def _mode_columns(names: Sequence[str]) -> list[tuple[int, int]]:
     return [(i, names.index("zeta" + k[1:])) for i, k in enumerate(names) if k.startswith("T")]
 
 
+def _modes_off(space: ParameterSpace, x: Sequence[float]) -> set[int]:
+    """The modes (0-based) ``x`` switched off (period on ``space``'s lower bound) or parked
+    (damping on its upper bound)."""
+    sides = space.on_bound(np.asarray(x, dtype=float))
+    return {m for m, (t, z) in enumerate(_mode_columns(space.names)) if sides[t] == "lower" or sides[z] == "upper"}
+
+
 def _at_start(out: list[float], space: ParameterSpace, start: ParameterSpace, mode: int) -> None:
     """Put ``mode`` (0-based) of ``out`` (a point of ``space``) back at ``start``'s period and damping."""
     for i in _mode_columns(space.names)[mode]:
@@ -644,10 +649,8 @@ def modes_switched_on(space: ParameterSpace, x: Sequence[float], start: Paramete
     leaves) back at ``start``'s period and damping. A search that switched a mode off has no slope
     to switch it on again (docs/identification.md, Other buildings)."""
     out = list(map(float, x))
-    sides = space.on_bound(np.asarray(out))
-    for mode, (t, z) in enumerate(_mode_columns(space.names)):
-        if sides[t] == "lower" or sides[z] == "upper":
-            _at_start(out, space, start, mode)
+    for mode in _modes_off(space, out):
+        _at_start(out, space, start, mode)
     return tuple(out)
 
 

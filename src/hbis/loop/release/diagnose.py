@@ -1075,6 +1075,12 @@ def refinement_findings(base: BaseModel, fit: ModelFit) -> list[Finding]:
     return out
 
 
+def default_library(data: IsolationData, n_floors: int) -> tuple[ReleaseEffect, ...]:
+    """The candidates of a diagnosis when none are given: :func:`release_library` of the channels
+    compared on the training test ``data``, for ``n_floors`` floors."""
+    return release_library(compared_channels(data), n_floors)
+
+
 def diagnose_release_data(
     base: BaseModel,
     train: Sequence[IsolationData],
@@ -1121,8 +1127,7 @@ def diagnose_release_data(
     if missing:
         raise ConfigError(f"diagnosis: no stage-1 start for test(s) {missing}")
     st = settings
-    library = tuple(library if library is not None else
-                    release_library(compared_channels(train[0]), base.superstructure.n_floors))
+    library = tuple(library if library is not None else default_library(train[0], base.superstructure.n_floors))
     neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}), *effects)
     found = list(findings) + _base_findings(base, start)
     if not validate:
@@ -1408,8 +1413,9 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
                                          findings=found, effects=effects, progress=say, **options)
 
         d = diagnose(records)
-        library = release_library(compared_channels(isolation_data(records[train[0]])),
-                                  d.base_model.superstructure.n_floors)
+        library = options.get("library")
+        if library is None:  # the candidates diagnose_release_data took
+            library = default_library(isolation_data(records[train[0]]), d.base_model.superstructure.n_floors)
         for held in sensor_hypotheses(d, library, records[train[0]].record.data):
             sensors = sensor_model(held)
             say("re-identification")
