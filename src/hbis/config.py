@@ -38,6 +38,12 @@ Schema (units in the key names; every key not listed here is an error)::
     c_kNs_per_m = 100.0
     count = 1
 
+    [[model.stiffening]]                # large-strain stiffening springs beside the bearings
+    k_kN_per_m = 300.0                  #   F = count k u_s sign(u) max(|u|/u_s - 1, 0)^exponent
+    u_s_m = 0.25                        #   onset displacement
+    exponent = 2.0                      #   optional, default 1 (trilinear backbone)
+    count = 16
+
     [load]
     kind = "release"                    # "release" | "ground_motion"
     u0_m = 0.1011                       # release: push displacement
@@ -84,8 +90,8 @@ import numpy as np
 from hbis.model.loads import GroundAcceleration, Release
 from hbis.errors import ConfigError, HbisError
 from hbis.model.sensors import SensorEffect
-from hbis.model import (BilinearBearing, Building, CoulombSliders, Superstructure, VelocityDependentSliders,
-                        ViscousDamper)
+from hbis.model import (BilinearBearing, Building, CoulombSliders, StiffeningSpring, Superstructure,
+                        VelocityDependentSliders, ViscousDamper)
 
 __all__ = ["Config", "MAX_STEPS", "RANGES", "SensorEffect", "check_steps", "config_toml", "load_config",
            "parse_config"]
@@ -111,6 +117,9 @@ RANGES: dict[str, tuple[float, float]] = {
     "mu_percent": (0.0, 100.0),
     "axial_load_kN": (0.0, 1e9),
     "c_kNs_per_m": (0.0, 1e12),
+    "k_kN_per_m": (0.0, 1e12),
+    "u_s_m": (1e-6, 100.0),
+    "exponent": (1.0, 4.0),
     "count": (1, 1_000_000),
     "dof": (0, 1_000),
     "u0_m": (-100.0, 100.0),
@@ -128,7 +137,7 @@ RANGES: dict[str, tuple[float, float]] = {
 }
 #: Keys that must be strictly > 0 (their low end above is the smallest accepted value).
 _POSITIVE = {"base_mass_t", "masses_t", "frequencies_hz", "mass_scale", "story_heights_m", "k0_kN_per_m",
-             "k1_kN_per_m", "dt_s", "duration_s", "v_ref_mps", "gain"}
+             "k1_kN_per_m", "dt_s", "duration_s", "v_ref_mps", "gain", "u_s_m"}
 #: Largest derived device quantity (count × k, count × μ·N, the bilinear F_y = count·Q·k0/(k0 − k1)),
 #: kN or kN/m: beyond it the step matrices lose every digit.
 MAX_DERIVED = 1e15
@@ -302,7 +311,7 @@ def _superstructure(t: Mapping) -> Superstructure:
     return ss
 
 
-def _devices(model: Mapping) -> tuple[tuple, tuple, tuple]:
+def _devices(model: Mapping) -> tuple[tuple, tuple, tuple, tuple]:
     def items(key):
         val = model.get(key, [])
         if not isinstance(val, list) or not all(isinstance(x, dict) for x in val):
@@ -354,7 +363,16 @@ def _devices(model: Mapping) -> tuple[tuple, tuple, tuple]:
                                _integer(d, "dof", where, 0))
         _derived(damper.c * damper.count, "c_kNs_per_m × count", where)
         dampers.append(damper)
-    return tuple(bearings), tuple(sliders), tuple(dampers)
+    springs = []
+    for i, t in enumerate(items("stiffening")):
+        where = f"[[model.stiffening]] #{i + 1}"
+        _keys(t, {"k_kN_per_m", "u_s_m", "exponent", "count", "dof"}, where)
+        spring = StiffeningSpring(_value(t, "k_kN_per_m", where), _value(t, "u_s_m", where),
+                                  _value(t, "exponent", where, 1.0), _integer(t, "count", where, 1),
+                                  _integer(t, "dof", where, 0))
+        _derived(spring.k * spring.count, "k_kN_per_m × count", where)
+        springs.append(spring)
+    return tuple(bearings), tuple(sliders), tuple(dampers), tuple(springs)
 
 
 def _load(t: Mapping, base: Path | None):
@@ -456,10 +474,11 @@ def parse_config(data: Mapping, path: Path | None = None) -> Config:
     """
     _keys(data, {"model", "load", "time", "solver", "sensors"}, "config")
     model = _table(data, "model", "config")
-    _keys(model, {"base_mass_t", "story_heights_m", "superstructure", "bearings", "sliders", "dampers"}, "[model]")
+    _keys(model, {"base_mass_t", "story_heights_m", "superstructure", "bearings", "sliders", "dampers", "stiffening"},
+          "[model]")
     ss = _superstructure(_table(model, "superstructure", "[model]"))
-    bearings, sliders, dampers = _devices(model)
-    building = Building(_value(model, "base_mass_t", "[model]"), ss, bearings, sliders, dampers)
+    bearings, sliders, dampers, springs = _devices(model)
+    building = Building(_value(model, "base_mass_t", "[model]"), ss, bearings, sliders, dampers, springs)
     heights = tuple(_array(model, "story_heights_m", "[model]", 1)) if "story_heights_m" in model else ()
     if heights and len(heights) != ss.n_floors:
         raise ConfigError(f"[model] story_heights_m has {len(heights)} values, the model has {ss.n_floors} floors")
@@ -521,8 +540,8 @@ def config_toml(building: Building, load: Release, dt: float, duration: float, *
     Parameters
     ----------
     building : Building
-        Bilinear bearings, Coulomb or velocity-dependent sliders and viscous dampers (the
-        devices of the schema), any superstructure (added DOFs included).
+        Bilinear bearings, Coulomb or velocity-dependent sliders, viscous dampers and stiffening
+        springs (the devices of the schema), any superstructure (added DOFs included).
     load : Release
     dt, duration : float
         Time step and simulated time, s.
@@ -562,6 +581,9 @@ def config_toml(building: Building, load: Release, dt: float, duration: float, *
     for d in building.dampers:
         lines += ["", "[[model.dampers]]", f"c_kNs_per_m = {_toml_value(d.c)}", f"count = {int(d.count)}",
                   f"dof = {int(d.dof)}"]
+    for sp in building.springs:
+        lines += ["", "[[model.stiffening]]", f"k_kN_per_m = {_toml_value(sp.k)}", f"u_s_m = {_toml_value(sp.u_s_m)}",
+                  f"exponent = {_toml_value(sp.exponent)}", f"count = {int(sp.count)}", f"dof = {int(sp.dof)}"]
     lines += ["", "[load]", 'kind = "release"', f"u0_m = {_toml_value(load.u0_m)}", f"ramp_s = {_toml_value(load.ramp_s)}",
               "", "[time]", f"dt_s = {_toml_value(dt)}", f"duration_s = {_toml_value(duration)}",
               "", "[solver]", f"name = {_toml_value(solver)}"]

@@ -59,6 +59,9 @@ class BatchModel:
     laws : ndarray (nc, K, 6), optional
         Member friction laws (see :class:`hbis.model.FrictionGroups`); default
         Coulomb groups with the forces ``Ff0``.
+    springs : ndarray (nc, S, 4), optional
+        Stiffening springs (rows of :class:`hbis.model.Assembly`, the same DOFs for every
+        candidate); default none.
     """
 
     m: np.ndarray
@@ -71,8 +74,11 @@ class BatchModel:
     Bf: np.ndarray
     Ff0: np.ndarray
     laws: np.ndarray | None = None
+    springs: np.ndarray | None = None
 
     def __post_init__(self):
+        if self.springs is None:
+            object.__setattr__(self, "springs", np.zeros((self.m.shape[0], 0, 4)))
         if self.laws is None:
             nc, F = np.shape(self.Ff0)
             laws = np.ones((nc, F, 6))
@@ -104,13 +110,14 @@ class BatchModel:
         for k, a in enumerate(asms[1:], 1):
             if (a.M.shape != first.M.shape or not np.array_equal(a.rubber.B, first.rubber.B)
                     or not np.array_equal(a.friction.B, first.friction.B)
-                    or a.friction.laws.shape != first.friction.laws.shape):
+                    or a.friction.laws.shape != first.friction.laws.shape
+                    or not np.array_equal(a.springs[:, 0], first.springs[:, 0])):
                 raise ModelError(f"building {k} of the batch has another topology (DOFs or device groups)")
         return cls(
             np.array([np.diag(a.M) for a in asms]), np.array([a.C for a in asms]), np.array([a.K for a in asms]),
             first.rubber.B, np.array([a.rubber.k_e for a in asms]), np.array([a.rubber.k_h for a in asms]),
             np.array([a.rubber.F_y for a in asms]), first.friction.B, np.array([a.friction.F_f0 for a in asms]),
-            np.array([a.friction.laws for a in asms]),
+            np.array([a.friction.laws for a in asms]), np.array([a.springs for a in asms]),
         )
 
 
@@ -139,14 +146,15 @@ class BatchResult:
 
 
 @nb.njit(nogil=True, cache=True, error_model="numpy")
-def _run_batch(dims, c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0, f, u0, up0, Ff_init, u, v, a, ok):
+def _run_batch(dims, c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, springs, h, P0, f, u0, up0, Ff_init, u, v, a,
+               ok):
     """Candidates c0 ≤ c < c1, one after the other (threads run chunks side by
     side; numba's ``prange`` was slower per candidate here)."""
     nc, nt, n = u.shape
     R = ke.shape[1]
     F = Ff0.shape[1]
     for c in range(c0, c1):
-        sd = kernel.build_step_data(m[c], C[c], K[c], Br, ke[c], kh[c], Fy[c], Bf, Ff0[c], laws[c], fdof, h)
+        sd = kernel.build_step_data(m[c], C[c], K[c], Br, ke[c], kh[c], Fy[c], Bf, Ff0[c], laws[c], fdof, springs[c], h)
         if not kernel.is_positive_definite(sd.Dn):
             ok[c] = False
             continue
@@ -185,6 +193,9 @@ def _run_batch(dims, c0, c1, m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h, P0
                 act[R + j] = 1 if Ff_init[c, j] > 0 else -1
             for k in range(n):
                 res[k] -= Bf[k, j] * Ff_init[c, j]
+        for s in range(springs.shape[1]):
+            d = int(springs[c, s, 0])
+            res[d] -= kernel.spring_force(springs[c], s, uc[0, d])
         for k in range(n):
             ac[0, k] = res[k] / m[c, k]
         none = np.zeros(0)  # no backend chain: the native solver
@@ -227,7 +238,8 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
     t = _time_grid(dt, duration)
     nc, n = batch.m.shape
     if isinstance(load, Release):
-        u0, up0, Ff_init, P0 = load.pushed_state(n, batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, batch.F_static)
+        u0, up0, Ff_init, P0 = load.pushed_state(n, batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, batch.F_static,
+                                                 batch.springs)
         f = load.time_function(t)
         ug = None  # no ground motion: the absolute acceleration is the relative one
     elif isinstance(load, GroundAcceleration):
@@ -246,7 +258,8 @@ def simulate_batch(batch: BatchModel, load, dt: float, duration: float, threads:
     c = np.ascontiguousarray
     args = (c(batch.m, dtype=float), c(batch.C, dtype=float), c(batch.K, dtype=float), c(batch.Br, dtype=float),
             c(batch.ke, dtype=float), c(batch.kh, dtype=float), c(batch.Fy, dtype=float), c(batch.Bf, dtype=float),
-            c(batch.Ff0, dtype=float), c(batch.laws, dtype=float), fdof, float(dt), c(P0, dtype=float),
+            c(batch.Ff0, dtype=float), c(batch.laws, dtype=float), fdof, c(batch.springs, dtype=float), float(dt),
+            c(P0, dtype=float),
             c(f, dtype=float), c(u0, dtype=float), c(up0, dtype=float), c(Ff_init, dtype=float), u, v, a, ok)
     workers = max(1, min(threads or len(available_cpus()), nc))
     edges = np.linspace(0, nc, workers + 1).astype(int)
@@ -298,7 +311,8 @@ class ReleaseResponse:
 
 
 def _topology(asm) -> tuple:
-    return (asm.n_dof, asm.rubber.B.tobytes(), asm.friction.B.tobytes(), asm.friction.laws.shape)
+    return (asm.n_dof, asm.rubber.B.tobytes(), asm.friction.B.tobytes(), asm.friction.laws.shape,
+            asm.springs[:, 0].tobytes())
 
 
 def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_levels: int | None = None,
@@ -343,7 +357,8 @@ def simulate_release(buildings, release: Release, dt: float, n_samples: int, n_l
     for members in groups.values():
         batch = BatchModel.from_buildings([buildings[k] for k in members])
         F_s = batch.F_static
-        P0 = release.pushed_state(batch.m.shape[1], batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, F_s)[3]
+        P0 = release.pushed_state(batch.m.shape[1], batch.Br, batch.ke, batch.kh, batch.Fy, batch.Bf, F_s,
+                                  batch.springs)[3]
         d = delay[members] = release.delay(P0.sum(axis=-1), F_s.sum(axis=-1))
         res = simulate_batch(batch, release, dt, (n_samples + 2) * dt + float(d.max()), threads)
         shift = d / dt

@@ -4,7 +4,8 @@ The dissipated energies come from the constitutive laws, not from the balance:
 the rubber's plastic work is F_y·|Δu_p| per group and step, the sliders' work
 (capacity of the step)·|Δu_f| (slip of the group's DOF; F_f0 for Coulomb sliders), the viscous work the trapezoidal
 ∫ vᵀ C v dt.  The stored energies are ½ uᵀKu (superstructure), ½ F_e²/k_e +
-½ F_h²/k_h (rubber springs; Eq 4.36b lacks the ½ of the second term) and ½ vᵀMv.
+½ F_h²/k_h (rubber springs; Eq 4.36b lacks the ½ of the second term) plus the
+stiffening springs' k u_s² x^(n+1)/(n+1), x = max(|u|/u_s − 1, 0), and ½ vᵀMv.
 The input is E_I = E_P + E_S(0) + E_K(0) with E_P = ∫ vᵀP dt (Eq 4.37b).  A balance
 built from the QP's own multipliers would close for any answer, right or wrong;
 this one closes only when the forces obey the laws, so its error measures the
@@ -71,7 +72,8 @@ def energy_terms(asm, P, u, v, Fe, Fh, up, Fcap) -> EnergyTerms:
     rb, fr = asm.rubber, asm.friction
     fdof = np.array([int(np.flatnonzero(fr.B[:, j])[0]) for j in range(fr.F_f0.size)], dtype=np.int64)
     out = np.zeros((7, u.shape[0]))
-    _histories(np.diag(asm.M).copy(), asm.C, asm.K, rb.k_e, rb.k_h, rb.F_y, fdof, Fcap, P, u, v, Fe, Fh, up, out)
+    _histories(np.diag(asm.M).copy(), asm.C, asm.K, rb.k_e, rb.k_h, rb.F_y, fdof, Fcap,
+               np.ascontiguousarray(asm.springs), P, u, v, Fe, Fh, up, out)
     kin, es, er, visc, plast, fric, work = out
     inp = work + es[0] + er[0] + kin[0]
     bal = kin + es + er + visc + plast + fric - inp
@@ -79,7 +81,7 @@ def energy_terms(asm, P, u, v, Fe, Fh, up, Fcap) -> EnergyTerms:
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _histories(m, C, K, ke, kh, Fy, fdof, Fcap, P, u, v, Fe, Fh, up, out):
+def _histories(m, C, K, ke, kh, Fy, fdof, Fcap, springs, P, u, v, Fe, Fh, up, out):
     """Rows of ``out``: E_K, E_S^S, E_S^RB, then the cumulative E_VD, E_D^RB,
     E_D^SB and the work of P, all per sample (one pass over the response)."""
     nt, n = u.shape
@@ -95,6 +97,10 @@ def _histories(m, C, K, ke, kh, Fy, fdof, Fcap, P, u, v, Fe, Fh, up, out):
         er = 0.0
         for r in range(ke.size):
             er += 0.5 * (Fe[i, r] ** 2 / ke[r] + Fh[i, r] ** 2 / kh[r])
+        for s in range(springs.shape[0]):
+            k, us, p = springs[s, 1], springs[s, 2], springs[s, 3]
+            x = max(abs(u[i, int(springs[s, 0])]) / us - 1.0, 0.0)
+            er += k * us * us * x ** (p + 1) / (p + 1)
         out[0, i], out[1, i], out[2, i] = ek, es, er
         if i == 0:
             continue

@@ -14,6 +14,9 @@ velocities are the step-mean plastic rates and the end-of-step slip rates,
 
 and the flow rules (ν̂ in the normal cone of the box |F̂| ≤ U) make F̂ the minimiser of
 ½ F̂ᵀ D F̂ − F̂ᵀ ν̃ over the box (Eq 4.31).  D is constant for a given model and h.
+Stiffening springs (elastic, no unknown of the QP) act as a load: their force at the
+displacement extrapolated to the middle of the step, u + h v/2, in the predictor, and at
+the end of the step in the acceleration (docs/engine.md, Stiffening springs).
 
 :func:`advance` runs the steps — predictor, box solve (native, or a chain of Python
 backends through one object-mode call), corrector and the test for a friction event —
@@ -37,7 +40,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from hbis.model.devices import friction_coefficient
+from hbis.model.devices import friction_coefficient, stiffening_force
 
 #: Backend sessions of the simulation running in this thread, and the arrays
 #: (x, q, lb, ub) the compiled loop shares with them (see :func:`run`).
@@ -127,6 +130,7 @@ class StepData(NamedTuple):
     laws: np.ndarray  # (K, 6) friction laws: group, N (kN), μ_min, μ_max, v_ref (m/s), μ_static
     hold: np.ndarray  # (F,) breakaway (static) capacity of each group, kN
     slide: np.ndarray  # (F,) sliding capacity of a Coulomb group, kN; NaN if it depends on the speed
+    springs: np.ndarray  # (S, 4) stiffening springs: DOF, count·k (kN/m), u_s (m), exponent
 
 
 def sizes(n: int, R: int, F: int) -> tuple:
@@ -139,19 +143,20 @@ def sizes(n: int, R: int, F: int) -> tuple:
 def _with_h(sd, h):
     """``sd`` with the time step field set to ``h`` (the arrays are shared)."""
     return StepData(h, sd.minv, sd.C, sd.K, sd.SAv, sd.SAu, sd.SBr, sd.Sinv, sd.SG, sd.G, sd.Br, sd.Bf, sd.ke,
-                    sd.kh, sd.alpha, sd.U, sd.scale, sd.Dn, sd.Dinv, sd.fdof, sd.laws, sd.hold, sd.slide)
+                    sd.kh, sd.alpha, sd.U, sd.scale, sd.Dn, sd.Dinv, sd.fdof, sd.laws, sd.hold, sd.slide, sd.springs)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h):
+def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, springs, h):
     """The :class:`StepData` of a model at time step ``h`` (see the module docstring).
 
     Parameters: diagonal masses ``m`` (n,), ``C``, ``K`` (n, n), rubber map ``Br``
     (n, R) with ``ke``, ``kh``, ``Fy`` (R,), friction map ``Bf`` (n, F) with
     ``Ff0`` (F,) (largest capacities), member friction ``laws`` (K, 6) (see
-    :class:`hbis.model.FrictionGroups`) and the DOF of each friction group
-    ``fdof`` (F,).  If D is not positive definite, ``Dinv`` is left zero
-    (callers check D).
+    :class:`hbis.model.FrictionGroups`), the DOF of each friction group
+    ``fdof`` (F,) and the stiffening ``springs`` (S, 4) (see
+    :class:`hbis.model.Assembly`).  If D is not positive definite, ``Dinv`` is left
+    zero (callers check D).
     """
     n = m.size
     R = ke.size
@@ -171,7 +176,7 @@ def build_step_data(m, C, K, Br, ke, kh, Fy, Bf, Ff0, laws, fdof, h):
                   np.empty((n, n)), np.empty((n, R)), np.empty((n, n)), np.empty((n, R + F)), G,
                   np.ascontiguousarray(Br), np.ascontiguousarray(Bf), ke.copy(), kh.copy(), alpha, U,
                   np.where(U > 0, U, 1.0), np.empty((R + F, R + F)), np.empty((2 ** (R + F), R + F, R + F)),
-                  fdof.copy(), laws.copy(), hold, slide)
+                  fdof.copy(), laws.copy(), hold, slide, springs.copy())
     return fill_step(sd, h)
 
 
@@ -296,6 +301,15 @@ def is_positive_definite(D):
 
 #: The slider friction law of the model layer, compiled for the loop.
 _mu = nb.njit(**_LEAF)(friction_coefficient)
+#: The stiffening spring law of the model layer, compiled for the loop.
+_stiff = nb.njit(**_LEAF)(stiffening_force)
+
+
+@nb.njit(**_LEAF)
+def spring_force(springs, s, x):
+    """Force of stiffening spring ``s`` (a row of ``springs``) at displacement ``x`` of its DOF
+    [m], kN."""
+    return _stiff(x, springs[s, 1], springs[s, 2], springs[s, 3])
 
 
 @nb.njit(**_LEAF)
@@ -490,7 +504,7 @@ def advance(dims, sd, P, st, w, act, kkt, i0, i1, fix, tols, used):
     h = sd.h
     minv, C, K, SAv, SAu, SBr, Sinv, SG, G = sd.minv, sd.C, sd.K, sd.SAv, sd.SAu, sd.SBr, sd.Sinv, sd.SG, sd.G
     Br, ke, kh, alpha, U, scale, Dn, Dinv = sd.Br, sd.ke, sd.kh, sd.alpha, sd.U, sd.scale, sd.Dn, sd.Dinv
-    fdof, laws, hold, slide = sd.fdof, sd.laws, sd.hold, sd.slide
+    fdof, laws, hold, slide, springs = sd.fdof, sd.laws, sd.hold, sd.slide, sd.springs
     u, v, a, up, Fe, Fh, Fp, Ff, Ffm, Fcap = st
     x, q, lb, ub, vstar, stuck, b, idx, trial, best = w
     jfix, sfix = fix
@@ -502,6 +516,9 @@ def advance(dims, sd, P, st, w, act, kkt, i0, i1, fix, tols, used):
                 acc += SAv[k, c] * v[i, c] + SAu[k, c] * u[i, c] + Sinv[k, c] * 0.5 * (P[i, c] + P[i + 1, c])
             for r in range(R):
                 acc -= SBr[k, r] * 0.5 * Fe[i, r]
+            for s in range(springs.shape[0]):
+                d = int(springs[s, 0])
+                acc -= Sinv[k, d] * spring_force(springs, s, u[i, d] + 0.5 * h * v[i, d])
             vstar[k] = acc
         for j in range(m):
             acc = 0.0
@@ -579,6 +596,9 @@ def advance(dims, sd, P, st, w, act, kkt, i0, i1, fix, tols, used):
             for r in range(R):
                 acc -= Br[k, r] * Fe[i + 1, r]
             a[i + 1, k] = acc
+        for s in range(springs.shape[0]):
+            d = int(springs[s, 0])
+            a[i + 1, d] -= spring_force(springs, s, u[i + 1, d])
         for j in range(F):
             d = fdof[j]
             r_d = a[i + 1, d]
@@ -702,7 +722,7 @@ def substep_buffers(sd, n):
     m = R + F
     sub = StepData(sd.h, sd.minv, sd.C, sd.K, np.empty((n, n)), np.empty((n, n)), np.empty((n, R)),
                    np.empty((n, n)), np.empty((n, m)), sd.G, sd.Br, sd.Bf, sd.ke, sd.kh, sd.alpha, sd.U, sd.scale,
-                   np.empty((m, m)), np.empty((2**m, m, m)), sd.fdof, sd.laws, sd.hold, sd.slide)
+                   np.empty((m, m)), np.empty((2**m, m, m)), sd.fdof, sd.laws, sd.hold, sd.slide, sd.springs)
     st = (np.empty((2, n)), np.empty((2, n)), np.empty((2, n)), np.empty((2, R)), np.empty((2, R)),
           np.empty((2, R)), np.empty((2, R)), np.empty((2, F)), np.empty((2, F)), np.empty((2, F)))
     return (sub, np.zeros(1), np.empty((2, n)), st, np.zeros(2), np.empty(m, dtype=np.int64), np.zeros(F),

@@ -185,7 +185,7 @@ def step_data(asm: Assembly, h: float) -> kernel.StepData:
     fdof = np.array([int(np.flatnonzero(fr.B[:, j])[0]) for j in range(fr.F_f0.size)], dtype=np.int64)
     c = np.ascontiguousarray
     sd = kernel.build_step_data(c(np.diag(asm.M)), c(asm.C), c(asm.K), c(rb.B), c(rb.k_e), c(rb.k_h),
-                                c(rb.F_y), c(fr.B), c(fr.F_f0), c(fr.laws), fdof, float(h))
+                                c(rb.F_y), c(fr.B), c(fr.F_f0), c(fr.laws), fdof, c(asm.springs), float(h))
     if sd.Dn.size:
         check_positive_definite(sd.Dn)
     return sd
@@ -249,7 +249,7 @@ def _setup(building: Building, load, dt: float, duration: float) -> _Run:
         Fe = rb.k_e * (rb.B.T @ s0.u - s0.up)
         Fh = rb.k_h * s0.up
         Fp = Fe - Fh
-        a = sd.minv * (P[0] - asm.C @ s0.v - asm.K @ s0.u - rb.B @ Fe - fr.B @ s0.Ff)
+        a = sd.minv * (P[0] - asm.C @ s0.v - asm.K @ s0.u - rb.B @ Fe - fr.B @ s0.Ff - asm.spring_forces(s0.u))
         act = np.concatenate([np.where(np.abs(Fp) >= rb.F_y * (1 - 1e-12), np.sign(Fp), 0),
                               np.where(np.abs(s0.Ff) >= fr.F_f0 * (1 - 1e-12), np.sign(s0.Ff), 0)])
         row0 = (s0.u, s0.v, a, s0.up, Fe, Fh, Fp, s0.Ff, s0.Ff, np.abs(s0.Ff))

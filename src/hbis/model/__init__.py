@@ -1,7 +1,8 @@
 """Building description: superstructure, isolation devices, global assembly and the loads."""
 
 from hbis.model.assembly import Assembly, Building, FrictionGroups, RubberGroups
-from hbis.model.devices import BilinearBearing, CoulombSliders, VelocityDependentSliders, ViscousDamper
+from hbis.model.devices import (BilinearBearing, CoulombSliders, StiffeningSpring, VelocityDependentSliders,
+                                ViscousDamper)
 from hbis.model.loads import ForceHistory, GroundAcceleration, InitialState, Release
 from hbis.model.superstructure import Superstructure
 
@@ -16,6 +17,7 @@ __all__ = [
     "InitialState",
     "Release",
     "RubberGroups",
+    "StiffeningSpring",
     "Superstructure",
     "VelocityDependentSliders",
     "ViscousDamper",

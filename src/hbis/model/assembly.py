@@ -14,7 +14,8 @@ rates, so only the sum of their forces is determined and the MLF matrix D would 
 singular (DESIGN.md).  Rubber bearings are lumped when they also share the yield
 displacement and the ratio k1/k0 (then their sum is again one bilinear bearing);
 otherwise they stay separate groups, which keeps D positive definite through
-their elastic compliance.
+their elastic compliance.  Stiffening springs are elastic forces the step applies
+explicitly (no unknown of the box QP), one row each.
 """
 
 from __future__ import annotations
@@ -26,10 +27,11 @@ import numpy as np
 
 from hbis.errors import ModelError
 from hbis.model import _validate as check
-from hbis.model.devices import BilinearBearing, CoulombSliders, VelocityDependentSliders, ViscousDamper
+from hbis.model.devices import (BilinearBearing, CoulombSliders, StiffeningSpring, VelocityDependentSliders,
+                                ViscousDamper, stiffening_force)
 from hbis.model.superstructure import Superstructure
 
-__all__ = ["Building", "Assembly", "RubberGroups", "FrictionGroups"]
+__all__ = ["Building", "Assembly", "RubberGroups", "FrictionGroups", "spring_forces"]
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,9 @@ class Assembly:
         Stiffness matrix, kN/m.
     rubber : RubberGroups
     friction : FrictionGroups
+    springs : ndarray, shape (S, 4)
+        Stiffening springs, one row each: DOF, count·k (kN/m), onset u_s (m), exponent
+        (:func:`hbis.model.devices.stiffening_force`).
     """
 
     M: np.ndarray
@@ -112,11 +117,29 @@ class Assembly:
     K: np.ndarray
     rubber: RubberGroups
     friction: FrictionGroups
+    springs: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @property
     def n_dof(self) -> int:
         """Number of degrees of freedom (base + floors)."""
         return self.M.shape[0]
+
+    def spring_forces(self, u) -> np.ndarray:
+        """Forces of the stiffening springs on the DOFs at displacements ``u`` (..., n) [m], kN."""
+        return spring_forces(self.springs, u)
+
+
+def spring_forces(springs: np.ndarray, u) -> np.ndarray:
+    """Forces on the DOFs (..., n) of stiffening springs ``springs`` ((S, 4) rows of
+    :class:`Assembly`, or (..., S, 4) for a batch) at displacements ``u`` (..., n) [m], kN."""
+    u = np.asarray(u, dtype=float)
+    out = np.zeros(u.shape)
+    springs = np.asarray(springs, dtype=float)
+    for s in range(springs.shape[-2]):
+        row = springs[..., s, :]
+        d = int(np.ravel(row[..., 0])[0])  # one topology: the same DOF for every candidate
+        out[..., d] += stiffening_force(u[..., d], row[..., 1], row[..., 2], row[..., 3])
+    return out
 
 
 @dataclass(frozen=True)
@@ -134,6 +157,7 @@ class Building:
     bearings : tuple of BilinearBearing
     sliders : tuple of CoulombSliders or VelocityDependentSliders
     dampers : tuple of ViscousDamper
+    springs : tuple of StiffeningSpring
     """
 
     base_mass: float
@@ -141,6 +165,7 @@ class Building:
     bearings: tuple[BilinearBearing, ...] = field(default=())
     sliders: tuple[CoulombSliders, ...] = field(default=())
     dampers: tuple[ViscousDamper, ...] = field(default=())
+    springs: tuple[StiffeningSpring, ...] = field(default=())
 
     def __post_init__(self):
         name = type(self).__name__
@@ -148,7 +173,7 @@ class Building:
         if self.superstructure is not None and not isinstance(self.superstructure, Superstructure):
             raise ModelError(f"{name}.superstructure must be a Superstructure, got {self.superstructure!r}")
         for fld, kind in (("bearings", BilinearBearing), ("sliders", (CoulombSliders, VelocityDependentSliders)),
-                          ("dampers", ViscousDamper)):
+                          ("dampers", ViscousDamper), ("springs", StiffeningSpring)):
             items = tuple(getattr(self, fld))
             for i, d in enumerate(items):
                 if not isinstance(d, kind):
@@ -184,7 +209,9 @@ class Building:
             C = Ts.T @ ss.C @ Ts
         for d in self.dampers:
             C[d.dof, d.dof] += d.c * d.count
-        return Assembly(M, C, K, _lump_rubber(self.bearings, n), _lump_friction(self.sliders, n))
+        springs = np.array([[s.dof, s.k * s.count, s.u_s_m, s.exponent] for s in self.springs],
+                           dtype=float).reshape(-1, 4)
+        return Assembly(M, C, K, _lump_rubber(self.bearings, n), _lump_friction(self.sliders, n), springs)
 
 
 def _lump_rubber(bearings, n: int) -> RubberGroups:

@@ -21,8 +21,10 @@ __all__ = [
     "CoulombSliders",
     "VelocityDependentSliders",
     "ViscousDamper",
+    "StiffeningSpring",
     "friction_coefficient",
     "plastic_slip",
+    "stiffening_force",
 ]
 
 
@@ -52,6 +54,17 @@ def friction_coefficient(speed, mu_min, mu_max, v_ref):
     speed; ``μ_min = μ_max`` is Coulomb. Works on scalars (compiled loops) and arrays.
     """
     return mu_max - (mu_max - mu_min) * np.exp(-speed / v_ref)
+
+
+def stiffening_force(u, k, u_s, exponent):
+    """Force of a stiffening spring at displacement ``u`` [m], kN.
+
+    ``F = sign(u)·k·u_s·max(|u|/u_s − 1, 0)^exponent``: nothing up to the onset displacement
+    ``u_s`` [m], then a force growing with the excess strain; ``k`` [kN/m] is the secant
+    stiffness of the excess at |u| = 2 u_s, and the tangent there is ``exponent·k``. Works on
+    scalars (compiled loops) and arrays.
+    """
+    return np.sign(u) * k * u_s * np.maximum(np.abs(u) / u_s - 1.0, 0.0) ** exponent
 
 
 @dataclass(frozen=True)
@@ -277,6 +290,56 @@ class ViscousDamper:
         object.__setattr__(self, "count", check.count(name, "count", self.count))
         object.__setattr__(self, "dof", _dof(name, self.dof))
         check.derived(name, "c·count", self.c * self.count)
+
+
+@dataclass(frozen=True)
+class StiffeningSpring:
+    r"""The large-strain stiffening of rubber bearings: a nonlinear elastic spring beside the
+    bearings that engages beyond an onset displacement.
+
+    .. math:: F(u) = \mathrm{count}\cdot k\,u_s\,\mathrm{sign}(u)\,\max(|u|/u_s - 1, 0)^{n}
+
+    (:func:`stiffening_force`). High-damping rubber stiffens above shear strains of about
+    150–250 % as its chains reach their extension limit; ``n = 1`` is the trilinear backbone
+    of design codes, ``n > 1`` a gradual onset. The force is elastic (no dissipation); the
+    engine applies it explicitly, at the displacement extrapolated to the middle of each step
+    (docs/engine.md, Stiffening springs).
+
+    Parameters
+    ----------
+    k : float
+        Stiffness of one spring, kN/m: secant stiffness of the excess at |u| = 2 u_s; ``k >= 0``.
+    u_s_m : float
+        Onset displacement, m; ``u_s_m > 0``.
+    exponent : float
+        Shape n of the onset, ``1 <= n <= 4``.
+    count : int
+        Number of identical springs (bearings).
+    dof : int
+        Index of the degree of freedom (0 = base).
+    """
+
+    k: float
+    u_s_m: float
+    exponent: float = 1.0
+    count: int = 1
+    dof: int = 0
+
+    def __post_init__(self):
+        name = type(self).__name__
+        object.__setattr__(self, "k", check.non_negative(name, "k", self.k))
+        object.__setattr__(self, "u_s_m", check.positive(name, "u_s_m", self.u_s_m))
+        n = check.positive(name, "exponent", self.exponent)
+        if not 1.0 <= n <= 4.0:
+            raise check.ModelError(f"{name}: exponent must be within [1, 4], got {self.exponent!r}")
+        object.__setattr__(self, "exponent", n)
+        object.__setattr__(self, "count", check.count(name, "count", self.count))
+        object.__setattr__(self, "dof", _dof(name, self.dof))
+        check.derived(name, "k·count", self.k * self.count)
+
+    def force(self, u):
+        """Force of all ``count`` springs at displacement ``u`` [m], kN (broadcasts)."""
+        return stiffening_force(np.asarray(u, dtype=float), self.k * self.count, self.u_s_m, self.exponent)
 
 
 def _dof(owner: str, value) -> int:

@@ -7,8 +7,8 @@ state the building starts from.  Three kinds cover the method:
 * :class:`Release` — push-and-release test (Sec 4.7.2, Fig 4.5): every DOF at the
   push displacement ``u0`` (the superstructure undeformed and at rest), the
   rubber at the end of a monotonic loading branch from zero, friction sliding in
-  the push direction, and the push load ``P0 = B_e F_e + B_f F_f`` on the
-  isolation DOFs falling linearly to zero over ``ramp_s``.
+  the push direction, and the push load ``P0 = B_e F_e + B_f F_f + F_s`` (F_s the
+  stiffening springs) on the isolation DOFs falling linearly to zero over ``ramp_s``.
 * :class:`GroundAcceleration` — P = −M·1·ü_g (relative coordinates), at rest.
 * :class:`ForceHistory` — any sampled P(t), at rest.
 """
@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hbis.errors import ConfigError, ModelError
-from hbis.model.assembly import Assembly, Building
+from hbis.model.assembly import Assembly, Building, spring_forces
 
 __all__ = ["Release", "GroundAcceleration", "ForceHistory", "InitialState"]
 
@@ -79,18 +79,19 @@ class Release:
     def initial_state(self, asm: Assembly) -> InitialState:
         """State at the end of a monotonic push from zero to ``u0``."""
         rb, fr = asm.rubber, asm.friction
-        u, up, Ff, _ = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static)
+        u, up, Ff, _ = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static, asm.springs)
         return InitialState(u, np.zeros(asm.n_dof), up, Ff)
 
-    def pushed_state(self, n, Br, ke, kh, Fy, Bf, Ff0):
+    def pushed_state(self, n, Br, ke, kh, Fy, Bf, Ff0, springs=None):
         """Displacements, plastic slips, friction forces and push load P0 at
         release, for device parameters of any leading (batch) shape.
 
         Parameters: ``n`` DOFs; ``Br`` (n, R), ``Bf`` (n, F) device maps;
         ``ke, kh, Fy`` (..., R) and ``Ff0`` (..., F), the friction held at
-        release (the breakaway capacity: the push is quasi-static).  Returns u (..., n),
-        up (..., R), Ff (..., F), P0 (..., n).  The superstructure is undeformed,
-        so K·u = 0 and P0 = B_e F_e + B_f F_f.
+        release (the breakaway capacity: the push is quasi-static); ``springs``
+        (..., S, 4), the stiffening springs (rows of :class:`~hbis.model.Assembly`).
+        Returns u (..., n), up (..., R), Ff (..., F), P0 (..., n).  The superstructure
+        is undeformed, so K·u = 0 and P0 = B_e F_e + B_f F_f + F_s(u).
         """
         ke = np.asarray(ke, dtype=float)
         u = np.full(ke.shape[:-1] + (n,), float(self.u0_m))
@@ -100,15 +101,18 @@ class Release:
         up = (ke * bu - Fp) / (ke + kh)
         Ff = np.asarray(Ff0, dtype=float) * np.sign(self.u0_m)
         P0 = (ke * (bu - up)) @ Br.T + Ff @ Bf.T
+        if springs is not None and np.shape(springs)[-2]:
+            P0 = P0 + spring_forces(springs, u)
         return u, up, Ff, P0
 
     def push_force(self, building: Building) -> float:
         """Jack force at release, |P0| [kN]: the quasi-static push holds the rubber at the end
-        of its loading branch to ``u0`` and the friction at its breakaway capacity F_s,
-        |P0| = |Σ F_e(u0)| + F_s (:meth:`pushed_state`)."""
+        of its loading branch to ``u0``, the stiffening springs at ``u0`` and the friction at its
+        breakaway capacity F_s, |P0| = |Σ F_e(u0) + Σ F_stiff(u0)| + F_s (:meth:`pushed_state`)."""
         asm = building.assemble()
         rb, fr = asm.rubber, asm.friction
-        return float(abs(self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static)[3].sum()))
+        return float(abs(self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static,
+                                           asm.springs)[3].sum()))
 
     def slip_delay(self, building: Building) -> float:
         """Time from the start of the release ramp to the slip onset [s].
@@ -144,7 +148,7 @@ class Release:
     def forces(self, asm: Assembly, time: np.ndarray) -> np.ndarray:
         """P(t): the push load holding the initial state, released linearly."""
         rb, fr = asm.rubber, asm.friction
-        P0 = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static)[3]
+        P0 = self.pushed_state(asm.n_dof, rb.B, rb.k_e, rb.k_h, rb.F_y, fr.B, fr.F_static, asm.springs)[3]
         return self.time_function(time)[:, None] * P0[None, :]
 
     def ground_acceleration(self, time: np.ndarray) -> np.ndarray:
