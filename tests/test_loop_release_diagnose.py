@@ -16,7 +16,9 @@ from hbis.loop.release.diagnose import (
     default_split,
     diagnose_release_data,
     fit_model,
+    heldout_errors,
 )
+from hbis.errors import ModelError
 from hbis.loop.release.effects import (AppliedEffect, model_effects, release_library, sensor_effects,
                                       superstructure_scale)
 from hbis.loop.release.pointer import phases
@@ -358,3 +360,20 @@ def test_a_diagnosis_that_finds_a_sensor_identifies_the_corrected_records_again(
         else:
             assert [a.effect.name for a in held[1]] == ["gain_lag:3FL-X"]
             assert d.heldout_error_after == first.heldout_error_after - 1 and len(why) == 1
+
+
+def test_a_heldout_start_that_makes_no_building_is_passed_over():
+    # a model with a DOF on the base slab of 8 % of the building mass, and a held-out start whose
+    # ratios are ten times too stiff: the mass its push force gives leaves a base slab lighter than
+    # the DOF. Alone that start cannot be evaluated; beside a start that can, it is passed over
+    base, data, start, _ = synthetic(None, "medium", 3)
+    dof = next(e for e in model_effects() if e.name == "dof:base")
+    fit = fit_model(base, data[:1], (AppliedEffect(superstructure_scale(), {"scale": 1.0}),
+                                     AppliedEffect(dof, {"mass_ratio": 0.08, "freq_hz": 3.0, "zeta_a": 0.02})),
+                    {data[0].test_id: start[data[0].test_id]}, max_evaluations=0)
+    tid = data[1].test_id
+    stiff = dataclasses.replace(start[tid], **{k: 10 * getattr(start[tid], k) for k in ("k0_m", "k1_m", "Q_m", "muN_m")})
+    with pytest.raises(ModelError, match="exceeds the base mass"):
+        heldout_errors(base, fit, data[1:], {tid: stiff}, max_evaluations=0)
+    _, isos = heldout_errors(base, fit, data[1:], {tid: [stiff, start[tid]]}, max_evaluations=0)
+    assert isos[tid].k0_m == pytest.approx(start[tid].k0_m)

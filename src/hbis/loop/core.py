@@ -448,7 +448,10 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
 
     def refit_one(item):
         cand = _or_error(problem.refit, *item)
-        return cand if isinstance(cand, HbisError) else (cand, problem.heldout(cand))
+        if isinstance(cand, HbisError):
+            return cand
+        after = _or_error(problem.heldout, cand)
+        return after if isinstance(after, HbisError) else (cand, after)
 
     for rnd in range(1, max_rounds + 1):
         total = problem.sse(current)

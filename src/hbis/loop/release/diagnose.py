@@ -425,7 +425,14 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
             x[layout.last] = p
             applied = layout.split(x)[0]
             for t in layout.tests:
-                x[layout.ratio_columns(t)], n = _followed_ratios(base, by_id[t], applied, start[t], seed, scheduler)
+                try:
+                    x[layout.ratio_columns(t)], n = _followed_ratios(base, by_id[t], applied, start[t], seed,
+                                                                     scheduler)
+                except (ConfigError, ModelError):
+                    # no ratios of the search make a building with the effect this large (e.g. the
+                    # mass its push force gives is below the floors): the start's stay, and the
+                    # batch below walls the point off
+                    continue
                 n_scan += n
             followed.append(x)
         f = evaluate(np.vstack(followed))  # one batch
@@ -499,13 +506,23 @@ def heldout_errors(base: BaseModel, fit: ModelFit, validate: Sequence[IsolationD
         if d.push_force_kN is None:
             starts = [dataclasses.replace(s0, m=mass) for s0 in starts]
         if len(starts) > 1:
-            trial = [fit_model(base, [d], frozen, {d.test_id: s0}, max_evaluations=0).total_sse for s0 in starts]
+            trial = [_start_sse(base, d, frozen, s0) for s0 in starts]
             starts = [starts[int(np.argmin(trial))]]
         single = fit_model(base, [d], frozen, {d.test_id: starts[0]}, max_evaluations=max_evaluations,
                            seed=seed, scheduler=scheduler)
         errors[d.test_id] = single.errors[d.test_id]
         isos[d.test_id] = single.isolation[d.test_id]
     return errors, isos
+
+
+def _start_sse(base: BaseModel, d: IsolationData, effects: Sequence[AppliedEffect], start: IsolationParameters
+               ) -> float:
+    """Training misfit of one test at a start, or infinity where the start makes no building (an
+    added DOF heavier than the base mass its push force gives)."""
+    try:
+        return fit_model(base, [d], effects, {d.test_id: start}, max_evaluations=0).total_sse
+    except (ConfigError, ModelError):
+        return math.inf
 
 
 def _frozen(a: AppliedEffect) -> ReleaseEffect:
