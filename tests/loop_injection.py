@@ -6,7 +6,7 @@ injected, and noise like the twins' is added (accelerometers 2 mg white, displac
 velocity 1e-4 m/s, push force 0.5 %); the loop starts from perturbed stage-1 values. The
 injected forms are *not* the library's candidates where the family has another law (two
 velocity-friction groups of different transition speeds, three rubber groups, two Maxwell
-branches), and their parameters are drawn at random within the family's range, at three sizes.
+branches, a stiffening onset of another shape), and their parameters are drawn at random within the family's range, at three sizes.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from hbis.identify.stage1 import IsolationParameters
 from hbis.identify.stage2 import ModalSuperstructure
 from hbis.loop.release.diagnose import BaseModel, fit_model, heldout_errors
 from hbis.loop.release.effects import AppliedEffect, ReleaseEffect, simulate_channels, superstructure_scale, with_node
-from hbis.model import BilinearBearing, VelocityDependentSliders, ViscousDamper
+from hbis.model import BilinearBearing, StiffeningSpring, VelocityDependentSliders, ViscousDamper
 from hbis.model.sensors import SensorEffect
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +134,17 @@ def _two_maxwell(rng, size):
     return inject, {"stiffness_ratio": kappa, "tau_s": (t1, t2)}
 
 
+def _stiffening(rng, size):
+    # the trilinear backbone (n = 1) or a steep onset (n = 3): not the candidate's n = 2
+    n = float(rng.choice([1.0, 3.0]))
+    kappa, onset = _size(rng, 0.15, 1.5, size), float(rng.uniform(0.03, 0.06))
+
+    def inject(b):
+        k1 = sum(g.k1 * g.count for g in b.bearings)
+        return dataclasses.replace(b, springs=b.springs + (StiffeningSpring(kappa * k1, onset, n),))
+    return inject, {"stiffness_ratio": kappa, "onset_m": onset, "exponent": n}
+
+
 def _dof(level: int | None = None):
     """A DOF on ``level`` (None: the roof, whatever the building's height)."""
     def make(rng, size):
@@ -179,6 +190,7 @@ FAMILIES = {
     "friction.breakaway": _breakaway,
     "rubber.smooth_hysteresis": _three_rubber_groups,
     "rubber.viscoelastic": _two_maxwell,
+    "rubber.stiffening": _stiffening,
     "structure.dof": _dof(),
     "structure.damping": _damping,
     "sensor.gain_lag": _gain_lag("3FL-X"),

@@ -2,7 +2,8 @@
 started from is an optimiser failure and is never refitted; the best accepted candidate is added;
 a tie with another family is reported as ambiguous, a clear margin as a runner-up, and of tied
 candidates the one with fewer parameters is added; a candidate
-whose signature the residual lacks is set aside, whatever its score; the split."""
+whose signature the residual lacks is set aside, whatever its score; a held-out drop the effect
+itself does not give is credited to it only as far as the training error falls; the split."""
 
 from dataclasses import dataclass
 
@@ -55,6 +56,11 @@ class Hand:
 
     def heldout(self, fit):
         return fit.heldout
+
+    without: dict = {}  # held-out error of each refit with its effect at its null value (None: not measured)
+
+    def heldout_without(self, fit, e):
+        return self.without.get(e.name)
 
     def train_error(self, fit):
         return fit.sse
@@ -194,3 +200,21 @@ def test_a_reading_of_the_fitted_values_is_stated_with_its_reason_on_the_final_m
     assert amb.families == ("friction.velocity", "structure.damping") and amb.margin_pp is None
     assert amb.as_dict()["statement"] == f"friction.velocity or structure.damping: at the final fit's sse {r.final.sse}"
     assert "saturates" in amb.separating_test
+
+
+def test_a_heldout_drop_the_effect_does_not_give_itself_is_its_own_only_as_far_as_the_training_error_falls():
+    # all three pass the rule (held-out 10 -> 8.0, 7.0, 8.5 %; ΔBIC -10). With its effect at its
+    # null value, a's refit still gives 8.0 % and c's 7.0 %: neither effect lowers the held-out
+    # error itself. a's refit halves the training misfit (50 % against the held-out 20 %): the
+    # shared parameters generalise because a removed what biased them, and a is accepted; c's
+    # lowers it by 5 % against the held-out 30 %, and c is rejected. b's own share (9.9 - 8.5 =
+    # 1.4 pp) reaches the rule's 0.3 pp
+    problem = Hand({"a": 0.5, "b": 0.8, "c": 0.95}, {"a": 8.0, "b": 8.5, "c": 7.0})
+    problem.without = {"a": 8.0, "b": 9.9, "c": 7.0}
+    r = run_rounds(problem, Fit(1.0, 10.0), max_rounds=1, top_k=3)
+    status = {rec.name: rec for rec in r.records}
+    assert status["c"].status == "rejected"
+    assert status["c"].reason.endswith("(5 % against the held-out 30 %): the rest comes from what was refitted with it")
+    assert "the effect itself lowers the held-out error by 0.00 pp (needs 0.30)" in status["c"].reason
+    assert [e.name for e in r.added] == ["a"] and status["b"].status == "runner-up"
+    assert "(50 % against the held-out 20 %)" in status["a"].reason

@@ -37,8 +37,8 @@ def _diagnose(family, size="medium", seed=3, specimen=AUGUSTA, library=None, **s
 #: and a displacement offset; the whole table is measured in docs/loop_release.md by
 #: solvers_bench/loop_injection.py.
 NAMED_TODAY = (("friction.velocity", "medium"), ("friction.breakaway", "medium"),
-               ("rubber.smooth_hysteresis", "medium"), ("sensor.gain_lag", "medium"), ("structure.dof", "medium"),
-               ("structure.damping", "large"), ("rubber.viscoelastic", "large"))
+               ("rubber.smooth_hysteresis", "medium"), ("rubber.stiffening", "medium"), ("sensor.gain_lag", "medium"),
+               ("structure.dof", "medium"), ("structure.damping", "large"), ("rubber.viscoelastic", "large"))
 
 
 @pytest.mark.slow

@@ -24,7 +24,10 @@ Vocabulary
 
 Rounds (:func:`run_rounds`): probe every candidate (a probe whose effect's signature the residual
 lacks is set aside) → refit the ``top_k`` leaders → accept on the
-held-out error and the BIC → add the best (of those within the tie margin of the lowest held-out
+held-out error and the BIC, where the effect's own share of the held-out drop must reach the
+rule's drop too (the refit with the effect put back to its null value: an effect refits the base's
+shared parameters with it, and a drop they give the held-out tests without the effect acting
+there is not the effect's) → add the best (of those within the tie margin of the lowest held-out
 error, the one with the fewest fitted parameters: the records cannot prefer the larger model) →
 polish it → repeat until none is accepted. A problem
 (release tests, device tests) implements :class:`Problem`, the few operations the rounds need.
@@ -367,6 +370,10 @@ class Problem(Protocol):
     def heldout(self, fit: Any) -> float | None:
         """Mean held-out error of a fit [%], None without held-out data."""
 
+    def heldout_without(self, fit: Any, effect: Any) -> float | None:
+        """Mean held-out error [%] of ``fit`` with ``effect`` at its null value and everything else
+        as fitted (None where the problem does not measure it)."""
+
     def train_error(self, fit: Any) -> float:
         """Mean training error of a fit [%]."""
 
@@ -428,6 +435,28 @@ def _or_error(fn: Callable[..., Any], *args: Any) -> Any:
         return exc
 
 
+def _own_share(problem: Problem, rule: AcceptanceRule, current: Any, fit: Any, effect: Any, before: float,
+               after: float, without: float, why: str) -> tuple[bool, str]:
+    """(accepted, reason) of a candidate the rule accepts, once its own share of the held-out drop
+    is measured: ``without``, the held-out error of its refit with the effect at its null value,
+    less the refit's own, must reach the rule's drop from ``before``. Where it does not (the effect
+    acts little or not at all on the held-out tests, which gain from the parameters refitted with
+    it), the drop is still the effect's if the training tests, where it acts, fall by at least the
+    same fraction: the shared parameters generalise better because the effect removed what biased
+    them on the training tests, and a bias cannot cost more than the misfit it came from."""
+    own, need = without - after, rule.required_drop(before)
+    if own >= need:
+        return True, why
+    t0, t1 = problem.train_error(current), problem.train_error(fit)
+    train_share, held_share = (t0 - t1) / t0, (before - after) / before
+    where = (f"the refit with {effect.name} at its null value gives {without:.2f} % held out: the effect itself "
+             f"lowers the held-out error by {own:.2f} pp (needs {need:.2f}); the training error, where it acts, "
+             f"falls {t0:.2f} → {t1:.2f} % ({100 * train_share:.0f} % against the held-out {100 * held_share:.0f} %)")
+    if train_share >= held_share:
+        return True, f"{why}; {where}"
+    return False, f"{why}; but {where}: the rest comes from what was refitted with it"
+
+
 def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = AcceptanceRule(), top_k: int = 2,
                min_score: float = 0.02, max_rounds: int = 3,
                progress: Callable[[str], None] | None = None,
@@ -447,11 +476,17 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
         return _or_error(problem.probe, *item)
 
     def refit_one(item):
+        """(refit, its held-out error, its held-out error with the effect at its null value where
+        the rule accepts it, else None), or the HbisError that stopped it."""
         cand = _or_error(problem.refit, *item)
         if isinstance(cand, HbisError):
             return cand
         after = _or_error(problem.heldout, cand)
-        return after if isinstance(after, HbisError) else (cand, after)
+        if isinstance(after, HbisError):
+            return after
+        ok, _ = rule.verdict(held, after, problem.delta_bic(item[0], cand))
+        without = _or_error(problem.heldout_without, cand, item[1]) if ok and held is not None else None
+        return cand, after, None if isinstance(without, HbisError) else without
 
     for rnd in range(1, max_rounds + 1):
         total = problem.sse(current)
@@ -487,9 +522,11 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
                                                f"the refit could not be evaluated: {outcome}", parameters=values))
                 continue
-            cand, after = outcome
+            cand, after, without = outcome
             dbic = problem.delta_bic(current, cand)
             ok, why = rule.verdict(held, after, dbic)
+            if ok and without is not None:
+                ok, why = _own_share(problem, rule, current, cand, e, held, after, without, why)
             records.append(CandidateRecord(e.name, e.family, rnd, score, "accepted" if ok else "rejected", why,
                                            problem.train_error(cand), after, dbic, problem.values(cand)))
             if ok:

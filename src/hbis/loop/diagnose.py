@@ -523,6 +523,12 @@ class DeviceProblem:
     def heldout(self, fit: Fit) -> float | None:
         return fit.cv_error
 
+    def heldout_without(self, fit: Fit, effect: Effect) -> float | None:
+        """Not measured: the held-out error is the leave-one-record-out cross-validation, whose
+        folds refit every parameter, the effect's with them; no parameter fitted with the effect
+        reaches a left-out record unrefitted."""
+        return None
+
     def train_error(self, fit: Fit) -> float:
         return float(np.mean(list(case_errors(fit.model, fit.params, self.train, "fit").values())))
 

@@ -810,6 +810,13 @@ class ReleaseProblem:
             return None
         return _mean_error(self.heldout_detail(fit)[0])
 
+    def heldout_without(self, fit: ModelFit, e: ReleaseEffect) -> float | None:
+        if not self.validate:
+            return None
+        nulled = tuple(AppliedEffect(a.effect, a.effect.start()) if a.effect.name == e.name else a
+                       for a in fit.effects)
+        return self.heldout(dataclasses.replace(fit, effects=nulled))
+
     def train_error(self, fit: ModelFit) -> float:
         return fit.error
 
@@ -1092,10 +1099,10 @@ def refinement_findings(base: BaseModel, fit: ModelFit) -> list[Finding]:
     return out
 
 
-def default_library(data: IsolationData, n_floors: int) -> tuple[ReleaseEffect, ...]:
+def default_library(train: Sequence[IsolationData], n_floors: int) -> tuple[ReleaseEffect, ...]:
     """The candidates of a diagnosis when none are given: :func:`release_library` of the channels
-    compared on the training test ``data``, for ``n_floors`` floors."""
-    return release_library(compared_channels(data), n_floors)
+    compared on the first training test, for ``n_floors`` floors and the largest push of ``train``."""
+    return release_library(compared_channels(train[0]), n_floors, max(abs(d.u0) for d in train))
 
 
 def diagnose_release_data(
@@ -1144,7 +1151,7 @@ def diagnose_release_data(
     if missing:
         raise ConfigError(f"diagnosis: no stage-1 start for test(s) {missing}")
     st = settings
-    library = tuple(library if library is not None else default_library(train[0], base.superstructure.n_floors))
+    library = tuple(library if library is not None else default_library(train, base.superstructure.n_floors))
     neutral = (AppliedEffect(superstructure_scale(), {"scale": 1.0}), *effects)
     found = list(findings) + _base_findings(base, start)
     if not validate:
@@ -1432,7 +1439,7 @@ def diagnose_release(dataset: str | Path, train: Sequence[str] | None = None, va
         d = diagnose(records)
         library = options.get("library")
         if library is None:  # the candidates diagnose_release_data took
-            library = default_library(isolation_data(records[train[0]]), d.base_model.superstructure.n_floors)
+            library = default_library([isolation_data(records[t]) for t in train], d.base_model.superstructure.n_floors)
         for held in sensor_hypotheses(d, library, records[train[0]].record.data):
             sensors = sensor_model(held)
             say("re-identification")

@@ -36,6 +36,14 @@ stage 1's viscous damper (the loop holds ζ at 0: linear damping in the isolatio
     A Maxwell branch in the rubber: a spring k_M = κ·k1 (all bearings) in series with a dashpot
     c_M = τ·k_M, through an internal node of negligible mass (10⁻⁵ of the building): parameters
     κ [-], τ [s].
+``stiffening_rubber`` (rubber.stiffening)
+    Large-strain stiffening: a nonlinear elastic spring beside the bearings,
+    F = κ k1 u_s sign(u) max(|u|/u_s − 1, 0)² (:class:`hbis.model.StiffeningSpring`, k1 of all
+    bearings), nothing below the onset displacement u_s: parameters κ [-], u_s [m], the onset
+    within 0.2–1 times the largest push displacement of the training tests (above it the record
+    shows nothing; far below it the form is a hardening from the first millimetres, another
+    basin of the fit that the held-out test does not confirm: docs/loop_release.md). The square
+    gives a gradual onset; the secant stiffness of the excess at |u| = 2 u_s is κ k1.
 ``dof:<level>`` (structure.dof)
     An additional structural DOF on a level (base slab, a floor, the roof): a mass β·m on a
     spring-damper (frequency f_a on a fixed level, damping ζ_a), taken from that level's mass so
@@ -73,6 +81,7 @@ from hbis.model import (
     BilinearBearing,
     Building,
     CoulombSliders,
+    StiffeningSpring,
     Superstructure,
     VelocityDependentSliders,
     ViscousDamper,
@@ -279,6 +288,20 @@ def _distributed_rubber(building: Building, v: Mapping[str, float]) -> Building:
     return _rubber_groups(building, v["fraction"], np.geomspace(lo, hi, DISTRIBUTED_GROUPS), "distributed_rubber")
 
 
+#: Shape n of the candidate's stiffening onset (:func:`hbis.model.devices.stiffening_force`): 2, a
+#: gradual onset between the trilinear backbone (1) and a steep one (3 and above), none of which a
+#: release test's few cycles above the onset could tell apart from the others by the exponent alone.
+STIFFENING_EXPONENT = 2.0
+
+
+def _stiffening_rubber(building: Building, v: Mapping[str, float]) -> Building:
+    if v["stiffness_ratio"] <= NULL_RATIO:
+        return building
+    k1 = sum(b.k1 * b.count for b in building.bearings if b.dof == 0)
+    spring = StiffeningSpring(v["stiffness_ratio"] * k1, v["onset_m"], STIFFENING_EXPONENT)
+    return dataclasses.replace(building, springs=building.springs + (spring,))
+
+
 def with_node(building: Building, level: int, mass: float, k: float, c_link: float, c_ground: float) -> Building:
     """``building`` with a DOF of ``mass`` [t] linked to ``level`` (0 = base slab) by a spring ``k``
     [kN/m] and a dashpot ``c_link`` [kN·s/m], and to the ground by a dashpot ``c_ground``; the
@@ -392,8 +415,16 @@ def _level_name(level: int, n_floors: int) -> str:
     return "base" if level == 0 else "roof" if level == n_floors else f"floor{level}"
 
 
-def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
-    """The model (device / DOF) effects of the library, for a building of ``n_floors`` floors."""
+#: Bounds of the stiffening onset, as fractions of the largest push displacement of the training tests.
+ONSET_RANGE = (0.2, 1.0)
+
+
+def model_effects(n_floors: int = 3, push_m: float = 0.1) -> tuple[ReleaseEffect, ...]:
+    """The model (device / DOF) effects of the library, for a building of ``n_floors`` floors
+    released from pushes up to ``push_m`` [m] (the scale of the stiffening onset's bounds)."""
+    push = abs(float(push_m))
+    if not (math.isfinite(push) and push > 0):
+        raise ConfigError(f"model_effects: the push displacement must be finite and non-zero, got {push_m!r} m")
     P = EffectParameter
     dofs = tuple(ReleaseEffect(
         f"dof:{_level_name(level, n_floors)}", "structure.dof",
@@ -453,6 +484,18 @@ def model_effects(n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
                log=True)),
             augment=_distributed_rubber,
             also=("rubber.amplitude",)),
+        ReleaseEffect(
+            "stiffening_rubber", "rubber.stiffening",
+            "large-strain stiffening of the rubber: a nonlinear elastic spring beside the bearings, "
+            "F = kappa k1 u_s sign(u) max(|u|/u_s - 1, 0)^2, nothing below the onset displacement u_s",
+            (P("stiffness_ratio", "-", NULL_RATIO, 10.0, NULL_RATIO, "stiffness of the excess at twice the onset "
+               "over the post-yield stiffness (null: no stiffening)", log=True),
+             P("onset_m", "m", ONSET_RANGE[0] * push, ONSET_RANGE[1] * push, None,
+               "displacement at which the stiffening starts")),
+            augment=_stiffening_rubber,
+            feature=lambda u, v, p: np.sign(u) * np.maximum(np.abs(u) / p["onset_m"] - 1, 0) ** STIFFENING_EXPONENT,
+            # each test's k1 and Q absorb a stiffening the test reaches: they must follow it
+            interacts=("isolation",)),
         ReleaseEffect(
             "maxwell_rubber", "rubber.viscoelastic",
             "a Maxwell branch in the rubber: spring kappa k1 (all bearings) in series with a dashpot of "
@@ -519,10 +562,11 @@ def sensor_effects(channels: Mapping[str, tuple[str, int]] | Sequence[str]) -> t
     return tuple(out)
 
 
-def release_library(channels: Mapping[str, tuple[str, int]], n_floors: int = 3) -> tuple[ReleaseEffect, ...]:
-    """Every candidate: the model effects, the refinement of stage 2's first-mode damping and the
-    sensor effects of the compared ``channels``."""
-    return model_effects(n_floors) + (superstructure_damping(),) + sensor_effects(channels)
+def release_library(channels: Mapping[str, tuple[str, int]], n_floors: int = 3, push_m: float = 0.1
+                    ) -> tuple[ReleaseEffect, ...]:
+    """Every candidate: the model effects (:func:`model_effects` of ``n_floors`` and ``push_m`` [m]),
+    the refinement of stage 2's first-mode damping and the sensor effects of the compared ``channels``."""
+    return model_effects(n_floors, push_m) + (superstructure_damping(),) + sensor_effects(channels)
 
 
 # ---------------------------------------------------------------------------------------------
