@@ -9,7 +9,7 @@ import hbis
 from hbis.config import Config, config_toml, parse_config
 from hbis.engine import Release
 from hbis.errors import ConfigError
-from hbis.model import Building, VelocityDependentSliders, ViscousDamper
+from hbis.model import Building, StiffeningSpring, VelocityDependentSliders, ViscousDamper
 from hbis.model.sensors import SensorEffect
 from engine_cases import augusta_config
 
@@ -19,8 +19,9 @@ import tomllib
 def test_round_trip_gives_the_same_building_and_the_same_response(tmp_path):
     cfg = augusta_config()
     b = cfg.building
-    # a damper too, so every device kind of the schema is written
-    b = Building(b.base_mass, b.superstructure, b.bearings, b.sliders, (ViscousDamper(123.4, 2),))
+    # a damper and a stiffening spring too, so every device kind of the schema is written
+    b = Building(b.base_mass, b.superstructure, b.bearings, b.sliders, (ViscousDamper(123.4, 2),),
+                 (StiffeningSpring(250.0, 0.07, 2.0, count=16),))
     path = tmp_path / "model.toml"
     path.write_text(config_toml(b, Release(0.1011, 0.02), 0.001, 2.0, story_heights_m=(4.25, 3.0, 3.0),
                                 comment="two\nlines"))
@@ -28,6 +29,7 @@ def test_round_trip_gives_the_same_building_and_the_same_response(tmp_path):
     ref, got = b.assemble(), back.building.assemble()
     for name in ("M", "C", "K"):  # repr of every float: exact
         assert np.array_equal(getattr(ref, name), getattr(got, name)), name
+    assert np.array_equal(ref.springs, got.springs)
     assert back.story_heights_m == (4.25, 3.0, 3.0) and back.load == Release(0.1011, 0.02)
     r1 = hbis.simulate(parse_config(tomllib.loads(path.read_text())))
     r0 = hbis.simulate(Config(b, Release(0.1011, 0.02), 0.001, 2.0))

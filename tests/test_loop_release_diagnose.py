@@ -377,3 +377,25 @@ def test_a_heldout_start_that_makes_no_building_is_passed_over():
         heldout_errors(base, fit, data[1:], {tid: stiff}, max_evaluations=0)
     _, isos = heldout_errors(base, fit, data[1:], {tid: [stiff, start[tid]]}, max_evaluations=0)
     assert isos[tid].k0_m == pytest.approx(start[tid].k0_m)
+
+
+@pytest.mark.slow
+def test_a_stiffened_model_reruns_from_its_config_file(tmp_path):
+    # a diagnosis holding a stiffening spring (given: the rounds do not run): each test's exported
+    # config, rerun by the single-run engine (not the loop's batched path), gives the diagnosis' own
+    # final errors to 0.1 pp, the spring written as a [[model.stiffening]] table
+    from hbis.config import load_config
+    from hbis.loop.release.export import config_errors, model_configs
+
+    base, data, start, _ = synthetic("rubber.stiffening", "medium", 3)
+    stiff = next(e for e in model_effects() if e.name == "stiffening_rubber")
+    settings = ReleaseSettings(max_rounds=0, fit_evaluations=300, heldout_evaluations=200)
+    d = diagnose_release_data(base, data[:1], data[1:], start, settings=settings,
+                              effects=(AppliedEffect(stiff, {"stiffness_ratio": 0.4, "onset_m": 0.05}),))
+    after = {**d.final.errors, **d.heldout_after}
+    for t, texts in model_configs(d, {x.test_id: x for x in data}).items():
+        assert "[[model.stiffening]]" in texts["final"]
+        path = tmp_path / f"{t}.toml"
+        path.write_text(texts["final"])
+        got = config_errors(load_config(path), next(x for x in data if x.test_id == t))
+        assert np.mean(list(got.values())) == pytest.approx(np.mean(list(after[t].values())), abs=0.1), t
