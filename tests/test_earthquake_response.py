@@ -138,3 +138,18 @@ def test_study_mean_and_device_histories(config, elcentro_15s):
     assert hist.plastic.any() and not hist.plastic.all()
     sampled = np.interp(elcentro_15s.time, hist.time, hist.ground_acc)
     np.testing.assert_allclose(sampled, elcentro_15s.acc, rtol=0.0, atol=1e-9 * elcentro_15s.pga)
+
+
+def test_a_bearing_carries_its_share_of_the_stiffening_springs(elcentro_15s):
+    # sixteen stiffening springs beside the sixteen bearings: one bearing's force is 1/16 of the
+    # rubber group plus one spring, k u_s sign(u) max(|u|/u_s - 1, 0)^n written out here
+    with open(CONFIG, "rb") as fh:
+        data = tomllib.load(fh)
+    data["model"]["stiffening"] = [{"k_kN_per_m": 300.0, "u_s_m": 0.02, "exponent": 2.0, "count": 16}]
+    cfg = parse_config(data)
+    hist = run_study(cfg, [elcentro_15s], tail_s=2.0, keep_histories=True).histories[0]
+    result = run_record(cfg, elcentro_15s, tail_s=2.0)
+    u = result.u[:, 0]
+    assert np.max(np.abs(u)) > 0.04  # the springs engage
+    spring = 300.0 * 0.02 * np.sign(u) * np.maximum(np.abs(u) / 0.02 - 1.0, 0.0) ** 2
+    np.testing.assert_allclose(hist.bearing_force, result.F_e[:, 0] / 16.0 + spring, rtol=1e-12, atol=1e-9)

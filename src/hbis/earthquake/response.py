@@ -11,7 +11,8 @@ end of the run, and the energy balance error of the run (Eq 4.37).  The set's me
 peaks is compared with the code displacement demand of Eq 4.41.
 
 Histories of one bearing and one slider are shares of their lumped groups: bearings of a
-group share the yield displacement and k1/k0, so each carries k0_i/Σk0 of the group force;
+group share the yield displacement and k1/k0, so each carries k0_i/Σk0 of the group force
+(and k0_i/Σk0 of the stiffening springs on its DOF: the bearings' own large-strain stiffening);
 sliders of one DOF share the slip, and each is given μ_i N_i / Σ μN of the group force (exact
 while sliding; an assumption while stuck, when the split is statically indeterminate).
 """
@@ -241,6 +242,9 @@ def histories(result, building, record_name: str, story_heights_m: Sequence[floa
     b = building.bearings[bearing]
     group = _rubber_group(asm.rubber, b)
     bearing_force = result.F_e[:, group] * (b.k0 / asm.rubber.k_e[group])
+    if asm.springs.size:  # the bearings' own stiffening, shared like their elastic stiffness
+        on_dof = asm.rubber.B[b.dof] > 0
+        bearing_force = bearing_force + asm.spring_forces(u)[:, b.dof] * (b.k0 / asm.rubber.k_e[on_dof].sum())
     plastic = np.abs(result.F_p[:, group]) >= asm.rubber.F_y[group] * (1.0 - 1e-9)
     if slider is None:
         slider = int(np.argmax([s.axial_load_kN for s in building.sliders]))
