@@ -6,7 +6,8 @@ injected, and noise like the twins' is added (accelerometers 2 mg white, displac
 velocity 1e-4 m/s, push force 0.5 %); the loop starts from perturbed stage-1 values. The
 injected forms are *not* the library's candidates where the family has another law (two
 velocity-friction groups of different transition speeds, three rubber groups, two Maxwell
-branches, a stiffening onset of another shape), and their parameters are drawn at random within the family's range, at three sizes.
+branches, a stiffening onset of another shape), and their parameters are drawn at random within
+the family's range, at three sizes.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ from hbis.engine import GroundAcceleration, Release, simulate, simulate_model
 from hbis.engine.batch import BatchModel, simulate_batch
 from hbis.errors import ConfigError, ModelError
 from hbis.model import BilinearBearing, Building, CoulombSliders, StiffeningSpring, Superstructure
+from hbis.model.devices import stiffening_energy, stiffening_force
 
 M_T, K_KN, U0, RAMP = 100.0, 4000.0, 0.15, 0.02
 
@@ -54,6 +55,12 @@ def test_stiffening_force_law():
     assert s.force(0.2) == 0.0 and s.force(-0.1) == 0.0
     assert s.force(0.3) == pytest.approx(4 * 300.0 * 0.2 * 0.5**2)
     assert s.force(-0.4) == pytest.approx(-4 * 300.0 * 0.2)
+    # its energy is the integral of the force: central differences of it give the force to 1e-7
+    # (off the onset, where the trilinear backbone's slope jumps)
+    u, h = np.linspace(-0.5, 0.5, 41) + 0.0013, 1e-6
+    for n in (1.0, 2.0, 3.5):
+        slope = (stiffening_energy(u + h, 300.0, 0.2, n) - stiffening_energy(u - h, 300.0, 0.2, n)) / (2 * h)
+        np.testing.assert_allclose(slope, stiffening_force(u, 300.0, 0.2, n), rtol=0, atol=1e-7 * 300.0)
     for bad in ({"k": -1.0, "u_s_m": 0.1}, {"k": 1.0, "u_s_m": 0.0}, {"k": 1.0, "u_s_m": 0.1, "exponent": 0.5}):
         with pytest.raises(ModelError):
             StiffeningSpring(**bad)

@@ -5,7 +5,7 @@ the rubber's plastic work is F_y·|Δu_p| per group and step, the sliders' work
 (capacity of the step)·|Δu_f| (slip of the group's DOF; F_f0 for Coulomb sliders), the viscous work the trapezoidal
 ∫ vᵀ C v dt.  The stored energies are ½ uᵀKu (superstructure), ½ F_e²/k_e +
 ½ F_h²/k_h (rubber springs; Eq 4.36b lacks the ½ of the second term) plus the
-stiffening springs' k u_s² x^(n+1)/(n+1), x = max(|u|/u_s − 1, 0), and ½ vᵀMv.
+stiffening springs' energy (:func:`hbis.model.devices.stiffening_energy`), and ½ vᵀMv.
 The input is E_I = E_P + E_S(0) + E_K(0) with E_P = ∫ vᵀP dt (Eq 4.37b).  A balance
 built from the QP's own multipliers would close for any answer, right or wrong;
 this one closes only when the forces obey the laws, so its error measures the
@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+
+from hbis.model.devices import stiffening_energy
 
 __all__ = ["EnergyTerms", "energy_terms"]
 
@@ -80,6 +82,10 @@ def energy_terms(asm, P, u, v, Fe, Fh, up, Fcap) -> EnergyTerms:
     return EnergyTerms(kin, es, er, visc, plast, fric, inp, bal)
 
 
+#: The stiffening spring's energy of the model layer, compiled for the pass over the response.
+_spring_energy = nb.njit(cache=True, error_model="numpy")(stiffening_energy)
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _histories(m, C, K, ke, kh, Fy, fdof, Fcap, springs, P, u, v, Fe, Fh, up, out):
     """Rows of ``out``: E_K, E_S^S, E_S^RB, then the cumulative E_VD, E_D^RB,
@@ -98,9 +104,7 @@ def _histories(m, C, K, ke, kh, Fy, fdof, Fcap, springs, P, u, v, Fe, Fh, up, ou
         for r in range(ke.size):
             er += 0.5 * (Fe[i, r] ** 2 / ke[r] + Fh[i, r] ** 2 / kh[r])
         for s in range(springs.shape[0]):
-            k, us, p = springs[s, 1], springs[s, 2], springs[s, 3]
-            x = max(abs(u[i, int(springs[s, 0])]) / us - 1.0, 0.0)
-            er += k * us * us * x ** (p + 1) / (p + 1)
+            er += _spring_energy(u[i, int(springs[s, 0])], springs[s, 1], springs[s, 2], springs[s, 3])
         out[0, i], out[1, i], out[2, i] = ek, es, er
         if i == 0:
             continue

@@ -516,10 +516,12 @@ def advance(dims, sd, P, st, w, act, kkt, i0, i1, fix, tols, used):
                 acc += SAv[k, c] * v[i, c] + SAu[k, c] * u[i, c] + Sinv[k, c] * 0.5 * (P[i, c] + P[i + 1, c])
             for r in range(R):
                 acc -= SBr[k, r] * 0.5 * Fe[i, r]
-            for s in range(springs.shape[0]):
-                d = int(springs[s, 0])
-                acc -= Sinv[k, d] * spring_force(springs, s, u[i, d] + 0.5 * h * v[i, d])
             vstar[k] = acc
+        for s in range(springs.shape[0]):  # a load at the displacement extrapolated to mid-step
+            d = int(springs[s, 0])
+            fs = spring_force(springs, s, u[i, d] + 0.5 * h * v[i, d])
+            for k in range(n):
+                vstar[k] -= Sinv[k, d] * fs
         for j in range(m):
             acc = 0.0
             for k in range(n):

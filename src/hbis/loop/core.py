@@ -476,17 +476,18 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
         return _or_error(problem.probe, *item)
 
     def refit_one(item):
-        """(refit, its held-out error, its held-out error with the effect at its null value where
-        the rule accepts it, else None), or the HbisError that stopped it."""
+        """(refit, its held-out error, its ΔBIC, its held-out error with the effect at its null value
+        where the rule accepts it, else None), or the HbisError that stopped it."""
         cand = _or_error(problem.refit, *item)
         if isinstance(cand, HbisError):
             return cand
         after = _or_error(problem.heldout, cand)
         if isinstance(after, HbisError):
             return after
-        ok, _ = rule.verdict(held, after, problem.delta_bic(item[0], cand))
+        dbic = problem.delta_bic(item[0], cand)
+        ok, _ = rule.verdict(held, after, dbic)
         without = _or_error(problem.heldout_without, cand, item[1]) if ok and held is not None else None
-        return cand, after, None if isinstance(without, HbisError) else without
+        return cand, after, dbic, None if isinstance(without, HbisError) else without
 
     for rnd in range(1, max_rounds + 1):
         total = problem.sse(current)
@@ -522,8 +523,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 records.append(CandidateRecord(e.name, e.family, rnd, score, "optimiser failure",
                                                f"the refit could not be evaluated: {outcome}", parameters=values))
                 continue
-            cand, after, without = outcome
-            dbic = problem.delta_bic(current, cand)
+            cand, after, dbic, without = outcome
             ok, why = rule.verdict(held, after, dbic)
             if ok and without is not None:
                 ok, why = _own_share(problem, rule, current, cand, e, held, after, without, why)

@@ -24,6 +24,7 @@ __all__ = [
     "StiffeningSpring",
     "friction_coefficient",
     "plastic_slip",
+    "stiffening_energy",
     "stiffening_force",
 ]
 
@@ -65,6 +66,13 @@ def stiffening_force(u, k, u_s, exponent):
     scalars (compiled loops) and arrays.
     """
     return np.sign(u) * k * u_s * np.maximum(np.abs(u) / u_s - 1.0, 0.0) ** exponent
+
+
+def stiffening_energy(u, k, u_s, exponent):
+    """Elastic energy of a stiffening spring at displacement ``u`` [m], kN·m: the integral of
+    :func:`stiffening_force`, ``k·u_s²·x^(n+1)/(n+1)`` with ``x = max(|u|/u_s − 1, 0)``. Works on
+    scalars (compiled loops) and arrays."""
+    return k * u_s * u_s * np.maximum(np.abs(u) / u_s - 1.0, 0.0) ** (exponent + 1.0) / (exponent + 1.0)
 
 
 @dataclass(frozen=True)

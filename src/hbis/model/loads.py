@@ -101,7 +101,7 @@ class Release:
         up = (ke * bu - Fp) / (ke + kh)
         Ff = np.asarray(Ff0, dtype=float) * np.sign(self.u0_m)
         P0 = (ke * (bu - up)) @ Br.T + Ff @ Bf.T
-        if springs is not None and np.shape(springs)[-2]:
+        if springs is not None:
             P0 = P0 + spring_forces(springs, u)
         return u, up, Ff, P0
 

@@ -425,14 +425,7 @@ def fit_model(base: BaseModel, train: Sequence[IsolationData], effects: Sequence
             x[layout.last] = p
             applied = layout.split(x)[0]
             for t in layout.tests:
-                try:
-                    x[layout.ratio_columns(t)], n = _followed_ratios(base, by_id[t], applied, start[t], seed,
-                                                                     scheduler)
-                except (ConfigError, ModelError):
-                    # no ratios of the search make a building with the effect this large (e.g. the
-                    # mass its push force gives is below the floors): the start's stay, and the
-                    # batch below walls the point off
-                    continue
+                x[layout.ratio_columns(t)], n = _followed_ratios(base, by_id[t], applied, start[t], seed, scheduler)
                 n_scan += n
             followed.append(x)
         f = evaluate(np.vstack(followed))  # one batch
@@ -911,9 +904,14 @@ def _followed_ratios(base: BaseModel, d: IsolationData, effects: Sequence[Applie
     :data:`FOLLOW_EVALUATIONS` from ``iso``'s at a step of :data:`FOLLOW_SIGMA0` of their box.
     Where the ratios go when an effect they had absorbed is put in at a size that matters; a
     local least-squares descent from the absorbed ratios ends in another minimum of the
-    oscillation's phase (docs/loop_release.md)."""
-    fit = fit_model(base, [d], [AppliedEffect(_frozen(a), {}) for a in effects], {d.test_id: iso},
-                    max_evaluations=FOLLOW_EVALUATIONS, sigma0=FOLLOW_SIGMA0, seed=seed, scheduler=scheduler)
+    oscillation's phase (docs/loop_release.md). Where ``iso`` makes no building with the effects
+    (the mass its push force gives below the floors), its ratios are returned unsearched: the
+    caller's batch walls the point off."""
+    try:
+        fit = fit_model(base, [d], [AppliedEffect(_frozen(a), {}) for a in effects], {d.test_id: iso},
+                        max_evaluations=FOLLOW_EVALUATIONS, sigma0=FOLLOW_SIGMA0, seed=seed, scheduler=scheduler)
+    except (ConfigError, ModelError):
+        return np.asarray(iso.ratios[:len(SEARCHED)]), 0
     return np.asarray(fit.isolation[d.test_id].ratios[:len(SEARCHED)]), fit.evaluations
 
 

@@ -121,9 +121,6 @@ class ReleaseEffect:
     sense : callable or None
         ``sense(channels, values, dt) -> channels`` for sensor effects (``channels`` a dict of
         name → array (n_candidates, n_samples)).
-    feature : callable or None
-        ``feature(u, v, values) -> ndarray``: the shape of the isolation force the effect adds
-        along a base motion u [m], v [m/s], up to a factor (the regressor of the force residual).
     interacts : tuple of str
         What else its fit involves: ``"superstructure"`` frees the modal frequencies too;
         ``"isolation"`` says the isolation ratios absorb the effect, so that they must move far as
@@ -145,7 +142,6 @@ class ReleaseEffect:
     parameters: tuple[EffectParameter, ...]
     augment: Callable[[Building, Mapping[str, float]], Building] | None = None
     sense: Callable[[dict, Mapping[str, float], float], dict] | None = None
-    feature: Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray] | None = None
     interacts: tuple[str, ...] = ()
     channel: str | None = None
     also: tuple[str, ...] = ()
@@ -288,6 +284,12 @@ def _distributed_rubber(building: Building, v: Mapping[str, float]) -> Building:
     return _rubber_groups(building, v["fraction"], np.geomspace(lo, hi, DISTRIBUTED_GROUPS), "distributed_rubber")
 
 
+def _base_k1(building: Building) -> float:
+    """Post-yield stiffness of all the bearings on the base [kN/m]: the scale of the rubber effects'
+    added stiffnesses (a stiffening spring, a Maxwell branch)."""
+    return sum(b.k1 * b.count for b in building.bearings if b.dof == 0)
+
+
 #: Shape n of the candidate's stiffening onset (:func:`hbis.model.devices.stiffening_force`): 2, a
 #: gradual onset between the trilinear backbone (1) and a steep one (3 and above), none of which a
 #: release test's few cycles above the onset could tell apart from the others by the exponent alone.
@@ -297,8 +299,7 @@ STIFFENING_EXPONENT = 2.0
 def _stiffening_rubber(building: Building, v: Mapping[str, float]) -> Building:
     if v["stiffness_ratio"] <= NULL_RATIO:
         return building
-    k1 = sum(b.k1 * b.count for b in building.bearings if b.dof == 0)
-    spring = StiffeningSpring(v["stiffness_ratio"] * k1, v["onset_m"], STIFFENING_EXPONENT)
+    spring = StiffeningSpring(v["stiffness_ratio"] * _base_k1(building), v["onset_m"], STIFFENING_EXPONENT)
     return dataclasses.replace(building, springs=building.springs + (spring,))
 
 
@@ -342,8 +343,7 @@ MAXWELL_NODE_FRACTION = 1e-5
 def _maxwell_rubber(building: Building, v: Mapping[str, float]) -> Building:
     if v["stiffness_ratio"] <= NULL_RATIO:
         return building
-    k1 = sum(b.k1 * b.count for b in building.bearings if b.dof == 0)
-    k_m = v["stiffness_ratio"] * k1
+    k_m = v["stiffness_ratio"] * _base_k1(building)
     return with_node(building, 0, MAXWELL_NODE_FRACTION * building.total_mass, k_m, 0.0, v["tau_s"] * k_m)
 
 
@@ -443,7 +443,6 @@ def model_effects(n_floors: int = 3, push_m: float = 0.1) -> tuple[ReleaseEffect
             (P("mu_min_ratio", "-", 0.05, 1.0, 1.0, "mu_min/mu_max: friction at rest over friction at speed"),
              P("v_ref_mps", "m/s", 0.002, 0.3, None, "slip speed of the transition", log=True)),
             augment=_velocity_friction,
-            feature=lambda u, v, p: np.sign(v) * (1 - np.exp(-np.abs(v) / p["v_ref_mps"])),
             also_at=_velocity_law_reads),
         ReleaseEffect(
             "breakaway_friction", "friction.breakaway",
@@ -457,7 +456,7 @@ def model_effects(n_floors: int = 3, push_m: float = 0.1) -> tuple[ReleaseEffect
             "bearing_viscosity", "structure.damping",
             "linear viscous damping in the bearings, c = 2 zeta_b sqrt(n k0 m)",
             (P("zeta_b", "-", 0.0, 0.05, 0.0, "damping ratio on the elastic stiffness"),),
-            augment=_bearing_viscosity, feature=lambda u, v, p: v,
+            augment=_bearing_viscosity,
             # a dashpot beside the rubber's spring is the Kelvin-Voigt solid: viscoelastic rubber
             # without relaxation
             also=("rubber.viscoelastic",)),
@@ -493,7 +492,6 @@ def model_effects(n_floors: int = 3, push_m: float = 0.1) -> tuple[ReleaseEffect
              P("onset_m", "m", ONSET_RANGE[0] * push, ONSET_RANGE[1] * push, None,
                "displacement at which the stiffening starts")),
             augment=_stiffening_rubber,
-            feature=lambda u, v, p: np.sign(u) * np.maximum(np.abs(u) / p["onset_m"] - 1, 0) ** STIFFENING_EXPONENT,
             # each test's k1 and Q absorb a stiffening the test reaches: they must follow it
             interacts=("isolation",)),
         ReleaseEffect(
