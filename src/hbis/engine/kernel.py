@@ -27,8 +27,8 @@ event (:func:`split_step`, whose sub-steps are again :func:`advance`).  The step
 once per topology, cached on disk).  Every call of a compiled function that receives
 arrays increments and decrements their reference counts (atomic operations), so the
 loop body calls only leaf functions compiled without reference counting (``_nrt=False``:
-they allocate nothing) and the pattern solve, inlined (with fixed sizes the compiler then
-removes its counts); what that saves is measured in docs/engine.md (Speed).
+they allocate nothing), the pattern solve among them; what that saves is measured in
+docs/engine.md (Speed).
 """
 
 from __future__ import annotations
@@ -328,7 +328,7 @@ def capacity(hold, slide, laws, j, speed):
     return cap
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(**_LEAF)
 def _solve_pattern(mt, D, Dinv, q, act, x, lo, hi, b, idx):
     """Solve the box QP lo ≤ x ≤ hi with the bounds of ``act`` (−1 lower,
     +1 upper, 0 free) imposed as equalities; return the largest KKT violation
