@@ -17,8 +17,10 @@ from hbis.loop.release.diagnose import (
     diagnose_release_data,
     fit_model,
     heldout_errors,
+    shape_finding,
 )
 from hbis.errors import ModelError
+from hbis.loop.core import AcceptanceRule
 from hbis.loop.release.effects import (AppliedEffect, model_effects, release_library, sensor_effects,
                                       superstructure_scale)
 from hbis.loop.release.pointer import phases
@@ -399,3 +401,18 @@ def test_a_stiffened_model_reruns_from_its_config_file(tmp_path):
         path.write_text(texts["final"])
         got = config_errors(load_config(path), next(x for x in data if x.test_id == t))
         assert np.mean(list(got.values())) == pytest.approx(np.mean(list(after[t].values())), abs=0.1), t
+
+
+def test_a_stiffening_shape_the_training_tests_do_not_fix_is_a_finding():
+    # measured (docs/loop_release.md, Large-strain stiffening): the two-storey frame's injected
+    # steep onset refitted at exponents 1, 2, 3 fits the training test within 0.03 pp and predicts
+    # the held-out one over 1.2 pp (base held-out 7.67 %: the rule's drop 0.23 pp); on the Augusta
+    # building the three shapes predict within 0.09 pp; training errors apart by more than the drop
+    # say the training tests do fix the shape
+    rule = AcceptanceRule()
+    two = {1.0: (4.045, 4.483), 2.0: (4.071, 5.694), 3.0: (4.067, 5.097)}
+    f = shape_finding(rule, 7.672, two)
+    assert (f.stage, f.what) == ("loop", "stiffening_shape")
+    assert "1, 2, 3" in f.detail and "4.04, 4.07, 4.07 %" in f.detail and "4.48, 5.69, 5.10 %" in f.detail
+    assert shape_finding(rule, 6.02, {1.0: (4.9, 5.47), 2.0: (4.9, 5.44), 3.0: (4.9, 5.38)}) is None
+    assert shape_finding(rule, 7.672, {**two, 3.0: (4.5, 5.097)}) is None

@@ -50,7 +50,8 @@ class Finding:
         for a device-test record outside the model (:func:`hbis.loop.diagnose.record_findings`);
         ``"split"`` for a release-test diagnosis without a held-out test; ``"loop"`` for an added
         effect's parameter a release-test diagnosis pinned to a bound of the library's range
-        (:func:`hbis.loop.release.diagnose.bound_findings`).
+        (:func:`hbis.loop.release.diagnose.bound_findings`) or an added stiffening whose onset
+        shape the training tests do not fix (:func:`hbis.loop.release.diagnose.shape_finding`).
     what : str
         The parameter or check concerned (e.g. ``"zeta"``, ``"lambda"``, ``"T3"``).
     detail : str

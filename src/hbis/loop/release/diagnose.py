@@ -64,12 +64,15 @@ from hbis.loop.core import AcceptanceRule, Ambiguity, CandidateRecord, run_round
 from hbis.loop.diagnose import effective_samples
 from hbis.loop.forkmap import fork_map
 from hbis.loop.release.effects import (
+    OTHER_STIFFENING_EXPONENTS,
+    STIFFENING_EXPONENT,
     AppliedEffect,
     RecordScales,
     ReleaseEffect,
     augmented_building,
     release_library,
     sensor_model,
+    with_stiffening_exponent,
     simulate_channels,
     superstructure_modes,
     superstructure_scale,
@@ -1061,6 +1064,57 @@ def _base_findings(base: BaseModel, start: Mapping[str, IsolationParameters]) ->
     return out
 
 
+def shape_finding(rule: AcceptanceRule, before: float, shapes: Mapping[float, tuple[float, float]]
+                  ) -> Finding | None:
+    """What the refits of an added stiffening at other onset shapes say.
+
+    ``shapes``: exponent → (training error, held-out error) [%], the model's own among them;
+    ``before``: the refitted base's held-out error [%], which sets the drop the rule counts as
+    real. Where the training
+    errors lie within the drop ``rule`` counts as real and the held-out errors spread by more, the
+    training tests do not fix the shape, and the held-out error the diagnosis reports depends on
+    an exponent it could not choose (docs/loop_release.md, *Large-strain stiffening*).
+    """
+    order = sorted(shapes)
+    train = [shapes[n][0] for n in order]
+    held = [shapes[n][1] for n in order]
+    need = rule.required_drop(before)
+    if max(train) - min(train) >= need or max(held) - min(held) <= need:
+        return None
+    listed = ", ".join(f"{n:g}" for n in order)
+    return Finding("loop", "stiffening_shape", (
+        f"the training tests do not fix the stiffening's onset shape: exponents {listed} fit them to "
+        + ", ".join(f"{x:.2f}" for x in train) + " % and predict the held-out tests at "
+        + ", ".join(f"{x:.2f}" for x in held) + f" % (the model keeps {STIFFENING_EXPONENT:g}); a training "
+        "test pushed to another amplitude fixes it"))
+
+
+def _stiffening_shapes(problem: ReleaseProblem, final: ModelFit, map_fits=map) -> dict[float, tuple[float, float]]:
+    """Exponent → (training, held-out error) [%] of ``final`` and of the same model with its
+    stiffening at each of :data:`OTHER_STIFFENING_EXPONENTS`, found as the loop found it: the probe
+    from the model without it, the refit and the polish (one shape per ``map_fits`` item). Started
+    from the accepted values instead, the refits stay near them: the other shapes' optima lie far
+    in (κ, onset) (docs/loop_release.md)."""
+    st = problem.settings
+    (stiff,) = [a for a in final.effects if a.effect.family == "rubber.stiffening"]
+    without = dataclasses.replace(final, effects=tuple(a for a in final.effects if a is not stiff))
+
+    def refit(n: float) -> tuple[float, tuple[float, float]] | None:
+        shape = with_stiffening_exponent(stiff.effect, n)
+        try:
+            probe = probe_fit(problem.base, problem.train, without,
+                              (*without.effects, AppliedEffect(shape, shape.start())), st)
+            fit = problem.polish(fit_model(problem.base, problem.train, probe.effects, probe.isolation,
+                                           max_evaluations=st.fit_evaluations, sigma0=st.warm_sigma0,
+                                           seed=st.seed, scheduler=st.scheduler))
+            return n, (fit.error, problem.heldout(fit))
+        except (ConfigError, ModelError):  # a shape that makes no building says nothing
+            return None
+
+    others = [r for r in map_fits(refit, OTHER_STIFFENING_EXPONENTS) if r is not None]
+    return {STIFFENING_EXPONENT: (final.error, problem.heldout(final)), **dict(others)}
+
+
 def bound_findings(fit: ModelFit) -> list[Finding]:
     """Findings of the added effects' parameters that ``fit`` pins to a bound of the library's
     range other than their null value: the records ask for more of the form than the library
@@ -1171,6 +1225,11 @@ def diagnose_release_data(
                         map_fits=lambda fn, items: fork_map(fn, items, workers))
     final = rounds.final
     held_final, held_iso = problem.heldout_detail(final) if validate else ({}, {})
+    if validate and any(a.effect.family == "rubber.stiffening" for a in final.added):
+        say("stiffening shapes")
+        shape = shape_finding(st.rule, _mean_error(held_base), _stiffening_shapes(
+            problem, final, lambda fn, items: fork_map(fn, items, workers)))
+        found += [shape] if shape else []
     force_after = _force_residuals(base, final, train)
     say("pointer")
     pointer = point_at_residual(train, {d.test_id: model for d, _, model in problem.channels(final)}, force_after)

@@ -66,6 +66,7 @@ is a μ that differs between tests, which the per-test isolation absorbs and the
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -100,6 +101,7 @@ __all__ = [
     "model_effects",
     "augmented_building",
     "with_node",
+    "with_stiffening_exponent",
     "simulate_channels",
 ]
 
@@ -296,11 +298,22 @@ def _base_k1(building: Building) -> float:
 STIFFENING_EXPONENT = 2.0
 
 
-def _stiffening_rubber(building: Building, v: Mapping[str, float]) -> Building:
+def _stiffening_rubber(building: Building, v: Mapping[str, float], exponent: float = STIFFENING_EXPONENT
+                       ) -> Building:
     if v["stiffness_ratio"] <= NULL_RATIO:
         return building
-    spring = StiffeningSpring(v["stiffness_ratio"] * _base_k1(building), v["onset_m"], STIFFENING_EXPONENT)
+    spring = StiffeningSpring(v["stiffness_ratio"] * _base_k1(building), v["onset_m"], exponent)
     return dataclasses.replace(building, springs=building.springs + (spring,))
+
+
+#: Other onset shapes the stiffening is refitted with once it is added, to say whether the
+#: training tests fix the shape (:func:`hbis.loop.release.diagnose.shape_finding`).
+OTHER_STIFFENING_EXPONENTS = (1.0, 3.0)
+
+
+def with_stiffening_exponent(e: ReleaseEffect, exponent: float) -> ReleaseEffect:
+    """The ``stiffening_rubber`` candidate ``e`` with another onset shape ``exponent``."""
+    return dataclasses.replace(e, augment=functools.partial(_stiffening_rubber, exponent=float(exponent)))
 
 
 def with_node(building: Building, level: int, mass: float, k: float, c_link: float, c_ground: float) -> Building:
