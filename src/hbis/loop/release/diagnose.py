@@ -1092,9 +1092,10 @@ def shape_finding(rule: AcceptanceRule, before: float, shapes: Mapping[float, tu
 def _stiffening_shapes(problem: ReleaseProblem, final: ModelFit, map_fits=map) -> dict[float, tuple[float, float]]:
     """Exponent → (training, held-out error) [%] of ``final`` and of the same model with its
     stiffening at each of :data:`OTHER_STIFFENING_EXPONENTS`, found as the loop found it: the probe
-    from the model without it, the refit and the polish (one shape per ``map_fits`` item). Started
-    from the accepted values instead, the refits stay near them: the other shapes' optima lie far
-    in (κ, onset) (docs/loop_release.md)."""
+    (its scan and two steps) from the model without it, the refit and the polish (one shape per
+    ``map_fits`` item). Started from the accepted values instead, the refits stay near them: the
+    other shapes' optima lie far in (κ, onset). The probe needs no followed scan: the ratios it
+    starts from were fitted with a stiffening in place, not absorbed one (docs/loop_release.md)."""
     st = problem.settings
     (stiff,) = [a for a in final.effects if a.effect.family == "rubber.stiffening"]
     without = dataclasses.replace(final, effects=tuple(a for a in final.effects if a is not stiff))
@@ -1102,8 +1103,10 @@ def _stiffening_shapes(problem: ReleaseProblem, final: ModelFit, map_fits=map) -
     def refit(n: float) -> tuple[float, tuple[float, float]] | None:
         shape = with_stiffening_exponent(stiff.effect, n)
         try:
-            probe = probe_fit(problem.base, problem.train, without,
-                              (*without.effects, AppliedEffect(shape, shape.start())), st)
+            probe = fit_model(problem.base, problem.train, (*without.effects, AppliedEffect(shape, shape.start())),
+                              without.isolation, max_evaluations=st.probe_evaluations,
+                              sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), seed=st.seed, scan=st.probe_scan,
+                              scheduler=st.scheduler)
             fit = problem.polish(fit_model(problem.base, problem.train, probe.effects, probe.isolation,
                                            max_evaluations=st.fit_evaluations, sigma0=st.warm_sigma0,
                                            seed=st.seed, scheduler=st.scheduler))
