@@ -72,10 +72,10 @@ from hbis.loop.release.effects import (
     augmented_building,
     release_library,
     sensor_model,
-    with_stiffening_exponent,
     simulate_channels,
     superstructure_modes,
     superstructure_scale,
+    with_stiffening_exponent,
 )
 from hbis.loop.release.pointer import Pointer, phases, point_at_residual
 from hbis.loop.release.residuals import (
@@ -1069,11 +1069,10 @@ def shape_finding(rule: AcceptanceRule, before: float, shapes: Mapping[float, tu
     """What the refits of an added stiffening at other onset shapes say.
 
     ``shapes``: exponent → (training error, held-out error) [%], the model's own among them;
-    ``before``: the refitted base's held-out error [%], which sets the drop the rule counts as
-    real. Where the training
-    errors lie within the drop ``rule`` counts as real and the held-out errors spread by more, the
-    training tests do not fix the shape, and the held-out error the diagnosis reports depends on
-    an exponent it could not choose (docs/loop_release.md, *Large-strain stiffening*).
+    ``before``: the refitted base's held-out error [%], which sets the drop ``rule`` counts as
+    real. Where the training errors lie within that drop and the held-out errors spread by more,
+    the training tests do not fix the shape, and the held-out error the diagnosis reports depends
+    on an exponent it could not choose (docs/loop_release.md, *Large-strain stiffening*).
     """
     order = sorted(shapes)
     train = [shapes[n][0] for n in order]
