@@ -405,14 +405,14 @@ def test_a_stiffened_model_reruns_from_its_config_file(tmp_path):
 
 def test_a_stiffening_shape_the_training_tests_do_not_fix_is_a_finding():
     # measured (docs/loop_release.md, Large-strain stiffening): the two-storey frame's injected
-    # steep onset refitted at exponents 1, 2, 3 fits the training test within 0.03 pp and predicts
-    # the held-out one over 1.2 pp (base held-out 7.67 %: the rule's drop 0.23 pp); on the Augusta
-    # building the three shapes predict within 0.09 pp; training errors apart by more than the drop
-    # say the training tests do fix the shape
+    # steep onset refitted at exponents 1, 2, 3 fits the training test within 0.01 pp and predicts
+    # the held-out one over 1.25 pp (base held-out 7.67 %: the rule's drop max(0.2, 3 %) = 0.23 pp);
+    # held-out errors within the drop (constructed: 0.09 pp apart), or training errors apart by more
+    # than it, give no finding
     rule = AcceptanceRule()
-    two = {1.0: (4.045, 4.483), 2.0: (4.071, 5.694), 3.0: (4.067, 5.097)}
+    two = {1.0: (4.062, 4.443), 2.0: (4.071, 5.694), 3.0: (4.068, 5.148)}
     f = shape_finding(rule, 7.672, two)
     assert (f.stage, f.what) == ("loop", "stiffening_shape")
-    assert "1, 2, 3" in f.detail and "4.04, 4.07, 4.07 %" in f.detail and "4.48, 5.69, 5.10 %" in f.detail
+    assert "1, 2, 3" in f.detail and "4.06, 4.07, 4.07 %" in f.detail and "4.44, 5.69, 5.15 %" in f.detail
     assert shape_finding(rule, 6.02, {1.0: (4.9, 5.47), 2.0: (4.9, 5.44), 3.0: (4.9, 5.38)}) is None
     assert shape_finding(rule, 7.672, {**two, 3.0: (4.5, 5.097)}) is None

@@ -639,16 +639,18 @@ class ReleaseSettings:
 
 
 def probe_fit(base: BaseModel, train: Sequence[IsolationData], current: ModelFit, effects: Sequence[AppliedEffect],
-              st: ReleaseSettings) -> ModelFit:
+              st: ReleaseSettings, absorbed: bool | None = None) -> ModelFit:
     """The probe's fit of the last of ``effects`` (at its null values) added to ``current``: a
     scan of its parameters, then CMA-ES at two steps of the ratios — a probe stopped by its budget
     may need to move them further (the breakaway twin) or stay near the start (a second rubber
-    group); the better is kept — and, in the first round only, the followed scan of an effect the
-    ratios absorb (:meth:`ReleaseSettings.spread_of`): the base optimum's ratios absorbed what the
-    model lacks, a later round's were refitted with the effect it added (docs/loop_release.md)."""
+    group); the better is kept — and, where ``current``'s ratios absorbed what the model lacks,
+    the followed scan of an effect the ratios absorb (:meth:`ReleaseSettings.spread_of`).
+    ``absorbed`` defaults to the first round's case: the base optimum's ratios absorbed it, a later
+    round's were refitted with the effect it added (docs/loop_release.md)."""
+    absorbed = not current.added if absorbed is None else absorbed
     return fit_model(base, train, effects, current.isolation, max_evaluations=st.probe_evaluations,
                      sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), seed=st.seed, scan=st.probe_scan,
-                     scheduler=st.scheduler, spread=0 if current.added else st.spread_of(effects[-1].effect),
+                     scheduler=st.scheduler, spread=st.spread_of(effects[-1].effect) if absorbed else 0,
                      spread_starts=st.probe_spread_starts)
 
 
@@ -1088,27 +1090,23 @@ def shape_finding(rule: AcceptanceRule, before: float, shapes: Mapping[float, tu
         "test pushed to another amplitude fixes it"))
 
 
-def _stiffening_shapes(problem: ReleaseProblem, final: ModelFit, map_fits=map) -> dict[float, tuple[float, float]]:
+def _stiffening_shapes(problem: ReleaseProblem, final: ModelFit, map_fits) -> dict[float, tuple[float, float]]:
     """Exponent → (training, held-out error) [%] of ``final`` and of the same model with its
-    stiffening at each of :data:`OTHER_STIFFENING_EXPONENTS`, found as the loop found it: the probe
-    (its scan and two steps) from the model without it, the refit and the polish (one shape per
-    ``map_fits`` item). Started from the accepted values instead, the refits stay near them: the
-    other shapes' optima lie far in (κ, onset). The probe needs no followed scan: the ratios it
-    starts from were fitted with a stiffening in place, not absorbed one (docs/loop_release.md)."""
-    st = problem.settings
+    stiffening at each of :data:`OTHER_STIFFENING_EXPONENTS`, found as the loop found it: its probe
+    from the model without it, its refit and its polish (one shape per ``map_fits`` item). Started
+    from the accepted values instead, the refits stay near them: the other shapes' optima lie far
+    in (κ, onset). The probe runs without the followed scan: the ratios it starts from were
+    fitted with a stiffening in place, they did not absorb one (docs/loop_release.md)."""
     (stiff,) = [a for a in final.effects if a.effect.family == "rubber.stiffening"]
     without = dataclasses.replace(final, effects=tuple(a for a in final.effects if a is not stiff))
 
     def refit(n: float) -> tuple[float, tuple[float, float]] | None:
         shape = with_stiffening_exponent(stiff.effect, n)
         try:
-            probe = fit_model(problem.base, problem.train, (*without.effects, AppliedEffect(shape, shape.start())),
-                              without.isolation, max_evaluations=st.probe_evaluations,
-                              sigma0=(st.warm_sigma0, 2 * st.warm_sigma0), seed=st.seed, scan=st.probe_scan,
-                              scheduler=st.scheduler)
-            fit = problem.polish(fit_model(problem.base, problem.train, probe.effects, probe.isolation,
-                                           max_evaluations=st.fit_evaluations, sigma0=st.warm_sigma0,
-                                           seed=st.seed, scheduler=st.scheduler))
+            probe = probe_fit(problem.base, problem.train, without,
+                              (*without.effects, AppliedEffect(shape, shape.start())), problem.settings,
+                              absorbed=False)
+            fit = problem.polish(problem.refit(without, shape, {}, probe))
             return n, (fit.error, problem.heldout(fit))
         except (ConfigError, ModelError):  # a shape that makes no building says nothing
             return None
@@ -1222,15 +1220,17 @@ def diagnose_release_data(
     problem = ReleaseProblem(base, train, validate, start, library, st, base_fit)
     held_base, held_iso_base = problem.heldout_detail(base_fit) if validate else ({}, {})
     workers = 1 if st.scheduler is not None else st.workers
+
+    def map_fits(fn, items):
+        return fork_map(fn, items, workers)
+
     rounds = run_rounds(problem, base_fit, rule=st.rule, top_k=st.top_k, min_score=st.min_score,
-                        max_rounds=st.max_rounds, progress=say,
-                        map_fits=lambda fn, items: fork_map(fn, items, workers))
+                        max_rounds=st.max_rounds, progress=say, map_fits=map_fits)
     final = rounds.final
     held_final, held_iso = problem.heldout_detail(final) if validate else ({}, {})
     if validate and any(a.effect.family == "rubber.stiffening" for a in final.added):
         say("stiffening shapes")
-        shape = shape_finding(st.rule, _mean_error(held_base), _stiffening_shapes(
-            problem, final, lambda fn, items: fork_map(fn, items, workers)))
+        shape = shape_finding(st.rule, _mean_error(held_base), _stiffening_shapes(problem, final, map_fits))
         found += [shape] if shape else []
     force_after = _force_residuals(base, final, train)
     say("pointer")
