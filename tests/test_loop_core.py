@@ -3,7 +3,8 @@ started from is an optimiser failure and is never refitted; the best accepted ca
 a tie with another family is reported as ambiguous, a clear margin as a runner-up, and of tied
 candidates the one with fewer parameters is added; a candidate
 whose signature the residual lacks is set aside, whatever its score; a held-out drop the effect
-itself does not give is credited to it only as far as the training error falls; the split."""
+itself does not give is credited to it only as far as the training error falls, and one whose
+training drop the refit keeps without it is read as the base's as well; the split."""
 
 from dataclasses import dataclass
 
@@ -64,6 +65,11 @@ class Hand:
 
     def train_error(self, fit):
         return fit.sse
+
+    train_null: dict = {}  # training error of each refit with its effect at its null value (None: not measured)
+
+    def train_without(self, fit, e):
+        return self.train_null.get(e.name)
 
     def delta_bic(self, current, fit):
         return -10.0
@@ -218,3 +224,29 @@ def test_a_heldout_drop_the_effect_does_not_give_itself_is_its_own_only_as_far_a
     assert "the effect itself lowers the held-out error by 0.00 pp (needs 0.30)" in status["c"].reason
     assert [e.name for e in r.added] == ["a"] and status["b"].status == "runner-up"
     assert "(50 % against the held-out 20 %)" in status["a"].reason
+
+
+def test_a_training_drop_the_effect_does_not_give_itself_is_reported_as_the_bases():
+    # as above, a's refit halves the training misfit (1.0 -> 0.5) and leaves the held-out error
+    # where it is with a at its null value; but with a at its null value the refit's training
+    # misfit is 0.51 as well: a lowers it by 0.01 where the rule's drop from 1.0 is 0.2 (its
+    # 0.2-pp floor), so both drops came from what was refitted with a. a is still added (the
+    # training share holds) and reported as "family or base"; b's null value gives 0.9: its own
+    # training drop (0.4) leaves it without that reading
+    problem = Hand({"a": 0.5, "b": 0.5, "c": 0.95}, {"a": 8.0, "b": 8.2, "c": 9.9})
+    problem.without = {"a": 8.0, "b": 8.2}
+    problem.train_null = {"a": 0.51, "b": 0.9}
+    for first, carried in (("a", True), ("b", False)):
+        problem.held = {"a": 8.0, "b": 8.2, "c": 9.9} if first == "a" else {"a": 8.4, "b": 8.0, "c": 9.9}
+        r = run_rounds(problem, Fit(1.0, 10.0), max_rounds=1, top_k=2)
+        status = {rec.name: rec for rec in r.records}
+        assert [e.name for e in r.added] == [first] and status[first].status == "accepted"
+        base_readings = [a for a in r.ambiguities if a.families[1] == "base"]
+        if carried:
+            (amb,) = base_readings
+            assert amb.names == ("a", "a") and amb.families == ("friction.velocity", "base")
+            assert amb.reason.startswith("with a at its null value the refit's training error is 0.51 % (the refit "
+                                         "0.50 %: the effect itself lowers it by 0.01 pp, the rule's drop is 0.20)")
+            assert "but with a at its null value" in status["a"].reason
+        else:
+            assert base_readings == [] and "but with" not in status["b"].reason

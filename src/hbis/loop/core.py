@@ -20,7 +20,9 @@ Vocabulary
   families, e.g. a second rubber group of another yield displacement is a gradual yield and an
   amplitude-dependent stiffness at once), or becomes one at its fitted values (a velocity law whose
   transition speed the records never reach is Coulomb friction plus a dashpot over them,
-  :meth:`Problem.readings`): one form, two readings, that no fit can tell apart.
+  :meth:`Problem.readings`): one form, two readings, that no fit can tell apart; and so is an
+  added effect whose drops, training and held out, the refit keeps with the effect put back to its
+  null value ("<family> or base": the base refinements it freed carry them).
 
 Rounds (:func:`run_rounds`): probe every candidate (a probe whose effect's signature the residual
 lacks is set aside) → refit the ``top_k`` leaders → accept on the
@@ -377,6 +379,10 @@ class Problem(Protocol):
     def train_error(self, fit: Any) -> float:
         """Mean training error of a fit [%]."""
 
+    def train_without(self, fit: Any, effect: Any) -> float | None:
+        """Mean training error [%] of ``fit`` with ``effect`` at its null value and everything else
+        as fitted (None where the problem does not measure it)."""
+
     def delta_bic(self, current: Any, fit: Any) -> float:
         """BIC(fit) − BIC(current)."""
 
@@ -436,25 +442,38 @@ def _or_error(fn: Callable[..., Any], *args: Any) -> Any:
 
 
 def _own_share(problem: Problem, rule: AcceptanceRule, current: Any, fit: Any, effect: Any, before: float,
-               after: float, without: float, why: str) -> tuple[bool, str]:
-    """(accepted, reason) of a candidate the rule accepts, once its own share of the held-out drop
+               after: float, without: float, why: str) -> tuple[bool, str, str | None]:
+    """(accepted, reason, carried) of a candidate the rule accepts, once its own share of the held-out drop
     is measured: ``without``, the held-out error of its refit with the effect at its null value,
     less the refit's own, must reach the rule's drop from ``before``. Where it does not (the effect
     acts little or not at all on the held-out tests, which gain from the parameters refitted with
     it), the drop is still the effect's if the training tests, where it acts, fall by at least the
     same fraction: the shared parameters generalise better because the effect removed what biased
-    them on the training tests, and a bias cannot cost more than the misfit it came from."""
+    them on the training tests, and a bias cannot cost more than the misfit it came from.
+    ``carried`` says, for a candidate accepted so, when that training drop is not its own either:
+    put back to its null value in the refit, the effect raises the training error by less than the
+    rule's drop (an added DOF that ends inert while the modes it freed retune). It stays accepted
+    (the modes moved because it was there to free them, and a true effect the optimiser has not
+    yet placed looks the same) but its values are not what the records fix, and the diagnosis
+    says so (:class:`Ambiguity` with the family ``base``)."""
     own, need = without - after, rule.required_drop(before)
     if own >= need:
-        return True, why
+        return True, why, None
     t0, t1 = problem.train_error(current), problem.train_error(fit)
     train_share, held_share = (t0 - t1) / t0, (before - after) / before
     where = (f"the refit with {effect.name} at its null value gives {without:.2f} % held out: the effect itself "
              f"lowers the held-out error by {own:.2f} pp (needs {need:.2f}); the training error, where it acts, "
              f"falls {t0:.2f} → {t1:.2f} % ({100 * train_share:.0f} % against the held-out {100 * held_share:.0f} %)")
-    if train_share >= held_share:
-        return True, f"{why}; {where}"
-    return False, f"{why}; but {where}: the rest comes from what was refitted with it"
+    if train_share < held_share:
+        return False, f"{why}; but {where}: the rest comes from what was refitted with it", None
+    t_null = _or_error(problem.train_without, fit, effect)
+    if t_null is None or isinstance(t_null, HbisError) or t_null - t1 >= rule.required_drop(t0):
+        return True, f"{why}; {where}", None
+    carried = (f"with {effect.name} at its null value the refit's training error is {t_null:.2f} % (the refit "
+               f"{t1:.2f} %: the effect itself lowers it by {t_null - t1:.2f} pp, the rule's drop is "
+               f"{rule.required_drop(t0):.2f}) and its held-out error {without:.2f} % (the refit {after:.2f} %): "
+               f"both drops come from what was refitted with it, and the records do not fix {effect.name}'s values")
+    return True, f"{why}; {where}; but {carried}", carried
 
 
 def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = AcceptanceRule(), top_k: int = 2,
@@ -471,6 +490,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
     current, held = base, problem.heldout(base)
     records: list[CandidateRecord] = []
     added, ambiguities, runners = [], [], []
+    notes: dict[int, str] = {}  # record index → why an accepted candidate's drops are not its own
 
     def probe_one(item):
         return _or_error(problem.probe, *item)
@@ -525,12 +545,15 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 continue
             cand, after, dbic, without = outcome
             ok, why = rule.verdict(held, after, dbic)
+            carried = None
             if ok and without is not None:
-                ok, why = _own_share(problem, rule, current, cand, e, held, after, without, why)
+                ok, why, carried = _own_share(problem, rule, current, cand, e, held, after, without, why)
             records.append(CandidateRecord(e.name, e.family, rnd, score, "accepted" if ok else "rejected", why,
                                            problem.train_error(cand), after, dbic, problem.values(cand)))
             if ok:
                 accepted.append((after if after is not None else dbic, cand, e, len(records) - 1))
+                if carried:
+                    notes[len(records) - 1] = carried
         for score, e, values, _ in probes[len(leaders):]:
             records.append(CandidateRecord(e.name, e.family, rnd, score, "not refitted",
                                            f"probe score {score:.3f} (refits the {top_k} best above "
@@ -544,7 +567,13 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
             simplest = min(tied, key=lambda a: (problem.n_parameters(a[1]), a[0]))
             accepted.remove(simplest)
             accepted.insert(0, simplest)
-        key, chosen, effect, _ = accepted[0]
+        key, chosen, effect, chosen_idx = accepted[0]
+        if chosen_idx in notes:
+            ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, "base"), None, None,
+                                         f"a test that measures what was refitted with {effect.name} on its "
+                                         f"own (the base refinements it freed: for the superstructure's modes an "
+                                         f"ambient- or forced-vibration test), so that {effect.name} must act "
+                                         f"alone", notes[chosen_idx]))
         unit = "pp" if held is not None else "in BIC"  # without held-out data the BIC ranks
         for other_key, other_fit, other, idx in accepted[1:]:
             rec = records[idx]

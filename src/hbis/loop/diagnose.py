@@ -532,6 +532,10 @@ class DeviceProblem:
     def train_error(self, fit: Fit) -> float:
         return float(np.mean(list(case_errors(fit.model, fit.params, self.train, "fit").values())))
 
+    def train_without(self, fit: Fit, effect: Effect) -> float | None:
+        """Not measured, as :meth:`heldout_without`."""
+        return None
+
     def n_eff(self, fit: Fit) -> float:
         """Independent residual samples: per record n over the residual's correlation length (records
         are independent, so theirs add), times its fitted fraction; computed once per fit (every

@@ -808,12 +808,17 @@ class ReleaseProblem:
             return None
         return _mean_error(self.heldout_detail(fit)[0])
 
+    @staticmethod
+    def _nulled(fit: ModelFit, e: ReleaseEffect) -> tuple[AppliedEffect, ...]:
+        return tuple(AppliedEffect(a.effect, a.effect.start()) if a.effect.name == e.name else a for a in fit.effects)
+
     def heldout_without(self, fit: ModelFit, e: ReleaseEffect) -> float | None:
         if not self.validate:
             return None
-        nulled = tuple(AppliedEffect(a.effect, a.effect.start()) if a.effect.name == e.name else a
-                       for a in fit.effects)
-        return self.heldout(dataclasses.replace(fit, effects=nulled))
+        return self.heldout(dataclasses.replace(fit, effects=self._nulled(fit, e)))
+
+    def train_without(self, fit: ModelFit, e: ReleaseEffect) -> float:
+        return fit_model(self.base, self.train, self._nulled(fit, e), fit.isolation, max_evaluations=0).error
 
     def train_error(self, fit: ModelFit) -> float:
         return fit.error
