@@ -245,6 +245,7 @@ def test_a_training_drop_the_effect_does_not_give_itself_is_reported_as_the_base
         if carried:
             (amb,) = base_readings
             assert amb.names == ("a", "a") and amb.families == ("friction.velocity", "base")
+            assert "what was refitted with the effect on its own" in amb.separating_test
             assert amb.reason.startswith("with a at its null value the refit's training error is 0.51 % (the refit "
                                          "0.50 %: the effect itself lowers it by 0.01 pp, the rule's drop is 0.20)")
             assert "but with a at its null value" in status["a"].reason

@@ -125,6 +125,10 @@ _SEPARATING: dict[tuple[str, str], str] = {
 def separating_test(a: str, b: str) -> str:
     """What test would separate families ``a`` and ``b`` (from their signatures)."""
     key = tuple(sorted((a, b)))
+    if "base" in key:  # the base model's refinements, which have no signature of their own
+        return ("a test that measures what was refitted with the effect on its own (the base refinements it "
+                "freed: for the superstructure's modes an ambient- or forced-vibration test), so that the effect "
+                "must act alone")
     if key in _SEPARATING:
         return _SEPARATING[key]
     sa, sb = FAMILIES.get(a, a), FAMILIES.get(b, b)
@@ -466,12 +470,12 @@ def _own_share(problem: Problem, rule: AcceptanceRule, current: Any, fit: Any, e
              f"falls {t0:.2f} → {t1:.2f} % ({100 * train_share:.0f} % against the held-out {100 * held_share:.0f} %)")
     if train_share < held_share:
         return False, f"{why}; but {where}: the rest comes from what was refitted with it", None
-    t_null = _or_error(problem.train_without, fit, effect)
-    if t_null is None or isinstance(t_null, HbisError) or t_null - t1 >= rule.required_drop(t0):
+    t_null, need_train = _or_error(problem.train_without, fit, effect), rule.required_drop(t0)
+    if t_null is None or isinstance(t_null, HbisError) or t_null - t1 >= need_train:
         return True, f"{why}; {where}", None
     carried = (f"with {effect.name} at its null value the refit's training error is {t_null:.2f} % (the refit "
                f"{t1:.2f} %: the effect itself lowers it by {t_null - t1:.2f} pp, the rule's drop is "
-               f"{rule.required_drop(t0):.2f}) and its held-out error {without:.2f} % (the refit {after:.2f} %): "
+               f"{need_train:.2f}) and its held-out error {without:.2f} % (the refit {after:.2f} %): "
                f"both drops come from what was refitted with it, and the records do not fix {effect.name}'s values")
     return True, f"{why}; {where}; but {carried}", carried
 
@@ -490,7 +494,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
     current, held = base, problem.heldout(base)
     records: list[CandidateRecord] = []
     added, ambiguities, runners = [], [], []
-    notes: dict[int, str] = {}  # record index → why an accepted candidate's drops are not its own
+    carried: dict[str, dict[str, str]] = {}  # added effect → {"base": why its drops are not its own}
 
     def probe_one(item):
         return _or_error(problem.probe, *item)
@@ -545,15 +549,13 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                 continue
             cand, after, dbic, without = outcome
             ok, why = rule.verdict(held, after, dbic)
-            carried = None
+            note = None
             if ok and without is not None:
-                ok, why, carried = _own_share(problem, rule, current, cand, e, held, after, without, why)
+                ok, why, note = _own_share(problem, rule, current, cand, e, held, after, without, why)
             records.append(CandidateRecord(e.name, e.family, rnd, score, "accepted" if ok else "rejected", why,
                                            problem.train_error(cand), after, dbic, problem.values(cand)))
             if ok:
-                accepted.append((after if after is not None else dbic, cand, e, len(records) - 1))
-                if carried:
-                    notes[len(records) - 1] = carried
+                accepted.append((after if after is not None else dbic, cand, e, len(records) - 1, note))
         for score, e, values, _ in probes[len(leaders):]:
             records.append(CandidateRecord(e.name, e.family, rnd, score, "not refitted",
                                            f"probe score {score:.3f} (refits the {top_k} best above "
@@ -567,15 +569,11 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
             simplest = min(tied, key=lambda a: (problem.n_parameters(a[1]), a[0]))
             accepted.remove(simplest)
             accepted.insert(0, simplest)
-        key, chosen, effect, chosen_idx = accepted[0]
-        if chosen_idx in notes:
-            ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, "base"), None, None,
-                                         f"a test that measures what was refitted with {effect.name} on its "
-                                         f"own (the base refinements it freed: for the superstructure's modes an "
-                                         f"ambient- or forced-vibration test), so that {effect.name} must act "
-                                         f"alone", notes[chosen_idx]))
+        key, chosen, effect, _, note = accepted[0]
+        if note:
+            carried[effect.name] = {"base": note}
         unit = "pp" if held is not None else "in BIC"  # without held-out data the BIC ranks
-        for other_key, other_fit, other, idx in accepted[1:]:
+        for other_key, other_fit, other, idx, _ in accepted[1:]:
             rec = records[idx]
             margin = float(other_key - key)
             where = (f"{margin:.2f} {unit} behind {effect.name}" if margin >= 0 else
@@ -585,7 +583,7 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
                                            f"accepted, {where}: " + rec.reason,
                                            rec.train_error, rec.heldout_error, rec.delta_bic, rec.parameters)
         if len(accepted) > 1:
-            other_key, _, other, _ = accepted[1]
+            other_key, _, other, _, _ = accepted[1]
             margin = abs(float(other_key - key))
             runners.append((other.name, margin))
             if held is not None and other.family != effect.family and margin <= tie:
@@ -595,8 +593,9 @@ def run_rounds(problem: Problem, base: Any, *, rule: AcceptanceRule = Acceptance
         current = problem.polish(chosen)
         held = problem.heldout(current)
         added.append(effect)
-    for effect in added:  # its form's readings, and those of its values in the final model
-        for family, why in {**dict.fromkeys(effect.also), **problem.readings(current, effect)}.items():
+    for effect in added:  # its form's readings, those of its values in the final model, the base's
+        for family, why in {**dict.fromkeys(effect.also), **problem.readings(current, effect),
+                            **carried.get(effect.name, {})}.items():
             ambiguities.append(Ambiguity((effect.name, effect.name), (effect.family, family), None, None,
                                          separating_test(effect.family, family), why))
     return Rounds(current, held, tuple(added), tuple(records), tuple(ambiguities), tuple(runners))

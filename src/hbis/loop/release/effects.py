@@ -83,7 +83,6 @@ from hbis.model import (
     Building,
     CoulombSliders,
     StiffeningSpring,
-    Superstructure,
     VelocityDependentSliders,
     ViscousDamper,
 )
